@@ -1,0 +1,321 @@
+"""Capsule collision model of the UR5 + F/T sensor + plate, obstacles, table and self-collision.
+
+This module is the single definition of a *valid* configuration, used by data generation,
+evaluation and the planner: joints within [-pi, pi], and a clearance of at least
+``collision.clearance`` metres to every obstacle capsule, between every non-adjacent robot
+link pair, and above the table top (z = 0) for every capsule but the base and shoulder.
+
+Everything is batched over a leading shape and works on numpy (validation) or torch
+(differentiable guidance cost ``C(q)``) arrays. Obstacles are ``[..., N, 7]`` capsule features
+``[p1, p2, radius]`` broadcastable against the configurations' leading shape, with an optional
+boolean ``mask [..., N]`` (False = padding).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from hatraj._array import Array, const, xp
+from hatraj.config import CollisionConfig
+from hatraj.geometry import capsule_distance, fit_enclosing_capsule
+from hatraj.kinematics import FK, forward_kinematics
+from hatraj.robot import DOF, UR5, KinematicChain
+
+__all__ = [
+    "REASONS",
+    "CollisionModel",
+    "Distances",
+    "RobotCapsules",
+    "build_robot_capsules",
+    "interpolate_segment",
+]
+
+# links resting on / just above the table: exempt from the table check
+_FLOOR_EXEMPT = ("base_link", "shoulder_link")
+# links whose proximal end sits on a joint fixed above the table (the shoulder-lift axis):
+# only their distal endpoint can approach the table (a segment's lowest point is an endpoint)
+_FLOOR_DISTAL_ONLY = ("upper_arm_link",)
+REASONS = ("joint_limits", "environment", "self", "floor")
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class RobotCapsules:
+    """Robot capsules in their parent joint frames (joint 0 = base = world)."""
+
+    names: tuple[str, ...]  # link name per capsule ("tool" for F/T sensor + plate)
+    joint: np.ndarray  # [C] int, index into FK.joint_rot / joint_pos (0..6)
+    p1: np.ndarray  # [C, 3] local endpoint
+    p2: np.ndarray  # [C, 3]
+    radius: np.ndarray  # [C]
+    floor_idx: np.ndarray  # [F] capsule of each table-checked endpoint
+    floor_end: np.ndarray  # [F] which endpoint (0 = p1, 1 = p2) is checked
+    self_pairs: np.ndarray  # [P, 2] capsule index pairs checked for self-collision
+
+
+def build_robot_capsules(robot: UR5) -> RobotCapsules:
+    """One mesh-enclosing capsule per UR5 link (+ padding) and one for the F/T sensor + plate.
+
+    Table check: every capsule but the base and shoulder stays above z = 0; for the upper arm,
+    whose proximal end lies on the fixed shoulder-lift axis (z = 0.089 m, above the table by
+    more than the mesh radius but not the enclosing radius), only the distal endpoint.
+
+    Self-collision pairs: every pair of capsules whose links are not adjacent in the chain and
+    not disabled in the SRDF. The tool capsule counts as part of ``wrist_3_link`` for
+    adjacency, but is checked against the forearm and wrist 1 (the SRDF disables those pairs
+    for the bare flange, which cannot reach them; a tool can).
+    """
+    cfg = robot.cfg
+    names, joints, p1s, p2s, radii = [], [], [], [], []
+    for link, (joint, verts, _) in robot.link_meshes.items():
+        a, b, r = fit_enclosing_capsule(verts, padding=cfg.capsule_padding)
+        names.append(link)
+        joints.append(joint)
+        p1s.append(a)
+        p2s.append(b)
+        radii.append(r)
+    tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
+    ee = robot.model.frames[robot.ee_frame]
+    names.append("tool")
+    joints.append(tool0.parentJoint)
+    p1s.append(tool0.placement.translation.copy())
+    p2s.append(ee.placement.translation.copy())
+    radii.append(cfg.tool_radius)
+
+    disabled = robot.srdf_disabled_pairs
+    pairs = []
+    for i in range(len(names)):
+        for j in range(i + 1, len(names)):
+            if abs(joints[i] - joints[j]) <= 1:
+                continue  # same or adjacent link
+            li = "wrist_3_link" if names[i] == "tool" else names[i]
+            lj = "wrist_3_link" if names[j] == "tool" else names[j]
+            tool_extra = "tool" in (names[i], names[j]) and {li, lj} & {
+                "forearm_link",
+                "wrist_1_link",
+            }
+            if frozenset((li, lj)) in disabled and not tool_extra:
+                continue
+            pairs.append((i, j))
+    floor_idx, floor_end = [], []
+    for i, n in enumerate(names):
+        if n in _FLOOR_EXEMPT:
+            continue
+        ends = (0, 1)
+        if n in _FLOOR_DISTAL_ONLY:  # the endpoint farther from the parent joint origin
+            ends = (int(np.linalg.norm(p2s[i]) > np.linalg.norm(p1s[i])),)
+        for e in ends:
+            floor_idx.append(i)
+            floor_end.append(e)
+    return RobotCapsules(
+        names=tuple(names),
+        joint=np.asarray(joints, dtype=np.int64),
+        p1=np.asarray(p1s),
+        p2=np.asarray(p2s),
+        radius=np.asarray(radii),
+        floor_idx=np.asarray(floor_idx, dtype=np.int64),
+        floor_end=np.asarray(floor_end, dtype=np.int64),
+        self_pairs=np.asarray(pairs, dtype=np.int64).reshape(-1, 2),
+    )
+
+
+@dataclasses.dataclass
+class Distances:
+    """Signed distances (m): ``env [..., C, N]`` (padding = +inf in numpy, large in torch),
+    ``self [..., P]``, ``floor [..., F]`` (height above the table of each checked endpoint's
+    sphere)."""
+
+    env: Array
+    self: Array
+    floor: Array
+
+
+def interpolate_segment(q1: np.ndarray, q2: np.ndarray, resolution: float) -> np.ndarray:
+    """Configurations ``[n + 1, 6]`` from q1 to q2 (both included), steps <= resolution rad."""
+    n = max(1, math.ceil(float(np.max(np.abs(q2 - q1))) / resolution))
+    s = np.linspace(0.0, 1.0, n + 1)[:, None]
+    return q1 + s * (q2 - q1)
+
+
+class CollisionModel:
+    """Distances, validity and the constraint cost ``C(q)`` for one robot capsule model."""
+
+    def __init__(self, robot: UR5, cfg: CollisionConfig) -> None:
+        self.robot = robot
+        self.cfg = cfg
+        self.chain: KinematicChain = robot.chain
+        self.caps = build_robot_capsules(robot)
+        c = self.caps
+        self._sp_i, self._sp_j = c.self_pairs[:, 0].copy(), c.self_pairs[:, 1].copy()
+        self._r_self = c.radius[self._sp_i] + c.radius[self._sp_j]
+        self._floor_p1 = c.floor_idx[c.floor_end == 0].copy()
+        self._floor_p2 = c.floor_idx[c.floor_end == 1].copy()
+        self._r_floor = np.concatenate([c.radius[self._floor_p1], c.radius[self._floor_p2]])
+
+    @property
+    def lower(self) -> np.ndarray:
+        return self.chain.lower
+
+    @property
+    def upper(self) -> np.ndarray:
+        return self.chain.upper
+
+    # ---- geometry ----------------------------------------------------------------------
+    def capsules_world(self, q: Array, fk: FK | None = None) -> tuple[Array, Array]:
+        """World endpoints ``(p1, p2)``, each ``[..., C, 3]``, of the robot capsules at q."""
+        fk = forward_kinematics(self.chain, q) if fk is None else fk
+        c = self.caps
+        R = fk.joint_rot[..., c.joint, :, :]  # [..., C, 3, 3]
+        o = fk.joint_pos[..., c.joint, :]
+        p1 = (R @ const(c.p1, q)[..., None])[..., 0] + o
+        p2 = (R @ const(c.p2, q)[..., None])[..., 0] + o
+        return p1, p2
+
+    def robot_capsule_features(self, q: Array) -> Array:
+        """Robot capsules as 7-D features ``[..., C, 7]`` (for plots and exports)."""
+        m = xp(q)
+        p1, p2 = self.capsules_world(q)
+        r = m.zeros_like(p1[..., :1]) + const(self.caps.radius, q)[:, None]
+        return m.concatenate([p1, p2, r], axis=-1)
+
+    def distances(
+        self, q: Array, obstacles: Array | None = None, mask: Array | None = None
+    ) -> Distances:
+        """Signed distances at ``q [..., 6]`` to ``obstacles [..., N, 7]`` (see module doc)."""
+        if q.shape[-1] != DOF:
+            raise ValueError(f"q must be [..., {DOF}], got {tuple(q.shape)}")
+        m = xp(q)
+        p1, p2 = self.capsules_world(q)
+        rad = const(self.caps.radius, q)
+        # self-collision
+        d_self = capsule_distance(
+            p1[..., self._sp_i, :],
+            p2[..., self._sp_i, :],
+            0.0,
+            p1[..., self._sp_j, :],
+            p2[..., self._sp_j, :],
+            const(self._r_self, q),
+        )
+        # table top
+        z = m.concatenate([p1[..., self._floor_p1, 2], p2[..., self._floor_p2, 2]], axis=-1)
+        d_floor = z - const(self._r_floor, q)
+        # environment
+        if obstacles is None or obstacles.shape[-2] == 0:
+            d_env = m.zeros_like(p1[..., :, :0]) + 1.0  # [..., C, 0]
+        else:
+            if obstacles.shape[-1] != 7:
+                raise ValueError(f"obstacles must be [..., N, 7], got {tuple(obstacles.shape)}")
+            ob = obstacles[..., None, :, :]  # [..., 1, N, 7]
+            d_env = capsule_distance(
+                p1[..., :, None, :],
+                p2[..., :, None, :],
+                rad[:, None],
+                ob[..., 0:3],
+                ob[..., 3:6],
+                ob[..., 6],
+            )
+            if mask is not None:
+                big = 1e3
+                d_env = m.where(mask[..., None, :], d_env, big + 0.0 * d_env)
+        return Distances(env=d_env, self=d_self, floor=d_floor)
+
+    def clearance(
+        self, q: Array, obstacles: Array | None = None, mask: Array | None = None
+    ) -> Array:
+        """Smallest signed distance over environment, self and table ``[...]`` (m)."""
+        m = xp(q)
+        d = self.distances(q, obstacles, mask)
+        parts = [d.self.min(-1), d.floor.min(-1)]
+        if d.env.shape[-1] > 0:
+            parts.append(d.env.reshape(*d.env.shape[:-2], -1).min(-1))
+        out = parts[0]
+        for p in parts[1:]:
+            out = m.minimum(out, p)
+        return out
+
+    # ---- validity (numpy) --------------------------------------------------------------
+    def invalid_reason(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
+        """Per configuration ``q [..., 6]``: index into :data:`REASONS` of the first failed
+        check, or -1 when valid. Checks joint limits, environment, self, then table."""
+        q = np.asarray(q, dtype=float)
+        reason = np.full(q.shape[:-1], -1, dtype=np.int64)
+        lim = ~np.all((q >= self.lower) & (q <= self.upper), axis=-1)
+        d = self.distances(q, obstacles)
+        tol = self.cfg.clearance
+        env = (d.env < tol).any(axis=(-1, -2)) if d.env.shape[-1] else np.zeros_like(lim)
+        slf = (d.self < tol).any(-1)
+        flr = (d.floor < tol).any(-1)
+        for k, bad in reversed(list(enumerate((lim, env, slf, flr)))):
+            reason = np.where(bad, k, reason)
+        return reason
+
+    def is_valid(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray | bool:
+        """Valid configuration(s): bool for ``q [6]``, bool array ``[...]`` for ``[..., 6]``."""
+        ok = self.invalid_reason(q, obstacles) < 0
+        return bool(ok) if np.ndim(ok) == 0 else ok
+
+    def segment_reason(
+        self, q1: np.ndarray, q2: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> int:
+        """First failure reason (index into REASONS) along the straight joint-space segment
+        q1 -> q2, densely interpolated at ``collision.resolution``; -1 when valid."""
+        qs = interpolate_segment(np.asarray(q1, float), np.asarray(q2, float), self.cfg.resolution)
+        r = self.invalid_reason(qs, obstacles)
+        bad = np.nonzero(r >= 0)[0]
+        return int(r[bad[0]]) if len(bad) else -1
+
+    def is_segment_valid(
+        self, q1: np.ndarray, q2: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> bool:
+        """Straight joint-space segment valid at every interpolated configuration."""
+        return self.segment_reason(q1, q2, obstacles) < 0
+
+    def trajectory_reason(self, traj: np.ndarray, obstacles: np.ndarray | None = None) -> int:
+        """First failure reason over all segments of ``traj [T, 6]`` (dense); -1 when valid."""
+        traj = np.asarray(traj, dtype=float)
+        if traj.ndim != 2 or traj.shape[1] != DOF:
+            raise ValueError(f"traj must be [T, {DOF}], got {traj.shape}")
+        qs = self.densify(traj[None])[0]
+        r = self.invalid_reason(qs, obstacles)
+        bad = np.nonzero(r >= 0)[0]
+        return int(r[bad[0]]) if len(bad) else -1
+
+    def densify(self, trajs: np.ndarray) -> np.ndarray:
+        """``trajs [B, T, 6]`` -> ``[B, S, 6]``: every segment subdivided so that no joint moves
+        more than ``collision.resolution`` between consecutive configurations (the same
+        subdivision count ``S`` for the whole batch, set by its largest step)."""
+        trajs = np.asarray(trajs, dtype=float)
+        steps = np.abs(np.diff(trajs, axis=1)).max()
+        n = max(1, math.ceil(float(steps) / self.cfg.resolution))
+        s = (np.arange(n) / n)[None, None, :, None]
+        seg = trajs[:, :-1, None, :] + s * (trajs[:, 1:, None, :] - trajs[:, :-1, None, :])
+        seg = seg.reshape(trajs.shape[0], -1, DOF)
+        return np.concatenate([seg, trajs[:, -1:, :]], axis=1)
+
+    def trajectories_valid(
+        self, trajs: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Strict validity of each trajectory of ``trajs [B, T, 6]`` -> ``[B]`` bool."""
+        dense = self.densify(trajs)
+        return (self.invalid_reason(dense, obstacles) < 0).all(-1)
+
+    # ---- differentiable constraint cost (torch or numpy) -----------------------------
+    def cost(self, q: Array, obstacles: Array | None = None, mask: Array | None = None) -> Array:
+        """Constraint cost ``C(q) [...]`` per configuration (m^2): squared hinge
+        ``relu(margin - d)^2`` summed over environment pairs, plus ``self_weight`` times the
+        self-collision sum and ``floor_weight`` times the table sum, ``margin`` =
+        ``collision.cost_margin``. Sum over the horizon for a trajectory cost."""
+        m = xp(q)
+        d = self.distances(q, obstacles, mask)
+        mg = self.cfg.cost_margin
+
+        def hinge(x: Array) -> Array:
+            h = m.clip(mg - x, 0.0, None)
+            return (h * h).sum(-1)
+
+        total = self.cfg.self_weight * hinge(d.self) + self.cfg.floor_weight * hinge(d.floor)
+        if d.env.shape[-1] > 0:
+            total = total + hinge(d.env.reshape(*d.env.shape[:-2], -1))
+        return total

@@ -1,0 +1,281 @@
+"""One config system: ``params.yaml`` sections read into typed, validated dataclasses.
+
+Every tunable number lives in ``params.yaml``; the dataclasses here declare the types and the
+allowed ranges, never default values, so nothing can hide from ``params.yaml``. A bad value
+raises :class:`ConfigError` naming the ``section.key`` and what is expected.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import types
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any, TypeVar
+
+import yaml
+
+__all__ = [
+    "CollisionConfig",
+    "ConfigError",
+    "GenerateConfig",
+    "IKConfig",
+    "RobotConfig",
+    "SceneConfig",
+    "SplitConfig",
+    "from_params",
+    "load_params",
+]
+
+C = TypeVar("C")
+
+
+class ConfigError(ValueError):
+    """A ``params.yaml`` value is missing, unknown or out of range."""
+
+
+def load_params(path: str | Path = "params.yaml") -> dict[str, Any]:
+    """Read ``params.yaml`` into a plain dict (one key per component section)."""
+    path = Path(path)
+    if not path.is_file():
+        raise ConfigError(f"{path}: params file not found (run from the repository root)")
+    with path.open() as fh:
+        data = yaml.safe_load(fh)
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a mapping of sections, got {type(data).__name__}")
+    return data
+
+
+def _coerce(value: Any, tp: Any, where: str) -> Any:
+    origin = typing.get_origin(tp)
+    if tp is bool:
+        if not isinstance(value, bool):
+            raise ConfigError(f"{where} must be true or false (got {value!r})")
+        return value
+    if tp is int:
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise ConfigError(f"{where} must be an integer (got {value!r})")
+        return value
+    if tp is float:
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ConfigError(f"{where} must be a number (got {value!r})")
+        if not math.isfinite(float(value)):
+            raise ConfigError(f"{where} must be finite (got {value!r})")
+        return float(value)
+    if tp is str:
+        if not isinstance(value, str):
+            raise ConfigError(f"{where} must be a string (got {value!r})")
+        return value
+    if origin is tuple:
+        args = typing.get_args(tp)
+        if not isinstance(value, list | tuple):
+            raise ConfigError(f"{where} must be a list (got {value!r})")
+        if len(args) == 2 and args[1] is Ellipsis:
+            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
+        if len(value) != len(args):
+            raise ConfigError(f"{where} must have {len(args)} entries (got {value!r})")
+        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
+    if origin in (types.UnionType, typing.Union):
+        args = typing.get_args(tp)
+        if value is None and type(None) in args:
+            return None
+        errors = []
+        for a in args:
+            if a is type(None):
+                continue
+            try:
+                return _coerce(value, a, where)
+            except ConfigError as exc:
+                errors.append(str(exc))
+        raise ConfigError(" or ".join(errors))
+    raise TypeError(f"unsupported config field type {tp!r} at {where}")
+
+
+def from_params(cls: type[C], section: Mapping[str, Any] | None, name: str) -> C:
+    """Build dataclass ``cls`` from ``params[name]``, checking names, types and ranges.
+
+    Unknown keys and missing keys are errors (a typo must not silently fall back to a default).
+    After construction ``cls.check(self)`` (if defined) validates ranges.
+    """
+    if section is None or not isinstance(section, Mapping):
+        raise ConfigError(f"params.yaml: section '{name}' is missing or not a mapping")
+    hints = typing.get_type_hints(cls)
+    fields = [f.name for f in dataclasses.fields(cls)]  # type: ignore[arg-type]
+    unknown = sorted(set(section) - set(fields))
+    if unknown:
+        raise ConfigError(
+            f"params.yaml: unknown key(s) {', '.join(f'{name}.{k}' for k in unknown)}; "
+            f"allowed: {', '.join(fields)}"
+        )
+    missing = [k for k in fields if k not in section]
+    if missing:
+        raise ConfigError(
+            f"params.yaml: missing key(s) {', '.join(f'{name}.{k}' for k in missing)}"
+        )
+    kwargs = {k: _coerce(section[k], hints[k], f"params.yaml: {name}.{k}") for k in fields}
+    obj = cls(**kwargs)
+    check = getattr(obj, "check", None)
+    if check is not None:
+        check(name)
+    return obj
+
+
+def _require(cond: bool, where: str, msg: str) -> None:
+    if not cond:
+        raise ConfigError(f"params.yaml: {where} {msg}")
+
+
+def _range(lo_hi: tuple[float, float], where: str, lo: float = -math.inf) -> None:
+    _require(lo_hi[0] <= lo_hi[1], where, f"must be [low, high] with low <= high (got {lo_hi})")
+    _require(lo_hi[0] >= lo, where, f"must be >= {lo} (got {lo_hi})")
+
+
+@dataclasses.dataclass(frozen=True)
+class RobotConfig:
+    """``robot:`` the UR5 with its F/T sensor and contact plate (metres)."""
+
+    urdf: str  # file name inside example-robot-data's ur_description/urdf
+    srdf: str  # file name inside ur_description/srdf (self-collision pairs)
+    tool_length: float  # EE frame = tool0 translated this far along tool0's z (F/T + plate)
+    tool_radius: float  # radius of the F/T sensor + plate capsule
+    capsule_padding: float  # extra radius on the mesh-enclosing link capsules
+
+    def check(self, name: str) -> None:
+        _require(self.tool_length >= 0, f"{name}.tool_length", "must be >= 0")
+        _require(self.tool_radius > 0, f"{name}.tool_radius", "must be > 0")
+        _require(self.capsule_padding >= 0, f"{name}.capsule_padding", "must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class CollisionConfig:
+    """``collision:`` validity checking and the differentiable constraint cost."""
+
+    resolution: float  # max joint step (rad) between interpolated configurations
+    clearance: float  # distance (m) a valid configuration keeps from obstacles/self/table
+    cost_margin: float  # safety margin (m) of the guidance cost C(q): penalise d < margin
+    self_weight: float  # weight of the self-collision term in C
+    floor_weight: float  # weight of the table-penetration term in C
+
+    def check(self, name: str) -> None:
+        _require(0 < self.resolution <= 0.5, f"{name}.resolution", "must be in (0, 0.5] rad")
+        _require(self.clearance >= 0, f"{name}.clearance", "must be >= 0")
+        _require(self.cost_margin >= 0, f"{name}.cost_margin", "must be >= 0")
+        _require(self.self_weight >= 0, f"{name}.self_weight", "must be >= 0")
+        _require(self.floor_weight >= 0, f"{name}.floor_weight", "must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class SceneConfig:
+    """``scene:`` the human-scene distribution (metres, degrees)."""
+
+    torso_radius: float
+    torso_distance: tuple[float, float]  # horizontal distance of torso bottom from base
+    torso_azimuth_deg: tuple[float, float]  # azimuth of torso bottom around +x
+    torso_bottom_height: tuple[float, float]
+    torso_length: tuple[float, float]
+    shoulder_offset_side: float  # shoulder distance to the side of the torso axis
+    shoulder_offset_down: float  # shoulder distance below the torso top
+    arm_types: tuple[tuple[float, float], ...]  # (upper arm, forearm) lengths per type
+    upper_arm_radius: float
+    forearm_radius: float
+    shoulder_flexion_deg: tuple[float, float]
+    shoulder_abduction_deg: tuple[float, float]
+    elbow_flexion_deg: tuple[float, float]
+    goal_offset: float  # goal distance from the hand toward the robot base axis
+    extra_obstacles: int  # extra random capsules per scene
+    extra_radius: tuple[float, float]
+    extra_length: tuple[float, float]
+    extra_distance: tuple[float, float]  # horizontal distance of extra capsule centres
+    max_start_tries: int  # rejection-sampling budget for a valid start configuration
+
+    def check(self, name: str) -> None:
+        _require(self.torso_radius > 0, f"{name}.torso_radius", "must be > 0")
+        for key in (
+            "torso_distance",
+            "torso_azimuth_deg",
+            "torso_bottom_height",
+            "torso_length",
+            "shoulder_flexion_deg",
+            "shoulder_abduction_deg",
+            "elbow_flexion_deg",
+            "extra_radius",
+            "extra_length",
+            "extra_distance",
+        ):
+            _range(getattr(self, key), f"{name}.{key}")
+        _require(len(self.arm_types) >= 1, f"{name}.arm_types", "needs at least one type")
+        for i, (u, f) in enumerate(self.arm_types):
+            _require(u > 0 and f > 0, f"{name}.arm_types[{i}]", "lengths must be > 0")
+        _require(self.upper_arm_radius > 0, f"{name}.upper_arm_radius", "must be > 0")
+        _require(self.forearm_radius > 0, f"{name}.forearm_radius", "must be > 0")
+        _require(self.goal_offset >= 0, f"{name}.goal_offset", "must be >= 0")
+        _require(self.extra_obstacles >= 0, f"{name}.extra_obstacles", "must be >= 0")
+        _require(self.extra_radius[0] > 0, f"{name}.extra_radius", "must be > 0")
+        _require(self.max_start_tries >= 1, f"{name}.max_start_tries", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class IKConfig:
+    """``ik:`` damped least-squares IK (the paper's ``errorIK`` and DLS step)."""
+
+    damping: float  # lambda in (J^T J + lambda I)^-1 J^T e
+    attempts: int  # random restarts, solved together as one batch
+    max_iters: int
+    step_limit: float  # max |dq| (rad) per joint per iteration (keeps DLS steps local)
+    position_tol: float  # m
+    orientation_tol: float  # rad
+    dedup_tol: float  # rad, max joint difference for two solutions to be the same
+
+    def check(self, name: str) -> None:
+        _require(self.damping > 0, f"{name}.damping", "must be > 0")
+        _require(self.attempts >= 1, f"{name}.attempts", "must be >= 1")
+        _require(self.max_iters >= 1, f"{name}.max_iters", "must be >= 1")
+        _require(self.step_limit > 0, f"{name}.step_limit", "must be > 0")
+        _require(self.position_tol > 0, f"{name}.position_tol", "must be > 0")
+        _require(self.orientation_tol > 0, f"{name}.orientation_tol", "must be > 0")
+        _require(self.dedup_tol > 0, f"{name}.dedup_tol", "must be > 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class GenerateConfig:
+    """``generate:`` the RRT/RRT* dataset (paper section II-A)."""
+
+    n_scenes: int  # scenes attempted; a scene yields at most one trajectory
+    shard_size: int  # scenes per shard file (the unit of resumption and parallelism)
+    seed: int
+    workers: int  # processes; 0 = all cores
+    rrt_fraction: float  # share of scenes planned with RRT (rest RRT*), paper 0.2
+    horizon: int  # T waypoints after resampling
+    rrt_range: float  # tree extension length (rad, Euclidean in joint space); 0 = OMPL default
+    goal_bias: float
+    rrt_max_iterations: int  # RRT gives up after this many iterations
+    rrtstar_iterations: int  # RRT* deterministic budget (iterations)
+    shortcut: bool  # OMPL PathSimplifier.shortcutPath on the raw path
+    smooth_bspline: bool  # OMPL PathSimplifier.smoothBSpline (checked)
+
+    def check(self, name: str) -> None:
+        _require(self.n_scenes >= 1, f"{name}.n_scenes", "must be >= 1")
+        _require(self.shard_size >= 1, f"{name}.shard_size", "must be >= 1")
+        _require(self.workers >= 0, f"{name}.workers", "must be >= 0 (0 = all cores)")
+        _require(0 <= self.rrt_fraction <= 1, f"{name}.rrt_fraction", "must be in [0, 1]")
+        _require(self.horizon >= 4, f"{name}.horizon", "must be >= 4 (jerk needs 4 points)")
+        _require(self.rrt_range >= 0, f"{name}.rrt_range", "must be >= 0")
+        _require(0 <= self.goal_bias <= 1, f"{name}.goal_bias", "must be in [0, 1]")
+        _require(self.rrt_max_iterations >= 1, f"{name}.rrt_max_iterations", "must be >= 1")
+        _require(self.rrtstar_iterations >= 1, f"{name}.rrtstar_iterations", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class SplitConfig:
+    """``split:`` scene-disjoint train/val/test counts (paper 42,000 / 5,000 / 500)."""
+
+    train: int
+    val: int
+    test: int
+    seed: int
+
+    def check(self, name: str) -> None:
+        for key in ("train", "val", "test"):
+            _require(getattr(self, key) >= 0, f"{name}.{key}", "must be >= 0")

@@ -1,0 +1,122 @@
+import numpy as np
+import pytest
+import torch
+
+from hatraj.collision import REASONS, interpolate_segment
+from hatraj.geometry import point_capsule_distance
+from hatraj.kinematics import forward_kinematics
+
+
+def _surface_points(verts, tris, rng, n):
+    t = tris[rng.integers(len(tris), size=n)]
+    u = rng.random((n, 2))
+    flip = u.sum(1) > 1
+    u[flip] = 1 - u[flip]
+    a, b, c = verts[t[:, 0]], verts[t[:, 1]], verts[t[:, 2]]
+    return a + u[:, :1] * (b - a) + u[:, 1:] * (c - a)
+
+
+def test_capsules_enclose_ur5_collision_meshes(robot, collision, rng):
+    """Surface points of every link's collision STL, moved by Pinocchio at random q, lie
+    inside that link's world capsules (within 5 mm)."""
+    caps = collision.caps
+    qs = rng.uniform(-np.pi, np.pi, (20, 6))
+    for q in qs:
+        placements = robot.joint_placements(q)
+        p1, p2 = collision.capsules_world(q)
+        for link, (joint, verts, tris) in robot.link_meshes.items():
+            pts = np.concatenate([verts, _surface_points(verts, tris, rng, 2000)])
+            M = placements[joint]
+            world = pts @ M.rotation.T + M.translation
+            idx = [i for i, n in enumerate(caps.names) if n == link]
+            assert idx, link
+            d = np.min(
+                [point_capsule_distance(world, p1[i], p2[i], caps.radius[i]) for i in idx], axis=0
+            )
+            assert d.max() <= 0.005, (link, d.max())
+
+
+def test_tool_capsule_spans_ft_sensor_and_plate(robot, collision):
+    q = np.array([0.2, -1.0, 0.8, 0.1, 0.5, -0.3])
+    p1, p2 = collision.capsules_world(q)
+    i = collision.caps.names.index("tool")
+    ee, _ = robot.fk(q)
+    np.testing.assert_allclose(p2[i], ee, atol=1e-12)
+    assert np.linalg.norm(p2[i] - p1[i]) == pytest.approx(robot.cfg.tool_length)
+
+
+def test_self_pairs_are_non_adjacent_and_respect_srdf(robot, collision):
+    caps = collision.caps
+    names = caps.names
+    pairs = {frozenset((names[i], names[j])) for i, j in caps.self_pairs}
+    assert frozenset(("base_link", "shoulder_link")) not in pairs
+    assert frozenset(("upper_arm_link", "forearm_link")) not in pairs  # adjacent
+    assert frozenset(("wrist_1_link", "wrist_3_link")) not in pairs  # SRDF
+    assert frozenset(("base_link", "forearm_link")) in pairs
+    assert frozenset(("forearm_link", "tool")) in pairs
+    for i, j in caps.self_pairs:
+        assert abs(caps.joint[i] - caps.joint[j]) >= 2
+
+
+def test_validity_reasons(collision):
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])  # arm straight up
+    assert collision.is_valid(up)
+    bad_lim = up.copy()
+    bad_lim[0] = 3.3
+    assert REASONS[collision.invalid_reason(bad_lim)] == "joint_limits"
+    # forearm folded onto the upper arm: self-collision
+    folded = np.array([0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0])
+    assert REASONS[collision.invalid_reason(folded)] == "self"
+    # arm pointing down through the table
+    down = np.array([0.0, np.pi / 2, 0.0, 0.0, 0.0, 0.0])
+    assert REASONS[collision.invalid_reason(down)] == "floor"
+    # an obstacle at the elbow
+    fk = forward_kinematics(collision.chain, up)
+    elbow = fk.joint_pos[3]
+    obs = np.array([[*elbow, *(elbow + [0.1, 0.0, 0.0]), 0.05]])
+    assert REASONS[collision.invalid_reason(up, obs)] == "environment"
+    batch = collision.is_valid(np.stack([up, folded, down]))
+    assert batch.tolist() == [True, False, False]
+
+
+def test_segment_check_catches_mid_segment_collision(collision):
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    a, b = up.copy(), up.copy()
+    a[0], b[0] = -1.0, 1.0  # sweep the base joint through an obstacle at azimuth 0
+    fk = forward_kinematics(collision.chain, up)
+    top = fk.ee_pos
+    obs = np.array([[*(top + [0.0, 0.0, -0.3]), *(top + [0.0, 0.0, 0.3]), 0.03]])
+    assert collision.is_valid(a, obs) and collision.is_valid(b, obs)
+    assert not collision.is_segment_valid(a, b, obs)
+    assert REASONS[collision.segment_reason(a, b, obs)] == "environment"
+    qs = interpolate_segment(a, b, collision.cfg.resolution)
+    assert np.abs(np.diff(qs, axis=0)).max() <= collision.cfg.resolution + 1e-12
+    traj = np.stack([a, up, b])
+    assert REASONS[collision.trajectory_reason(traj, obs)] == "environment"
+    assert collision.trajectories_valid(traj[None]).tolist() == [True]
+    assert collision.trajectories_valid(traj[None], obs).tolist() == [False]
+
+
+def test_cost_torch_matches_numpy_masks_padding_and_descends(collision):
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    fk = forward_kinematics(collision.chain, up)
+    elbow = fk.joint_pos[3]
+    obs = np.array([[*(elbow + [0.12, -0.2, 0.0]), *(elbow + [0.12, 0.2, 0.0]), 0.05]])
+    far = np.array([[5.0, 5.0, 5.0, 5.0, 5.0, 6.0, 0.1]])
+    c_np = collision.cost(up, obs)
+    assert c_np > 0
+    assert collision.cost(up, far) == pytest.approx(collision.cost(up, None))
+    q = torch.tensor(np.stack([up, up]), requires_grad=True)  # [B=2, 6]
+    padded = torch.tensor(np.stack([np.concatenate([obs, far]), np.concatenate([obs, obs])]))
+    mask = torch.tensor([[True, False], [True, False]])
+    c = collision.cost(q, padded, mask)
+    np.testing.assert_allclose(c.detach().numpy(), [c_np, c_np], rtol=1e-10)
+    c.sum().backward()
+    assert torch.isfinite(q.grad).all()
+    with torch.no_grad():
+        q2 = q - 0.5 * q.grad / q.grad.norm()
+    assert (collision.cost(q2, padded, mask) < c.detach()).all()
+    # batched over [batch, horizon, 6] with per-batch obstacles [batch, 1, N, 7]
+    traj = torch.tensor(np.tile(up, (2, 4, 1)))
+    ct = collision.cost(traj, padded[:, None], mask[:, None])
+    assert ct.shape == (2, 4)

@@ -1,0 +1,55 @@
+import dataclasses
+
+import pytest
+
+from hatraj.config import (
+    CollisionConfig,
+    ConfigError,
+    IKConfig,
+    RobotConfig,
+    SceneConfig,
+    from_params,
+    load_params,
+)
+
+
+def test_every_section_of_params_yaml_loads(params):
+    for cls, name in [
+        (RobotConfig, "robot"),
+        (CollisionConfig, "collision"),
+        (SceneConfig, "scene"),
+        (IKConfig, "ik"),
+    ]:
+        cfg = from_params(cls, params[name], name)
+        assert dataclasses.is_dataclass(cfg)
+
+
+def test_unknown_key_is_named(params):
+    section = dict(params["ik"], dampnig=0.1)
+    with pytest.raises(ConfigError, match=r"ik\.dampnig"):
+        from_params(IKConfig, section, "ik")
+
+
+def test_missing_key_is_named(params):
+    section = dict(params["ik"])
+    del section["attempts"]
+    with pytest.raises(ConfigError, match=r"missing key\(s\) ik\.attempts"):
+        from_params(IKConfig, section, "ik")
+
+
+def test_wrong_type_and_range(params):
+    with pytest.raises(ConfigError, match=r"ik\.attempts must be an integer"):
+        from_params(IKConfig, dict(params["ik"], attempts=2.5), "ik")
+    with pytest.raises(ConfigError, match=r"collision\.resolution"):
+        from_params(CollisionConfig, dict(params["collision"], resolution=-1.0), "collision")
+    with pytest.raises(ConfigError, match=r"scene\.torso_distance"):
+        from_params(SceneConfig, dict(params["scene"], torso_distance=[0.9, 0.5]), "scene")
+    with pytest.raises(ConfigError, match=r"scene\.arm_types\[1\]"):
+        from_params(SceneConfig, dict(params["scene"], arm_types=[[0.3, 0.2], [0.3]]), "scene")
+
+
+def test_missing_section_and_file(tmp_path):
+    with pytest.raises(ConfigError, match="section 'robot' is missing"):
+        from_params(RobotConfig, None, "robot")
+    with pytest.raises(ConfigError, match="not found"):
+        load_params(tmp_path / "nope.yaml")

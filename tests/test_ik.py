@@ -1,0 +1,48 @@
+import dataclasses
+
+import numpy as np
+
+from hatraj.ik import solve_ik
+from hatraj.kinematics import ee_jacobian, forward_kinematics, manipulability, rotation_angle
+
+
+def test_ik_solves_99_percent_of_fk_goals(collision, ik_cfg, rng):
+    qs = rng.uniform(-np.pi, np.pi, (2000, 6))
+    qs = qs[collision.is_valid(qs)][:150]
+    fk = forward_kinematics(collision.chain, qs)
+    ok = 0
+    for i in range(len(qs)):
+        res = solve_ik(collision, fk.ee_pos[i], fk.ee_rot[i], ik_cfg, rng)
+        if not res.success:
+            continue
+        ok += 1
+        got = forward_kinematics(collision.chain, res.q)
+        assert np.linalg.norm(got.ee_pos - fk.ee_pos[i]) < ik_cfg.position_tol
+        assert rotation_angle(got.ee_rot, fk.ee_rot[i]) < ik_cfg.orientation_tol
+        assert np.all(np.abs(res.q) <= np.pi)
+        assert collision.is_valid(res.q)
+    assert ok >= 0.99 * len(qs)
+
+
+def test_ik_returns_the_max_manipulability_distinct_solution(collision, ik_cfg, rng):
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.2, 0.4])
+    assert collision.is_valid(q)
+    fk = forward_kinematics(collision.chain, q)
+    res = solve_ik(collision, fk.ee_pos, fk.ee_rot, dataclasses.replace(ik_cfg, attempts=64), rng)
+    assert res.success and res.reason == "ok"
+    man = manipulability(ee_jacobian(collision.chain, res.solutions))
+    assert res.manipulability == man.max() == man[0]
+    assert len(res.solutions) >= 2  # a UR5 pose has several IK branches
+    d = np.abs(res.solutions[:, None] - res.solutions[None]).max(-1)
+    assert (d + np.eye(len(d)) * 10).min() > ik_cfg.dedup_tol
+
+
+def test_ik_unreachable_goal_reports_reason(collision, ik_cfg, rng):
+    res = solve_ik(collision, np.array([3.0, 0.0, 0.5]), np.eye(3), ik_cfg, rng)
+    assert not res.success and res.q is None and res.reason == "not_converged"
+    # a goal inside an obstacle: converges, but no valid solution
+    q = np.array([0.3, -1.2, 1.3, -1.0, 1.2, 0.4])
+    fk = forward_kinematics(collision.chain, q)
+    obs = np.array([[*fk.ee_pos, *(fk.ee_pos + 0.01), 0.1]])
+    res = solve_ik(collision, fk.ee_pos, fk.ee_rot, ik_cfg, rng, obs)
+    assert not res.success and res.reason == "no_valid_solution" and res.n_converged > 0
