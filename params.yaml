@@ -46,3 +46,25 @@ ik:
   position_tol: 1.0e-4          # m
   orientation_tol: 1.0e-3       # rad
   dedup_tol: 0.01               # rad
+
+generate:
+  n_scenes: 4000                # scenes attempted (paper: enough for 51,000 trajectories)
+  shard_size: 50                # scenes per shard file: unit of parallelism and resumption
+  seed: 2026
+  workers: 0                    # processes; 0 = all cores
+  rrt_fraction: 0.2             # RRT : RRT* = 2 : 8 (paper)
+  horizon: 64                   # T waypoints
+  plan_reversed: true           # grow the tree from the goal (next to the human) to the start
+  rrt_range: 3.0                # rad (Euclidean joint space); 0 = OMPL default (0.2 x extent)
+  rrtstar_range: 6.0
+  goal_bias: 0.3
+  rrt_max_iterations: 3000      # RRT gives up after this many iterations
+  rrtstar_iterations: 300       # RRT* deterministic budget (iterations, not wall time)
+  shortcut: false               # OMPL PathSimplifier.reduceVertices on the raw path
+  smooth_bspline: false         # OMPL PathSimplifier.smoothBSpline (each change checked)
+
+split:
+  train: 1200                   # paper: 42,000
+  val: 100                      # paper: 5,000
+  test: 50                      # paper: 500
+  seed: 7

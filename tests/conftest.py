@@ -18,9 +18,7 @@ def shrink(params: dict) -> dict:
     """The real config with the expensive knobs turned down (same code paths)."""
     p = copy.deepcopy(params)
     if "generate" in p:
-        p["generate"].update(
-            n_scenes=6, shard_size=3, workers=1, rrtstar_iterations=150, horizon=16
-        )
+        p["generate"].update(n_scenes=24, shard_size=8, workers=1)
     if "split" in p:
         p["split"].update(train=3, val=1, test=1)
     return p

@@ -248,11 +248,13 @@ class GenerateConfig:
     workers: int  # processes; 0 = all cores
     rrt_fraction: float  # share of scenes planned with RRT (rest RRT*), paper 0.2
     horizon: int  # T waypoints after resampling
-    rrt_range: float  # tree extension length (rad, Euclidean in joint space); 0 = OMPL default
+    plan_reversed: bool  # grow the tree from the goal (next to the human) to the start
+    rrt_range: float  # RRT extension length (rad, Euclidean in joint space); 0 = OMPL default
+    rrtstar_range: float  # RRT* extension length (rad); 0 = OMPL default
     goal_bias: float
     rrt_max_iterations: int  # RRT gives up after this many iterations
     rrtstar_iterations: int  # RRT* deterministic budget (iterations)
-    shortcut: bool  # OMPL PathSimplifier.shortcutPath on the raw path
+    shortcut: bool  # OMPL PathSimplifier.reduceVertices (random shortcuts) on the raw path
     smooth_bspline: bool  # OMPL PathSimplifier.smoothBSpline (checked)
 
     def check(self, name: str) -> None:
@@ -262,6 +264,7 @@ class GenerateConfig:
         _require(0 <= self.rrt_fraction <= 1, f"{name}.rrt_fraction", "must be in [0, 1]")
         _require(self.horizon >= 4, f"{name}.horizon", "must be >= 4 (jerk needs 4 points)")
         _require(self.rrt_range >= 0, f"{name}.rrt_range", "must be >= 0")
+        _require(self.rrtstar_range >= 0, f"{name}.rrtstar_range", "must be >= 0")
         _require(0 <= self.goal_bias <= 1, f"{name}.goal_bias", "must be in [0, 1]")
         _require(self.rrt_max_iterations >= 1, f"{name}.rrt_max_iterations", "must be >= 1")
         _require(self.rrtstar_iterations >= 1, f"{name}.rrtstar_iterations", "must be >= 1")

@@ -1,0 +1,89 @@
+"""Benchmark: validity checks, segment checks, torch constraint cost + gradient, IK.
+
+Usage: python benchmarks/bench_collision.py   (single process, one core's worth of work)
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import time
+
+import numpy as np
+import torch
+
+from hatraj.collision import interpolate_segment
+from hatraj.components import make_collision_model
+from hatraj.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.ik import solve_ik
+from hatraj.kinematics import forward_kinematics
+from hatraj.scene import sample_human
+
+
+def timeit(fn, n: int) -> float:
+    fn()
+    t0 = time.perf_counter()
+    for _ in range(n):
+        fn()
+    return (time.perf_counter() - t0) / n
+
+
+def main() -> None:
+    torch.set_num_threads(1)
+    params = load_params()
+    cm = make_collision_model(params)
+    scene_cfg = from_params(SceneConfig, params["scene"], "scene")
+    ik_cfg = from_params(IKConfig, params["ik"], "ik")
+    rng = np.random.default_rng(0)
+    scene = sample_human(scene_cfg, rng)
+    obs = scene["capsules"]
+    q = rng.uniform(-np.pi, np.pi, 6)
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"torch threads 1, obstacles {len(obs)}, robot capsules {len(cm.caps.names)}, "
+        f"self pairs {len(cm.caps.self_pairs)}"
+    )
+    t = timeit(lambda: cm.is_valid(q, obs), 2000)
+    print(f"validity, one configuration:           {t * 1e6:8.1f} us")
+    for span in (0.5, 1.5, 3.0):
+        q2 = q + span * rng.choice([-1, 1], 6)
+        n = len(interpolate_segment(q, q2, cm.cfg.resolution))
+        t = timeit(lambda q2=q2: cm.segment_reason(q, q2, obs), 500)
+        print(
+            f"segment, max step {span:.1f} rad ({n:3d} configs): {t * 1e6:8.1f} us "
+            f"= {t / n * 1e6:5.1f} us per configuration (target <= 20)"
+        )
+    qt = torch.tensor(rng.uniform(-np.pi, np.pi, (150, 64, 6)), dtype=torch.float32)
+    ob = torch.tensor(obs, dtype=torch.float32)[None, None]
+
+    def cost_grad():
+        x = qt.clone().requires_grad_(True)
+        c = cm.cost(x, ob).sum()
+        c.backward()
+        return x.grad
+
+    t = timeit(cost_grad, 20)
+    print(f"torch cost + grad [150, 64, 6] float32:  {t * 1e3:8.1f} ms")
+    # candidate-like trajectories: 64 waypoints from a start to a goal ~2 rad away per joint
+    a = rng.uniform(-1.5, 1.5, (150, 1, 6))
+    b = a + rng.uniform(-1.0, 1.0, (150, 1, 6))
+    trajs = a + np.linspace(0, 1, 64)[None, :, None] * (b - a)
+    t = timeit(lambda: cm.trajectories_valid(trajs, obs), 3)
+    print(f"dense validity of [150, 64, 6] (steps <= 0.03 rad): {t * 1e3:8.1f} ms")
+    goals = []
+    while len(goals) < 50:
+        qq = rng.uniform(-np.pi, np.pi, 6)
+        if cm.is_valid(qq):
+            fk = forward_kinematics(cm.chain, qq)
+            goals.append((fk.ee_pos, fk.ee_rot))
+    t0 = time.perf_counter()
+    ok = sum(solve_ik(cm, p, R, ik_cfg, rng).success for p, R in goals)
+    t = (time.perf_counter() - t0) / len(goals)
+    print(
+        f"IK per reachable goal ({ik_cfg.attempts} attempts):    {t * 1e3:8.1f} ms "
+        f"({ok}/{len(goals)} solved)"
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,54 @@
+stages:
+  generate:
+    cmd: python pipeline/generate.py --out data/generated --report reports/generate.json
+    deps:
+      - pipeline/generate.py
+      - src/hatraj/generate.py
+      - src/hatraj/planning.py
+      - src/hatraj/collision.py
+      - src/hatraj/geometry.py
+      - src/hatraj/kinematics.py
+      - src/hatraj/robot.py
+      - src/hatraj/scene.py
+      - src/hatraj/ik.py
+      - src/hatraj/trajectory.py
+      - src/hatraj/dataset.py
+    params:
+      - robot
+      - collision
+      - scene
+      - ik
+      - generate.n_scenes
+      - generate.shard_size
+      - generate.seed
+      - generate.rrt_fraction
+      - generate.horizon
+      - generate.plan_reversed
+      - generate.rrt_range
+      - generate.rrtstar_range
+      - generate.goal_bias
+      - generate.rrt_max_iterations
+      - generate.rrtstar_iterations
+      - generate.shortcut
+      - generate.smooth_bspline
+    outs:
+      - data/generated:
+          persist: true
+    metrics:
+      - reports/generate.json:
+          cache: false
+
+  split:
+    cmd: python pipeline/split.py --data data/generated --out data/splits --report reports/split.json
+    deps:
+      - pipeline/split.py
+      - src/hatraj/split.py
+      - src/hatraj/dataset.py
+      - data/generated
+    params:
+      - split
+    outs:
+      - data/splits
+    metrics:
+      - reports/split.json:
+          cache: false

@@ -1,0 +1,57 @@
+"""DVC stage `generate`: RRT/RRT* trajectories -> data/generated/shard-*.parquet."""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+from hatraj.config import load_params
+from hatraj.generate import SECTIONS, run_generate
+from hatraj.io import write_json_atomic
+from hatraj.tracking import log_metrics, stage_run
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--out", default="data/generated")
+    ap.add_argument("--report", default="reports/generate.json")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    totals = {"kept": 0, "scenes": 0}
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn("[bold]generate"),
+        BarColumn(),
+        TextColumn("{task.completed}/{task.total} shards"),
+        TextColumn("{task.fields[info]}"),
+        TimeElapsedColumn(),
+    ) as bar:
+        task = bar.add_task("generate", total=None, info="starting workers...")
+
+        def progress(stats: dict, done: int, total: int) -> None:
+            totals["kept"] += stats["kept"]
+            totals["scenes"] += stats["scenes"]
+            rate = totals["kept"] / max(time.perf_counter() - t0, 1e-9)
+            bar.update(
+                task,
+                completed=done,
+                total=total,
+                info=f"scenes {totals['scenes']}  kept {totals['kept']}  "
+                f"rejected {totals['scenes'] - totals['kept']}  {rate:.2f} traj/s",
+            )
+
+        report = run_generate(params, args.out, progress)
+    write_json_atomic(report, args.report)
+    with stage_run("generate", {k: params[k] for k in SECTIONS}):
+        log_metrics(report)
+    print(
+        f"generate: {report['trajectories']} trajectories from {report['scenes']} scenes, "
+        f"{report['trajectories_per_core_s']:.2f} per core-second -> {args.out}"
+    )
+
+
+if __name__ == "__main__":
+    main()

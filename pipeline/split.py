@@ -1,0 +1,34 @@
+"""DVC stage `split`: data/generated -> data/splits/{train,val,test}.parquet."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from hatraj.config import SplitConfig, from_params, load_params
+from hatraj.dataset import write_table_atomic
+from hatraj.io import write_json_atomic
+from hatraj.split import split_dataset
+from hatraj.tracking import log_metrics, stage_run
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--data", default="data/generated")
+    ap.add_argument("--out", default="data/splits")
+    ap.add_argument("--report", default="reports/split.json")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    cfg = from_params(SplitConfig, params.get("split"), "split")
+    tables, report = split_dataset(sorted(Path(args.data).glob("shard-*.parquet")), cfg)
+    for name, table in tables.items():
+        write_table_atomic(table.replace_schema_metadata(None), Path(args.out) / f"{name}.parquet")
+    write_json_atomic(report, args.report)
+    with stage_run("split", {"split": params["split"]}):
+        log_metrics(report)
+    print(f"split: train {report['train']}, val {report['val']}, test {report['test']}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,91 @@
+"""The `generate` stage on a tiny config: row invariants, worker-count independence, resume."""
+
+import copy
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from hatraj.dataset import SCHEMA, read_table, trajectories
+from hatraj.generate import run_generate, shard_path
+from hatraj.kinematics import forward_kinematics, rotation_angle
+
+
+@pytest.fixture(scope="module")
+def tiny(params):
+    p = copy.deepcopy(params)
+    p["generate"].update(workers=1)
+    return p
+
+
+@pytest.fixture(scope="module")
+def generated(tiny, tmp_path_factory):
+    out = tmp_path_factory.mktemp("gen1")
+    report = run_generate(tiny, out)
+    return out, report
+
+
+def _content(out):
+    """Shard tables without the wall-clock column (everything else is deterministic)."""
+    return [
+        pq.read_table(f).replace_schema_metadata(None).drop_columns(["plan_time_s"])
+        for f in sorted(out.glob("*.parquet"))
+    ]
+
+
+def test_report_counts_every_scene(generated, tiny):
+    out, rep = generated
+    assert rep["scenes"] == tiny["generate"]["n_scenes"]
+    assert rep["trajectories"] + rep["rejected"] == rep["scenes"]
+    assert rep["trajectories"] >= 1
+    assert sum(rep["planners"].values()) == rep["trajectories"]
+    assert len(list(out.glob("shard-*.parquet"))) == 3
+
+
+def test_rows_satisfy_the_dataset_invariants(generated, collision, tiny):
+    out, _ = generated
+    T = tiny["generate"]["horizon"]
+    for f in sorted(out.glob("shard-*.parquet")):
+        table = read_table(f)
+        assert table.schema.remove_metadata().equals(SCHEMA)
+        if len(table) == 0:
+            continue
+        trajs = trajectories(table)
+        assert trajs.shape[1:] == (T, 6)
+        for i, row in enumerate(table.to_pylist()):
+            traj = trajs[i]
+            assert np.array_equal(traj[0], row["q_start"])
+            assert np.array_equal(traj[-1], row["q_goal"])
+            assert np.all(np.abs(traj) <= np.pi)
+            obs = np.asarray(row["capsules"])
+            assert collision.trajectory_reason(traj, obs) == -1
+            fk = forward_kinematics(collision.chain, traj[-1])
+            goal_R = np.asarray(row["goal_rotation"]).reshape(3, 3)
+            assert np.linalg.norm(fk.ee_pos - row["goal_position"]) < 1e-3
+            assert np.degrees(rotation_angle(fk.ee_rot, goal_R)) < 0.1
+            np.testing.assert_allclose(row["goal_pose9"][3:6], goal_R[:, 0])
+            assert row["planner"] in ("rrt", "rrtstar")
+            assert row["horizon"] == T
+
+
+def test_same_dataset_with_two_workers_and_after_a_resume(generated, tiny, tmp_path):
+    out1, _ = generated
+    p2 = copy.deepcopy(tiny)
+    p2["generate"]["workers"] = 2
+    out2 = tmp_path / "gen2"
+    run_generate(p2, out2)
+    c1, c2 = _content(out1), _content(out2)
+    assert len(c1) == len(c2) and all(a.equals(b) for a, b in zip(c1, c2))
+    # a killed run: one shard missing, one half-written temp file left behind
+    shard_path(out2, 1).unlink()
+    (out2 / ".shard-00002.parquet.tmp-999").write_bytes(b"partial")
+    rep = run_generate(p2, out2)
+    assert rep["shards_resumed"] == 2 and rep["shards_run"] == 1
+    assert not list(out2.glob(".shard-*"))
+    c3 = _content(out2)
+    assert all(a.equals(b) for a, b in zip(c1, c3))
+    # changed params invalidate old shards
+    p3 = copy.deepcopy(p2)
+    p3["generate"]["n_scenes"] = 4
+    rep = run_generate(p3, out2)
+    assert rep["shards"] == 1 and len(list(out2.glob("shard-*.parquet"))) == 1

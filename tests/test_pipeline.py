@@ -1,0 +1,58 @@
+"""A tiny `dvc repro` of the data stages in a temporary copy of the repository."""
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+
+import pytest
+import yaml
+
+from hatraj.dataset import read_table
+
+from .conftest import ROOT
+
+
+@pytest.mark.slow
+def test_tiny_dvc_repro_generate_split(tmp_path, params):
+    repo = tmp_path / "repo"
+    repo.mkdir()
+    for name in ("src", "pipeline"):
+        shutil.copytree(ROOT / name, repo / name, ignore=shutil.ignore_patterns("__pycache__"))
+    shutil.copy(ROOT / "dvc.yaml", repo / "dvc.yaml")
+    p = {k: v for k, v in params.items()}
+    p["generate"] = dict(params["generate"], workers=2)
+    (repo / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
+    env = dict(os.environ)
+    env["PATH"] = f"{os.path.dirname(sys.executable)}{os.pathsep}{env.get('PATH', '')}"
+    env["MLFLOW_TRACKING_URI"] = f"sqlite:///{tmp_path / 'mlflow.db'}"
+    env["PYTHONPATH"] = str(repo / "src")
+
+    def run(*cmd):
+        res = subprocess.run(cmd, cwd=repo, env=env, capture_output=True, text=True)
+        assert res.returncode == 0, res.stdout[-3000:] + res.stderr[-3000:]
+        return res
+
+    run(sys.executable, "-m", "dvc", "init", "--no-scm", "-q")
+    run(sys.executable, "-m", "dvc", "repro", "split")
+    gen = json.loads((repo / "reports/generate.json").read_text())
+    split = json.loads((repo / "reports/split.json").read_text())
+    assert gen["scenes"] == params["generate"]["n_scenes"]
+    assert split["train"] == params["split"]["train"]
+    for name in ("train", "val", "test"):
+        assert len(read_table(repo / f"data/splits/{name}.parquet")) == params["split"][name]
+    # nothing to do the second time
+    res = run(sys.executable, "-m", "dvc", "repro", "split")
+    assert "didn't change" in res.stdout or "up to date" in res.stdout
+    # a bigger split than the data is a clear error
+    p["split"]["train"] = 10_000
+    (repo / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
+    res = subprocess.run(
+        [sys.executable, "-m", "dvc", "repro", "split"],
+        cwd=repo,
+        env=env,
+        capture_output=True,
+        text=True,
+    )
+    assert res.returncode != 0 and "split.train=10000" in res.stdout + res.stderr

@@ -1,0 +1,44 @@
+import numpy as np
+import pytest
+
+from hatraj.kinematics import forward_kinematics
+from hatraj.planning import plan_path, seed_ompl
+
+UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+
+
+def _wall(collision):
+    """A ball next to the EE, in the way of the base joint sweeping from -1 to 1 rad."""
+    top = forward_kinematics(collision.chain, UP).ee_pos
+    return np.array([[*top, *(top + [0.0, 0.0, 0.05]), 0.04]])
+
+
+@pytest.mark.parametrize("planner", ["rrt", "rrtstar", "rrtconnect"])
+def test_planners_find_valid_paths_around_an_obstacle(collision, planner):
+    seed_ompl(11)
+    obs = _wall(collision)
+    a, b = UP.copy(), UP.copy()
+    a[0], b[0] = -1.0, 1.0
+    assert not collision.is_segment_valid(a, b, obs)
+    out = plan_path(collision, obs, a, b, planner, 3000, 1.0, 0.2, True, False, True)
+    assert out.reason == "ok" and out.iterations > 0
+    assert np.array_equal(out.path[0], a) and np.array_equal(out.path[-1], b)
+    for q1, q2 in zip(out.path[:-1], out.path[1:]):
+        assert collision.is_segment_valid(q1, q2, obs)
+
+
+def test_plan_reports_invalid_endpoints_and_unknown_planner(collision):
+    seed_ompl(11)
+    folded = np.array([0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0])
+    out = plan_path(collision, None, folded, UP, "rrt", 10, 0.0, 0.05, False, False, True)
+    assert out.path is None and out.reason == "start_invalid"
+    out = plan_path(collision, None, UP, folded, "rrt", 10, 0.0, 0.05, False, False, True)
+    assert out.reason == "goal_invalid"
+    with pytest.raises(ValueError, match="planner must be one of"):
+        plan_path(collision, None, UP, UP, "prm", 10, 0.0, 0.05, False, False, True)
+
+
+def test_seed_ompl_refuses_a_second_seed():
+    seed_ompl(11)
+    with pytest.raises(RuntimeError, match="already seeded"):
+        seed_ompl(12)
