@@ -1,7 +1,7 @@
 # hatraj parameters: one section per component. Every number the pipeline uses is here;
 # `dvc exp run -S section.key=value` overrides any of them. Units: m, rad (deg where named).
 # This default profile is small enough for `make repro` on a 2-core CPU; the paper-scale
-# values are given in the comments (and in params-paper.yaml).
+# profile with the same keys is configs/paper.yaml.
 
 robot:
   urdf: ur5_robot.urdf          # from the example-robot-data wheel (never copied here)
@@ -64,7 +64,7 @@ generate:
   smooth_bspline: false         # OMPL PathSimplifier.smoothBSpline (each change checked)
 
 split:
-  train: 1200                   # paper: 42,000
+  train: 700                    # paper: 42,000
   val: 100                      # paper: 5,000
   test: 50                      # paper: 500
   seed: 7

@@ -53,3 +53,30 @@ def test_missing_section_and_file(tmp_path):
         from_params(RobotConfig, None, "robot")
     with pytest.raises(ConfigError, match="not found"):
         load_params(tmp_path / "nope.yaml")
+
+
+def _keys(d, prefix=""):
+    out = set()
+    for k, v in d.items():
+        out.add(prefix + k)
+        if isinstance(v, dict):
+            out |= _keys(v, prefix + k + ".")
+    return out
+
+
+def test_paper_profile_has_the_same_keys_and_loads():
+    from .conftest import ROOT
+
+    small = load_params(ROOT / "params.yaml")
+    paper = load_params(ROOT / "configs/paper.yaml")
+    assert _keys(small) == _keys(paper)
+    assert (paper["split"]["train"], paper["split"]["val"], paper["split"]["test"]) == (
+        42000,
+        5000,
+        500,
+    )
+    assert paper["generate"]["rrt_fraction"] == 0.2
+    from hatraj.config import GenerateConfig, SplitConfig
+
+    for cls, name in [(GenerateConfig, "generate"), (SplitConfig, "split")]:
+        from_params(cls, paper[name], name)

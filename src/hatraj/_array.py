@@ -7,20 +7,27 @@ that owns ``x``; ``const(a, like)`` moves a float64 numpy constant to ``like``'s
 
 from __future__ import annotations
 
+import sys
 from typing import Any
 
 import numpy as np
-import torch
 
 Array = Any  # np.ndarray | torch.Tensor
 
 # (id, dtype, device) -> (source array kept alive so its id is never reused, tensor copy)
-_CACHE: dict[tuple[int, Any, Any], tuple[np.ndarray, torch.Tensor]] = {}
+_CACHE: dict[tuple[int, Any, Any], tuple[np.ndarray, Any]] = {}
+
+
+def _torch() -> Any:
+    # torch is only looked up, never imported here: numpy-only work (data generation
+    # workers) does not pay torch's import time, and a tensor implies torch is loaded
+    return sys.modules.get("torch")
 
 
 def xp(x: Array) -> Any:
     """The array module (``numpy`` or ``torch``) that ``x`` belongs to."""
-    return torch if isinstance(x, torch.Tensor) else np
+    torch = _torch()
+    return torch if torch is not None and isinstance(x, torch.Tensor) else np
 
 
 def const(a: np.ndarray, like: Array) -> Array:
@@ -28,7 +35,8 @@ def const(a: np.ndarray, like: Array) -> Array:
 
     Torch copies are cached by the identity of ``a``: pass long-lived constants only.
     """
-    if isinstance(like, torch.Tensor):
+    torch = _torch()
+    if torch is not None and isinstance(like, torch.Tensor):
         key = (id(a), like.dtype, like.device)
         hit = _CACHE.get(key)
         if hit is None:
@@ -39,4 +47,5 @@ def const(a: np.ndarray, like: Array) -> Array:
 
 
 def is_tensor(x: Array) -> bool:
-    return isinstance(x, torch.Tensor)
+    torch = _torch()
+    return torch is not None and isinstance(x, torch.Tensor)

@@ -1,0 +1,71 @@
+# hatraj parameters, PAPER SCALE (cp configs/paper.yaml params.yaml && dvc repro).
+# Same keys as params.yaml; one section per component. Every number the pipeline uses is here;
+# `dvc exp run -S section.key=value` overrides any of them. Units: m, rad (deg where named).
+# This default profile is small enough for `make repro` on a 2-core CPU; the paper-scale
+# profile with the same keys is configs/paper.yaml.
+
+robot:
+  urdf: ur5_robot.urdf          # from the example-robot-data wheel (never copied here)
+  srdf: ur5.srdf
+  tool_length: 0.05             # F/T sensor + contact plate along tool0 z: EE frame offset
+  tool_radius: 0.045            # capsule radius of F/T sensor + plate
+  capsule_padding: 0.005        # extra radius on the mesh-enclosing link capsules
+
+collision:
+  resolution: 0.05              # rad per joint between interpolated configurations
+  clearance: 0.01               # m kept from obstacles, other links and the table: "valid"
+  cost_margin: 0.05             # m, guidance cost C(q) penalises distances below this
+  self_weight: 1.0
+  floor_weight: 1.0
+
+scene:
+  torso_radius: 0.15
+  torso_distance: [0.55, 0.85]      # horizontal distance of the torso bottom from the base
+  torso_azimuth_deg: [-60.0, 60.0]  # around +x
+  torso_bottom_height: [-0.10, 0.10]
+  torso_length: [0.45, 0.60]
+  shoulder_offset_side: 0.18
+  shoulder_offset_down: 0.05
+  arm_types: [[0.26, 0.24], [0.30, 0.27], [0.34, 0.30]]   # (upper arm, forearm) lengths
+  upper_arm_radius: 0.05
+  forearm_radius: 0.045
+  shoulder_flexion_deg: [0.0, 60.0]
+  shoulder_abduction_deg: [0.0, 30.0]
+  elbow_flexion_deg: [30.0, 100.0]
+  goal_offset: 0.10                 # goal: this far from the hand toward the base axis
+  extra_obstacles: 0                # extra random capsules per scene
+  extra_radius: [0.03, 0.08]
+  extra_length: [0.10, 0.40]
+  extra_distance: [0.35, 0.90]
+  max_start_tries: 1000
+
+ik:
+  damping: 0.001                # lambda of the damped least-squares step
+  attempts: 32                  # random restarts, solved as one batch
+  max_iters: 150
+  step_limit: 0.5               # rad per joint per iteration
+  position_tol: 1.0e-4          # m
+  orientation_tol: 1.0e-3       # rad
+  dedup_tol: 0.01               # rad
+
+generate:
+  n_scenes: 210000              # scenes attempted: ~51,000 trajectories at the ~25% yield
+  shard_size: 200               # scenes per shard file: unit of parallelism and resumption
+  seed: 2026
+  workers: 0                    # processes; 0 = all cores
+  rrt_fraction: 0.2             # RRT : RRT* = 2 : 8 (paper)
+  horizon: 64                   # T waypoints
+  plan_reversed: true           # grow the tree from the goal (next to the human) to the start
+  rrt_range: 3.0                # rad (Euclidean joint space); 0 = OMPL default (0.2 x extent)
+  rrtstar_range: 6.0
+  goal_bias: 0.3
+  rrt_max_iterations: 3000      # RRT gives up after this many iterations
+  rrtstar_iterations: 300       # RRT* deterministic budget (iterations, not wall time)
+  shortcut: false               # OMPL PathSimplifier.reduceVertices on the raw path
+  smooth_bspline: false         # OMPL PathSimplifier.smoothBSpline (each change checked)
+
+split:
+  train: 42000                  # paper: 42,000
+  val: 5000                     # paper: 5,000
+  test: 500                     # paper: 500
+  seed: 7
