@@ -64,7 +64,7 @@ generate:
   smooth_bspline: false         # OMPL PathSimplifier.smoothBSpline (each change checked)
 
 split:
-  train: 700                    # paper: 42,000
-  val: 100                      # paper: 5,000
+  train: 1000                   # paper: 42,000
+  val: 150                      # paper: 5,000
   test: 50                      # paper: 500
   seed: 7

@@ -42,12 +42,24 @@ __all__ = ["generate_scene", "generate_shard", "run_generate", "shard_path"]
 SECTIONS = ("robot", "collision", "scene", "ik", "generate")
 
 
+_CODE = (
+    "generate", "planning", "collision", "geometry", "kinematics", "robot", "scene", "ik",
+    "trajectory", "dataset", "_array",
+)  # fmt: skip
+
+
 def config_hash(params: Mapping[str, Any]) -> str:
-    """Hash of the sections that determine the dataset (workers excluded)."""
+    """Hash of what determines the dataset: the params sections (workers excluded) and the
+    source of the modules that generate it, so a resumed run never mixes in shards made by
+    other params or other code."""
     sub = {k: params[k] for k in SECTIONS}
     sub = json.loads(json.dumps(sub))
     sub["generate"].pop("workers", None)
-    return hashlib.sha256(json.dumps(sub, sort_keys=True).encode()).hexdigest()[:16]
+    h = hashlib.sha256(json.dumps(sub, sort_keys=True).encode())
+    here = Path(__file__).resolve().parent
+    for mod in _CODE:
+        h.update((here / f"{mod}.py").read_bytes())
+    return h.hexdigest()[:16]
 
 
 def shard_path(out_dir: str | Path, shard: int) -> Path:
