@@ -52,3 +52,31 @@ stages:
     metrics:
       - reports/split.json:
           cache: false
+
+  train:
+    foreach: [jerk, nojerk]
+    do:
+      cmd: python pipeline/train.py --variant ${item}
+      deps:
+        - pipeline/train.py
+        - src/hatraj/train.py
+        - src/hatraj/ddpm.py
+        - src/hatraj/data.py
+        - src/hatraj/diffusion.py
+        - src/hatraj/losses.py
+        - src/hatraj/models/unet.py
+        - src/hatraj/sampling.py
+        - src/hatraj/kinematics.py
+        - data/splits
+      params:
+        - model
+        - diffusion
+        - jerk
+        - train
+        - robot
+        - collision
+      outs:
+        - models/diffusion-${item}.ckpt
+      metrics:
+        - reports/train-${item}.json:
+            cache: false

@@ -68,3 +68,46 @@ split:
   val: 150                      # paper: 5,000
   test: 50                      # paper: 500
   seed: 7
+
+model:
+  base_width: 32                # temporal U-Net channels at the first level
+  dim_mults: [1, 2, 4]          # per level (horizon must be divisible by 2^(levels-1))
+  kernel_size: 5
+  groups: 8
+  emb_dim: 128                  # timestep + condition embedding
+  obstacle_dim: 64              # PointNet capsule feature (paper: 64)
+
+diffusion:
+  steps: 200                    # K (paper: 200)
+  schedule: cosine              # cosine | linear
+  beta_start: 1.0e-4            # linear only
+  beta_end: 0.02                # linear only
+  cosine_s: 0.008
+
+jerk:
+  lambda_jerk: 1.0e-6           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
+  dt: 0.04                      # s between waypoints (paper: 40 ms)
+  time_gain: 1.0                # w_time = 1 + gain * (t/(T-4))^power
+  time_power: 1.0
+  manip_gain: 1.0               # w_manip = 1 + gain * exp(-m / scale)
+  manip_scale: 0.05
+  joint_floor: 0.05             # m/rad added to Jacobian column norms
+  alpha_bar_weighting: true     # weight each sample's jerk by alpha_bar_k
+
+guidance:
+  scale: 0.5                    # eta at the cleanest step (normalized units); 0 = off
+  power: 2.0                    # eta_k = scale * (1 - k/K)^power
+  max_grad_norm: 1.0            # clip of grad C per trajectory (normalized units)
+
+train:
+  seed: 42
+  batch_size: 64
+  max_epochs: 60
+  max_steps: -1
+  lr: 2.0e-4
+  weight_decay: 0.0
+  grad_clip: 1.0
+  accelerator: auto
+  precision: 32-true
+  num_workers: 0
+  log_every_n_steps: 10

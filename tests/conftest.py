@@ -52,3 +52,62 @@ def ik_cfg(params) -> IKConfig:
 @pytest.fixture()
 def rng() -> np.random.Generator:
     return np.random.default_rng(1234)
+
+
+def synthetic_rows(n: int, horizon: int, seed: int = 0) -> list[dict]:
+    """Dataset rows with straight joint-space trajectories and human capsules (fast)."""
+    from hatraj.config import SceneConfig
+    from hatraj.scene import goal_pose9, sample_human
+
+    rng = np.random.default_rng(seed)
+    cfg = from_params(SceneConfig, load_params(ROOT / "params.yaml")["scene"], "scene")
+    rows = []
+    for i in range(n):
+        s = sample_human(cfg, rng)
+        caps = s["capsules"][: 2 + i % 2]  # variable capsule counts
+        a = rng.uniform(-2.0, 2.0, 6)
+        b = a + rng.uniform(-0.8, 0.8, 6)
+        traj = a + np.linspace(0, 1, horizon)[:, None] * (b - a)
+        rows.append(
+            {
+                "scene_id": f"syn-{i:04d}",
+                "planner": "rrt",
+                "seed": i,
+                "q_start": a.tolist(),
+                "goal_position": s["goal_position"].tolist(),
+                "goal_rotation": s["goal_rotation"].reshape(-1).tolist(),
+                "goal_pose9": goal_pose9(s["goal_position"], s["goal_rotation"]).tolist(),
+                "q_goal": b.tolist(),
+                "goal_manipulability": 0.1,
+                "capsules": caps.tolist(),
+                "capsule_names": s["capsule_names"][: len(caps)],
+                "trajectory": traj.reshape(-1).tolist(),
+                "horizon": horizon,
+                "plan_time_s": 0.0,
+                "path_length_rad": float(np.linalg.norm(b - a)),
+                "raw_waypoints": 2,
+            }
+        )
+    return rows
+
+
+@pytest.fixture(scope="session")
+def tiny_splits(tmp_path_factory):
+    """data/splits-like folder: 24 train, 8 val, 4 test synthetic rows, horizon 16."""
+    from hatraj.dataset import rows_to_table, write_table_atomic
+
+    out = tmp_path_factory.mktemp("splits")
+    rows = synthetic_rows(36, 16)
+    for name, part in (("train", rows[:24]), ("val", rows[24:32]), ("test", rows[32:])):
+        write_table_atomic(rows_to_table(part), out / f"{name}.parquet")
+    return out
+
+
+@pytest.fixture(scope="session")
+def tiny_train_params(params):
+    """The real config with a small U-Net and short schedule (same code paths)."""
+    p = copy.deepcopy(params)
+    p["model"].update(base_width=16, dim_mults=[1, 2], emb_dim=32, obstacle_dim=32)
+    p["diffusion"].update(steps=20)
+    p["train"].update(batch_size=8, max_epochs=1, accelerator="cpu")
+    return p

@@ -20,11 +20,16 @@ import yaml
 __all__ = [
     "CollisionConfig",
     "ConfigError",
+    "DiffusionConfig",
     "GenerateConfig",
+    "GuidanceConfig",
     "IKConfig",
+    "JerkConfig",
+    "ModelConfig",
     "RobotConfig",
     "SceneConfig",
     "SplitConfig",
+    "TrainConfig",
     "from_params",
     "load_params",
 ]
@@ -282,3 +287,113 @@ class SplitConfig:
     def check(self, name: str) -> None:
         for key in ("train", "val", "test"):
             _require(getattr(self, key) >= 0, f"{name}.{key}", "must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class JerkConfig:
+    """``jerk:`` the joint-weighted jerk regularization (paper ``lossJerk``)."""
+
+    lambda_jerk: float  # weight of L_jerk in the total loss for the `jerk` variants
+    dt: float  # s between waypoints (paper: 0.04)
+    time_gain: float  # w_time = 1 + time_gain * (t / (T - 4)) ** time_power
+    time_power: float
+    manip_gain: float  # w_manip = 1 + manip_gain * exp(-m / manip_scale)
+    manip_scale: float
+    joint_floor: float  # m/rad added to the Jacobian column norms before normalising
+    alpha_bar_weighting: bool  # weight each sample's jerk by alpha_bar_k (x0 estimates at
+    # high noise are amplified by 1/sqrt(alpha_bar_k) and carry no smoothness information)
+
+    def check(self, name: str) -> None:
+        _require(self.lambda_jerk >= 0, f"{name}.lambda_jerk", "must be >= 0")
+        _require(self.dt > 0, f"{name}.dt", "must be > 0")
+        _require(self.time_gain >= 0, f"{name}.time_gain", "must be >= 0")
+        _require(self.time_power >= 0, f"{name}.time_power", "must be >= 0")
+        _require(self.manip_gain >= 0, f"{name}.manip_gain", "must be >= 0")
+        _require(self.manip_scale > 0, f"{name}.manip_scale", "must be > 0")
+        _require(self.joint_floor >= 0, f"{name}.joint_floor", "must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class ModelConfig:
+    """``model:`` the temporal U-Net and its condition encoders."""
+
+    base_width: int
+    dim_mults: tuple[int, ...]
+    kernel_size: int
+    groups: int  # GroupNorm groups (must divide every width)
+    emb_dim: int  # timestep / condition embedding size
+    obstacle_dim: int  # PointNet feature size (paper: 64)
+
+    def check(self, name: str) -> None:
+        _require(self.base_width >= 1, f"{name}.base_width", "must be >= 1")
+        _require(len(self.dim_mults) >= 1, f"{name}.dim_mults", "needs at least one level")
+        _require(self.kernel_size % 2 == 1, f"{name}.kernel_size", "must be odd")
+        for m in self.dim_mults:
+            _require(
+                (self.base_width * m) % self.groups == 0,
+                f"{name}.groups",
+                f"must divide every width base_width * dim_mults (got {self.base_width * m})",
+            )
+        _require(self.emb_dim % 2 == 0, f"{name}.emb_dim", "must be even")
+        _require(self.obstacle_dim >= 1, f"{name}.obstacle_dim", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class DiffusionConfig:
+    """``diffusion:`` the DDPM noise schedule."""
+
+    steps: int  # K (paper: 200)
+    schedule: str  # "cosine" or "linear"
+    beta_start: float  # linear schedule only
+    beta_end: float
+    cosine_s: float
+
+    def check(self, name: str) -> None:
+        _require(self.steps >= 2, f"{name}.steps", "must be >= 2")
+        _require(
+            self.schedule in ("cosine", "linear"), f"{name}.schedule", "must be cosine or linear"
+        )
+        _require(
+            0 < self.beta_start < self.beta_end < 1, f"{name}.beta_start", "0 < start < end < 1"
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class GuidanceConfig:
+    """``guidance:`` constraint-guided sampling, mu~ = mu - eta_k grad C(mu)."""
+
+    scale: float  # eta at the last (cleanest) step; 0 disables guidance
+    power: float  # eta_k = scale * (1 - k / K) ** power (k = K-1 noisiest)
+    max_grad_norm: float  # per-trajectory clip of grad C (normalized units); 0 = no clip
+
+    def check(self, name: str) -> None:
+        _require(self.scale >= 0, f"{name}.scale", "must be >= 0")
+        _require(self.power >= 0, f"{name}.power", "must be >= 0")
+        _require(self.max_grad_norm >= 0, f"{name}.max_grad_norm", "must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainConfig:
+    """``train:`` the Lightning trainer for the diffusion models."""
+
+    seed: int
+    batch_size: int
+    max_epochs: int
+    max_steps: int  # -1 = no step limit
+    lr: float
+    weight_decay: float
+    grad_clip: float  # 0 = off
+    accelerator: str  # "auto", "cpu", "gpu"
+    precision: str  # "32-true", "bf16-mixed", ...
+    num_workers: int
+    log_every_n_steps: int
+
+    def check(self, name: str) -> None:
+        _require(self.batch_size >= 1, f"{name}.batch_size", "must be >= 1")
+        _require(self.max_epochs >= 1, f"{name}.max_epochs", "must be >= 1")
+        _require(self.max_steps == -1 or self.max_steps >= 1, f"{name}.max_steps", "-1 or >= 1")
+        _require(self.lr > 0, f"{name}.lr", "must be > 0")
+        _require(self.weight_decay >= 0, f"{name}.weight_decay", "must be >= 0")
+        _require(self.grad_clip >= 0, f"{name}.grad_clip", "must be >= 0")
+        _require(self.num_workers >= 0, f"{name}.num_workers", "must be >= 0")
+        _require(self.log_every_n_steps >= 1, f"{name}.log_every_n_steps", "must be >= 1")

@@ -1,0 +1,183 @@
+"""The diffusion planner as a LightningModule (network, normalizer and schedule injected).
+
+Training (paper section II-B/C): noise the normalized clean trajectory (``noiseInjectionEqu``)
+with waypoint 0 kept at q_start, predict eps, loss ``diffusionTotLoss`` = ``diffusionMSE`` +
+``lambda_jerk * lossJerk`` on the clean estimate (``consistencyFunction``) in rad.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from torch import nn
+
+from hatraj.config import (
+    DiffusionConfig,
+    GuidanceConfig,
+    JerkConfig,
+    ModelConfig,
+    TrainConfig,
+    from_params,
+)
+from hatraj.data import FeatureNormalizer
+from hatraj.diffusion import NoiseSchedule, add_noise, make_schedule, predict_x0
+from hatraj.losses import diffusion_mse_loss, jerk_loss
+from hatraj.models.unet import TemporalUNet
+from hatraj.robot import KinematicChain
+from hatraj.sampling import Condition, CostFn, SampleResult, ddpm_sample
+
+__all__ = ["DiffusionPlanner", "build_unet", "schedule_from_params"]
+
+
+def build_unet(cfg: ModelConfig, horizon: int) -> TemporalUNet:
+    return TemporalUNet(
+        dof=6,
+        horizon=horizon,
+        base_width=cfg.base_width,
+        dim_mults=cfg.dim_mults,
+        kernel_size=cfg.kernel_size,
+        groups=cfg.groups,
+        emb_dim=cfg.emb_dim,
+        obstacle_dim=cfg.obstacle_dim,
+    )
+
+
+def schedule_from_params(cfg: DiffusionConfig) -> NoiseSchedule:
+    return make_schedule(cfg.schedule, cfg.steps, cfg.beta_start, cfg.beta_end, cfg.cosine_s)
+
+
+class DiffusionPlanner(L.LightningModule):
+    """eps-prediction DDPM over ``[batch, horizon, 6]`` trajectories.
+
+    ``hparams`` (saved in the checkpoint) holds the params sections needed to rebuild it:
+    model, diffusion, jerk, train, robot, collision, plus ``horizon`` and ``lambda_jerk``."""
+
+    def __init__(
+        self,
+        net: nn.Module,
+        normalizer: FeatureNormalizer,
+        chain: KinematicChain,
+        hparams: Mapping[str, Any],
+    ) -> None:
+        super().__init__()
+        self.net = net
+        self.normalizer = normalizer
+        self.chain = chain
+        self.save_hyperparameters(dict(hparams))
+        hp = self.hparams
+        self.diffusion_cfg = from_params(DiffusionConfig, hp["diffusion"], "diffusion")
+        self.jerk_cfg = from_params(JerkConfig, hp["jerk"], "jerk")
+        self.train_cfg = from_params(TrainConfig, hp["train"], "train")
+        self.lambda_jerk = float(hp["lambda_jerk"])
+        self.horizon = int(hp["horizon"])
+        self.sched = schedule_from_params(self.diffusion_cfg)
+
+    # ---- model ---------------------------------------------------------------------------
+    def predict_eps(self, x: torch.Tensor, k: torch.Tensor, cond: Condition) -> torch.Tensor:
+        """eps_hat for normalized ``x [B, T, 6]`` at timesteps ``k [B]`` under raw ``cond``."""
+        nz = self.normalizer
+        return self.net(
+            x,
+            k,
+            nz.joints(cond.q_start),
+            nz.goal(cond.goal_pose9),
+            nz.capsules(cond.capsules, cond.capsule_mask),
+            cond.capsule_mask,
+        )
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        """``diffusionTotLoss`` on one batch; returns ``(loss, info)``."""
+        cond = Condition.from_batch(batch)
+        x0 = self.normalizer.joints(batch["trajectory"])
+        B = x0.shape[0]
+        k = torch.randint(0, self.sched.steps, (B,), device=x0.device)
+        eps = torch.randn_like(x0)
+        xk = add_noise(self.sched, x0, k, eps)
+        xk[:, 0] = x0[:, 0]  # q_start is given, never noised
+        eps_hat = self.predict_eps(xk, k, cond)
+        loss, info = diffusion_mse_loss(eps, eps_hat)
+        # the jerk term is always measured (logged for both variants), optimised if lambda > 0
+        with torch.set_grad_enabled(torch.is_grad_enabled() and self.lambda_jerk > 0):
+            x0_hat = predict_x0(self.sched, xk, k, eps_hat)
+            x0_hat = torch.cat([x0[:, :1], x0_hat[:, 1:]], dim=1)
+            w = self.sched.alpha_bar.to(x0)[k] if self.jerk_cfg.alpha_bar_weighting else None
+            jl, jinfo = jerk_loss(self.chain, self.normalizer.joints_inv(x0_hat), self.jerk_cfg, w)
+        info.update(jinfo)
+        if self.lambda_jerk > 0:
+            loss = loss + self.lambda_jerk * jl
+        info["loss"] = float(loss.detach())
+        return loss, info
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        loss, info = self.loss(batch)
+        bs = batch["trajectory"].shape[0]
+        self.log_dict(
+            {f"train/{k}": v for k, v in info.items()}, on_step=False, on_epoch=True, batch_size=bs
+        )
+        return loss
+
+    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+        _, info = self.loss(batch)
+        self.log_dict(
+            {f"val/{k}": v for k, v in info.items()},
+            on_step=False,
+            on_epoch=True,
+            batch_size=batch["trajectory"].shape[0],
+        )
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return torch.optim.AdamW(
+            self.net.parameters(), lr=self.train_cfg.lr, weight_decay=self.train_cfg.weight_decay
+        )
+
+    # ---- sampling ------------------------------------------------------------------------
+    @torch.no_grad()
+    def sample(
+        self,
+        cond: Condition,
+        n: int,
+        cost: CostFn | None = None,
+        guidance: GuidanceConfig | None = None,
+        generator: torch.Generator | None = None,
+        return_chain: bool = False,
+    ) -> SampleResult:
+        """``n`` guided DDPM candidates per scene: ``trajectories [S, n, T, 6]`` (rad)."""
+        was = self.training
+        self.eval()
+        try:
+            return ddpm_sample(
+                self.predict_eps,
+                self.normalizer,
+                self.sched,
+                cond.to(self.device),
+                n,
+                self.horizon,
+                cost,
+                guidance,
+                generator,
+                return_chain,
+            )
+        finally:
+            self.train(was)
+
+    # ---- persistence ---------------------------------------------------------------------
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, map_location: str | torch.device = "cpu"):
+        """Rebuild network, normalizer and chain from the checkpoint's hparams and load it."""
+        from hatraj.components import make_robot
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro train`)")
+        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        hp = ckpt["hyper_parameters"]
+        net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
+        chain = make_robot({"robot": hp["robot"]}).chain
+        model = cls(net, FeatureNormalizer(), chain, hp)
+        model.load_state_dict(ckpt["state_dict"])
+        model.eval()
+        return model

@@ -1,0 +1,1 @@
+"""Neural networks (injected into the LightningModules)."""

@@ -1,0 +1,193 @@
+"""Samplers: constraint-guided DDPM reverse process (the paper's ``meanDiffusion``,
+``reverseDiffusion`` and guided mean). Guidance is a cost function passed in.
+
+Shapes: a :class:`Condition` holds ``S`` scenes; a call draws ``n`` candidates per scene and
+returns ``trajectories [S, n, T, 6]`` in rad. Internally the sampler works on normalized
+trajectories ``[S * n, T, 6]``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import torch
+
+from hatraj.collision import CollisionModel
+from hatraj.config import GuidanceConfig
+from hatraj.data import FeatureNormalizer
+from hatraj.diffusion import NoiseSchedule, posterior_mean, predict_x0
+
+__all__ = [
+    "Condition",
+    "CostFn",
+    "EpsFn",
+    "SampleResult",
+    "constraint_cost",
+    "ddpm_sample",
+    "guidance_eta",
+    "guide_step",
+]
+
+CostFn = Callable[[torch.Tensor], torch.Tensor]  # q [B, T, 6] rad -> cost [B]
+EpsFn = Callable[[torch.Tensor, torch.Tensor, "Condition"], torch.Tensor]
+
+
+@dataclasses.dataclass
+class Condition:
+    """Raw (unnormalized) conditions of ``S`` scenes: ``q_start [S, 6]`` rad,
+    ``goal_pose9 [S, 9]``, ``capsules [S, N, 7]`` m, ``capsule_mask [S, N]``."""
+
+    q_start: torch.Tensor
+    goal_pose9: torch.Tensor
+    capsules: torch.Tensor
+    capsule_mask: torch.Tensor
+
+    def __post_init__(self) -> None:
+        S = self.q_start.shape[0]
+        for name, shape in (
+            ("q_start", (S, 6)),
+            ("goal_pose9", (S, 9)),
+        ):
+            if tuple(getattr(self, name).shape) != shape:
+                raise ValueError(
+                    f"{name} must be {list(shape)}, got {list(getattr(self, name).shape)}"
+                )
+        if self.capsules.ndim != 3 or self.capsules.shape[0] != S or self.capsules.shape[2] != 7:
+            raise ValueError(f"capsules must be [{S}, N, 7], got {list(self.capsules.shape)}")
+        if tuple(self.capsule_mask.shape) != tuple(self.capsules.shape[:2]):
+            raise ValueError("capsule_mask must be [S, N] like capsules")
+
+    @property
+    def scenes(self) -> int:
+        return int(self.q_start.shape[0])
+
+    def repeat(self, n: int) -> Condition:
+        """Each scene repeated ``n`` times (scene-major): ``S`` -> ``S * n``."""
+        return Condition(*(t.repeat_interleave(n, dim=0) for t in dataclasses.astuple(self)))
+
+    def to(self, device: torch.device | str, dtype: torch.dtype = torch.float32) -> Condition:
+        return Condition(
+            self.q_start.to(device, dtype),
+            self.goal_pose9.to(device, dtype),
+            self.capsules.to(device, dtype),
+            self.capsule_mask.to(device),
+        )
+
+    @classmethod
+    def from_batch(cls, batch: dict[str, torch.Tensor]) -> Condition:
+        return cls(batch["q_start"], batch["goal_pose9"], batch["capsules"], batch["capsule_mask"])
+
+
+@dataclasses.dataclass
+class SampleResult:
+    """``trajectories [S, n, T, 6]`` (rad); optionally the clean-estimate chain
+    ``x0_chain [steps, S, n, T, 6]`` (rad) at ``timesteps``."""
+
+    trajectories: torch.Tensor
+    x0_chain: torch.Tensor | None
+    timesteps: list[int]
+
+
+def constraint_cost(collision: CollisionModel, cond: Condition) -> CostFn:
+    """``C`` of the paper's guided mean: the collision model's environment + self + table
+    cost summed over the horizon, for candidates laid out like ``cond`` (``B = S * n``
+    rows, each with its own scene's capsules)."""
+
+    def cost(q: torch.Tensor) -> torch.Tensor:
+        c = collision.cost(q, cond.capsules[:, None], cond.capsule_mask[:, None])
+        return c.sum(-1)
+
+    return cost
+
+
+def guidance_eta(cfg: GuidanceConfig, k: int, steps: int) -> float:
+    """``eta_k = scale * (1 - k / K) ** power`` (``k = K - 1`` noisiest, 0 cleanest)."""
+    return cfg.scale * (1.0 - k / steps) ** cfg.power
+
+
+def guide_step(
+    x: torch.Tensor,
+    cost: CostFn,
+    normalizer: FeatureNormalizer,
+    eta: float,
+    max_grad_norm: float,
+) -> torch.Tensor:
+    """One guidance update ``x - eta * grad_x C(q(x))`` on normalized ``x [B, T, 6]``; the
+    gradient is clipped per trajectory to ``max_grad_norm``; waypoint 0 is not moved."""
+    if eta <= 0:
+        return x
+    with torch.enable_grad():
+        xg = x.detach().requires_grad_(True)
+        c = cost(normalizer.joints_inv(xg))
+        (grad,) = torch.autograd.grad(c.sum(), xg)
+    grad = grad.clone()
+    grad[:, 0] = 0
+    if max_grad_norm > 0:
+        norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
+        grad = grad * (max_grad_norm / norm).clamp(max=1.0)[:, None, None]
+    return x - eta * grad
+
+
+def _limits(normalizer: FeatureNormalizer) -> tuple[torch.Tensor, torch.Tensor]:
+    lo = normalizer.joints(torch.full_like(normalizer.joint_mean, -math.pi))
+    hi = normalizer.joints(torch.full_like(normalizer.joint_mean, math.pi))
+    return lo, hi
+
+
+@torch.no_grad()
+def ddpm_sample(
+    eps_fn: EpsFn,
+    normalizer: FeatureNormalizer,
+    sched: NoiseSchedule,
+    cond: Condition,
+    n: int,
+    horizon: int,
+    cost: CostFn | None = None,
+    guidance: GuidanceConfig | None = None,
+    generator: torch.Generator | None = None,
+    return_chain: bool = False,
+) -> SampleResult:
+    """Guided DDPM ancestral sampling, ``K = sched.steps`` steps.
+
+    Per step: eps_hat, mean mu (``meanDiffusion``), guided mean ``mu - eta_k grad C(mu)``,
+    then ``q^{k-1} = mu~ + sqrt(beta_k) z`` (``reverseDiffusion``; no noise at the last step);
+    q_start is re-imposed and joints are kept within [-pi, pi] after every step."""
+    device = cond.q_start.device
+    rep = cond.repeat(n)
+    B = rep.scenes
+    start = normalizer.joints(rep.q_start)
+    lo, hi = _limits(normalizer)
+    x = torch.randn(B, horizon, 6, generator=generator, device=device)
+    x[:, 0] = start
+    chain, ks = [], []
+    sched = sched.to(device)
+    use_guide = cost is not None and guidance is not None and guidance.scale > 0
+    for k in reversed(range(sched.steps)):
+        kk = torch.full((B,), k, device=device, dtype=torch.long)
+        eps = eps_fn(x, kk, rep)
+        if return_chain:
+            chain.append(normalizer.joints_inv(predict_x0(sched, x, kk, eps)))
+            ks.append(k)
+        mu = posterior_mean(sched, x, kk, eps)
+        if use_guide:
+            mu = guide_step(
+                mu,
+                cost,
+                normalizer,
+                guidance_eta(guidance, k, sched.steps),
+                guidance.max_grad_norm,
+            )
+        if k > 0:
+            z = torch.randn(mu.shape, generator=generator, device=device)
+            mu = mu + sched.betas[k].to(mu.dtype).sqrt() * z
+        x = torch.maximum(torch.minimum(mu, hi), lo)
+        x[:, 0] = start
+    q = normalizer.joints_inv(x)
+    q[:, 0] = rep.q_start
+    S = cond.scenes
+    out_chain = None
+    if return_chain:
+        out_chain = torch.stack(chain).reshape(len(chain), S, n, horizon, 6)
+    return SampleResult(q.reshape(S, n, horizon, 6), out_chain, ks)

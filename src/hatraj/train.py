@@ -1,0 +1,116 @@
+"""Train one diffusion variant (``jerk``: lambda_jerk from params, ``nojerk``: 0)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import Callback, ModelCheckpoint
+
+from hatraj.components import make_robot
+from hatraj.config import ConfigError, JerkConfig, ModelConfig, TrainConfig, from_params
+from hatraj.data import TrajectoryDataModule
+from hatraj.ddpm import DiffusionPlanner, build_unet
+
+__all__ = ["VARIANTS", "lambda_for_variant", "train_diffusion"]
+
+VARIANTS = ("jerk", "nojerk")
+HPARAM_SECTIONS = ("model", "diffusion", "jerk", "train", "robot", "collision")
+
+
+def lambda_for_variant(params: Mapping[str, Any], variant: str) -> float:
+    """``jerk`` -> ``jerk.lambda_jerk``; ``nojerk`` -> 0 (same everything else)."""
+    if variant not in VARIANTS:
+        raise ConfigError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    jerk = from_params(JerkConfig, params.get("jerk"), "jerk")
+    return jerk.lambda_jerk if variant == "jerk" else 0.0
+
+
+class _Throughput(Callback):
+    """Training samples per second over the fit (excluding validation)."""
+
+    def __init__(self) -> None:
+        self.samples = 0
+        self.seconds = 0.0
+        self._t = 0.0
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        self._t = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        self.seconds += time.perf_counter() - self._t
+        self.samples += int(batch["trajectory"].shape[0])
+
+
+def train_diffusion(
+    params: Mapping[str, Any],
+    variant: str,
+    split_dir: str | Path,
+    ckpt_out: str | Path,
+    work_dir: str | Path,
+    logger: Any = None,
+    fast_dev_run: bool = False,
+) -> dict[str, Any]:
+    """Fit the ``variant`` diffusion model on ``split_dir``; write the final checkpoint to
+    ``ckpt_out`` (atomically) and return the report (final losses, throughput)."""
+    cfg = from_params(TrainConfig, params.get("train"), "train")
+    model_cfg = from_params(ModelConfig, params.get("model"), "model")
+    lam = lambda_for_variant(params, variant)
+    L.seed_everything(cfg.seed, workers=True)
+    dm = TrajectoryDataModule(split_dir, cfg.batch_size, cfg.num_workers, cfg.seed)
+    dm.setup()
+    horizon = dm.horizon
+    hp = {k: params[k] for k in HPARAM_SECTIONS}
+    hp.update(horizon=horizon, lambda_jerk=lam, variant=variant)
+    module = DiffusionPlanner(
+        build_unet(model_cfg, horizon), dm.normalizer, make_robot(params).chain, hp
+    )
+    work_dir = Path(work_dir)
+    ckpt_cb = ModelCheckpoint(dirpath=work_dir / "checkpoints", filename="last", save_last=False)
+    speed = _Throughput()
+    trainer = L.Trainer(
+        accelerator=cfg.accelerator,
+        devices=1,
+        precision=cfg.precision,
+        max_epochs=cfg.max_epochs,
+        max_steps=cfg.max_steps,
+        gradient_clip_val=cfg.grad_clip or None,
+        log_every_n_steps=cfg.log_every_n_steps,
+        logger=logger if logger is not None else False,
+        callbacks=[ckpt_cb, speed],
+        default_root_dir=str(work_dir),
+        deterministic=False,
+        fast_dev_run=fast_dev_run,
+        enable_model_summary=False,
+    )
+    t0 = time.perf_counter()
+    trainer.fit(module, datamodule=dm)
+    wall = time.perf_counter() - t0
+    ckpt_out = Path(ckpt_out)
+    ckpt_out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp-{os.getpid()}")
+    trainer.save_checkpoint(tmp)
+    os.replace(tmp, ckpt_out)
+    shutil.rmtree(work_dir / "checkpoints", ignore_errors=True)
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    return {
+        "variant": variant,
+        "lambda_jerk": lam,
+        "epochs": int(trainer.current_epoch),
+        "steps": int(trainer.global_step),
+        "train_samples": len(dm.train_ds),
+        "val_samples": len(dm.val_ds),
+        "parameters": sum(p.numel() for p in module.net.parameters()),
+        "wall_s": wall,
+        "train_samples_per_s": speed.samples / speed.seconds if speed.seconds else 0.0,
+        "device": str(module.device),
+        **metrics,
+    }

@@ -1,0 +1,86 @@
+import copy
+
+import pytest
+import torch
+
+from hatraj.config import GuidanceConfig, ModelConfig, from_params
+from hatraj.data import TrajectoryDataModule, collate_scenes
+from hatraj.ddpm import DiffusionPlanner, build_unet
+from hatraj.sampling import Condition, constraint_cost
+from hatraj.train import HPARAM_SECTIONS, lambda_for_variant, train_diffusion
+
+
+def _module(p, dm, robot, lam):
+    hp = {k: p[k] for k in HPARAM_SECTIONS}
+    hp.update(horizon=dm.horizon, lambda_jerk=lam, variant="test")
+    net = build_unet(from_params(ModelConfig, p["model"], "model"), dm.horizon)
+    return DiffusionPlanner(net, dm.normalizer, robot.chain, hp)
+
+
+@pytest.fixture(scope="module")
+def dm(tiny_splits):
+    d = TrajectoryDataModule(tiny_splits, 8, 0, 0)
+    d.setup()
+    return d
+
+
+def test_datamodule_batches_pad_capsules_and_normalizer_is_fitted(dm):
+    batch = next(iter(dm.train_dataloader()))
+    assert batch["trajectory"].shape == (8, 16, 6)
+    assert batch["capsules"].shape[0] == 8 and batch["capsules"].shape[2] == 7
+    counts = batch["capsule_mask"].sum(1)
+    assert set(counts.tolist()) <= {2, 3}
+    assert torch.all(batch["capsules"][~batch["capsule_mask"]] == 0)
+    x = dm.normalizer.joints(dm.train_ds.traj)
+    torch.testing.assert_close(x.reshape(-1, 6).mean(0), torch.zeros(6), atol=1e-4, rtol=0)
+
+
+@pytest.mark.parametrize("lam", [0.0, 1e-6])
+def test_diffusion_loss_decreases_when_overfitting(tiny_train_params, dm, robot, lam):
+    torch.manual_seed(0)
+    module = _module(tiny_train_params, dm, robot, lam)
+    batch = collate_scenes([dm.train_ds[i] for i in range(4)])
+    opt = torch.optim.Adam(module.net.parameters(), lr=2e-3)
+    losses = []
+    for _ in range(200):
+        loss, info = module.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        losses.append(info["loss"])
+    first, last = sum(losses[:20]) / 20, sum(losses[-20:]) / 20
+    assert last < 0.5 * first
+    assert "loss_jerk" in info
+
+
+def test_guided_sampling_lowers_constraint_cost(tiny_train_params, dm, robot, collision):
+    torch.manual_seed(0)
+    module = _module(tiny_train_params, dm, robot, 0.0)
+    cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
+    cost = constraint_cost(collision, cond.repeat(6))
+    guide = GuidanceConfig(scale=2.0, power=0.0, max_grad_norm=5.0)
+    free = module.sample(cond, 6, generator=torch.Generator().manual_seed(3))
+    guided = module.sample(
+        cond, 6, cost, guide, torch.Generator().manual_seed(3), return_chain=True
+    )
+    assert free.trajectories.shape == (2, 6, 16, 6)
+    c_free = cost(free.trajectories.reshape(12, 16, 6)).mean()
+    c_guided = cost(guided.trajectories.reshape(12, 16, 6)).mean()
+    assert c_guided < c_free
+    torch.testing.assert_close(guided.trajectories[:, :, 0], cond.q_start[:, None].expand(2, 6, 6))
+    assert guided.trajectories.abs().max() <= torch.pi + 1e-5
+    assert guided.x0_chain.shape == (20, 2, 6, 16, 6) and guided.timesteps[0] == 19
+
+
+def test_train_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp_path):
+    p = copy.deepcopy(tiny_train_params)
+    ckpt = tmp_path / "models/diffusion-jerk.ckpt"
+    rep = train_diffusion(p, "jerk", tiny_splits, ckpt, tmp_path / "work", fast_dev_run=True)
+    assert ckpt.is_file() and rep["lambda_jerk"] == p["jerk"]["lambda_jerk"]
+    assert rep["train_samples"] == 24 and rep["train_samples_per_s"] > 0
+    model = DiffusionPlanner.from_checkpoint(ckpt)
+    assert model.lambda_jerk == p["jerk"]["lambda_jerk"] and model.horizon == 16
+    assert torch.any(model.normalizer.joint_std != 1)  # fitted stats travel in the checkpoint
+    assert lambda_for_variant(p, "nojerk") == 0.0
+    with pytest.raises(ValueError, match="variant"):
+        lambda_for_variant(p, "both")
