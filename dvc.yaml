@@ -80,3 +80,29 @@ stages:
       metrics:
         - reports/train-${item}.json:
             cache: false
+
+  distill:
+    foreach: [jerk, nojerk]
+    do:
+      cmd: python pipeline/distill.py --variant ${item}
+      deps:
+        - pipeline/distill.py
+        - src/hatraj/distill.py
+        - src/hatraj/consistency.py
+        - src/hatraj/train.py
+        - src/hatraj/ddpm.py
+        - src/hatraj/data.py
+        - src/hatraj/diffusion.py
+        - src/hatraj/losses.py
+        - src/hatraj/models/unet.py
+        - src/hatraj/sampling.py
+        - models/diffusion-${item}.ckpt
+        - data/splits
+      params:
+        - distill
+        - jerk
+      outs:
+        - models/consistency-${item}.ckpt
+      metrics:
+        - reports/distill-${item}.json:
+            cache: false

@@ -86,7 +86,7 @@ diffusion:
   cosine_s: 0.008
 
 jerk:
-  lambda_jerk: 1.0e-6           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
+  lambda_jerk: 1.0e-8           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
   dt: 0.04                      # s between waypoints (paper: 40 ms)
   time_gain: 1.0                # w_time = 1 + gain * (t/(T-4))^power
   time_power: 1.0
@@ -112,3 +112,23 @@ train:
   precision: 32-true
   num_workers: 0
   log_every_n_steps: 10
+
+distill:
+  seed: 43
+  interval: 10                  # n: teacher jump k + n -> k (0 <= k < k + n <= K)
+  ema_decay: 0.95               # EMA target theta^- (updated after every optimizer step)
+  batch_size: 256
+  max_epochs: 200
+  max_steps: -1
+  lr: 1.0e-4
+  grad_clip: 1.0
+  accelerator: auto
+  precision: 32-true
+  num_workers: 0
+  log_every_n_steps: 10
+  sample_timesteps: [199, 132, 66, 0]   # Algorithm 2 (M = 4), 0-based: 199 = K
+
+consistency_guidance:
+  scale: 0.5                    # eta on the clean estimate at each few-step timestep
+  power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
+  max_grad_norm: 1.0

@@ -6,11 +6,9 @@ import argparse
 import hashlib
 from pathlib import Path
 
-from lightning.pytorch.loggers import MLFlowLogger
-
 from hatraj.config import load_params
 from hatraj.io import write_json_atomic
-from hatraj.tracking import experiment_name, flatten, git_commit, tracking_uri
+from hatraj.tracking import flatten, mlflow_logger
 from hatraj.train import HPARAM_SECTIONS, train_diffusion
 
 
@@ -27,24 +25,16 @@ def main() -> None:
     ap.add_argument("--reports", default="reports")
     args = ap.parse_args()
     params = load_params(args.params)
-    logger = MLFlowLogger(
-        experiment_name=experiment_name(),
-        run_name=f"train-{args.variant}",
-        tracking_uri=tracking_uri(),
-        log_model=False,
-        tags={"hatraj.stage": "train", "hatraj.variant": args.variant, "git_commit": git_commit()},
-    )
-    logger.log_hyperparams(
-        {k: str(v)[:6000] for k, v in flatten({k: params[k] for k in HPARAM_SECTIONS}).items()}
-    )
+    logger = mlflow_logger("train", args.variant)
+    hp = flatten({k: params[k] for k in HPARAM_SECTIONS})
+    logger.log_hyperparams({k: str(v)[:6000] for k, v in hp.items()})
     splits = Path(args.splits)
     logger.log_hyperparams(
         {f"data.{n}_sha256": _sha(splits / f"{n}.parquet") for n in ("train", "val")}
     )
     ckpt = Path(args.models) / f"diffusion-{args.variant}.ckpt"
-    report = train_diffusion(
-        params, args.variant, splits, ckpt, Path("build") / f"train-{args.variant}", logger
-    )
+    work = Path("build") / f"train-{args.variant}"
+    report = train_diffusion(params, args.variant, splits, ckpt, work, logger)
     report["mlflow_run_id"] = logger.run_id
     write_json_atomic(report, Path(args.reports) / f"train-{args.variant}.json")
     logger.experiment.log_artifact(logger.run_id, str(ckpt))

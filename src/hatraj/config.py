@@ -21,6 +21,7 @@ __all__ = [
     "CollisionConfig",
     "ConfigError",
     "DiffusionConfig",
+    "DistillConfig",
     "GenerateConfig",
     "GuidanceConfig",
     "IKConfig",
@@ -397,3 +398,39 @@ class TrainConfig:
         _require(self.grad_clip >= 0, f"{name}.grad_clip", "must be >= 0")
         _require(self.num_workers >= 0, f"{name}.num_workers", "must be >= 0")
         _require(self.log_every_n_steps >= 1, f"{name}.log_every_n_steps", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class DistillConfig:
+    """``distill:`` consistency distillation (paper Algorithm 1) and few-step sampling."""
+
+    seed: int
+    interval: int  # n: the teacher jumps from k + n to k
+    ema_decay: float  # target theta^- <- decay * theta^- + (1 - decay) * theta
+    batch_size: int
+    max_epochs: int
+    max_steps: int  # -1 = no step limit
+    lr: float
+    grad_clip: float  # 0 = off
+    accelerator: str
+    precision: str
+    num_workers: int
+    log_every_n_steps: int
+    sample_timesteps: tuple[int, ...]  # Algorithm 2's k_1 > ... > k_M (0-based: 199 = K)
+
+    def check(self, name: str) -> None:
+        _require(self.interval >= 1, f"{name}.interval", "must be >= 1")
+        _require(0 <= self.ema_decay < 1, f"{name}.ema_decay", "must be in [0, 1)")
+        _require(self.batch_size >= 1, f"{name}.batch_size", "must be >= 1")
+        _require(self.max_epochs >= 1, f"{name}.max_epochs", "must be >= 1")
+        _require(self.max_steps == -1 or self.max_steps >= 1, f"{name}.max_steps", "-1 or >= 1")
+        _require(self.lr > 0, f"{name}.lr", "must be > 0")
+        _require(self.grad_clip >= 0, f"{name}.grad_clip", "must be >= 0")
+        _require(self.num_workers >= 0, f"{name}.num_workers", "must be >= 0")
+        _require(self.log_every_n_steps >= 1, f"{name}.log_every_n_steps", "must be >= 1")
+        ks = self.sample_timesteps
+        _require(
+            len(ks) >= 1 and all(a > b for a, b in zip(ks[:-1], ks[1:])) and ks[-1] >= 0,
+            f"{name}.sample_timesteps",
+            f"must be strictly decreasing and >= 0 (got {list(ks)})",
+        )

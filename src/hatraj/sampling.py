@@ -17,13 +17,14 @@ import torch
 from hatraj.collision import CollisionModel
 from hatraj.config import GuidanceConfig
 from hatraj.data import FeatureNormalizer
-from hatraj.diffusion import NoiseSchedule, posterior_mean, predict_x0
+from hatraj.diffusion import NoiseSchedule, posterior_mean, predict_x0, renoise
 
 __all__ = [
     "Condition",
     "CostFn",
     "EpsFn",
     "SampleResult",
+    "consistency_sample",
     "constraint_cost",
     "ddpm_sample",
     "guidance_eta",
@@ -190,4 +191,68 @@ def ddpm_sample(
     out_chain = None
     if return_chain:
         out_chain = torch.stack(chain).reshape(len(chain), S, n, horizon, 6)
+    return SampleResult(q.reshape(S, n, horizon, 6), out_chain, ks)
+
+
+@torch.no_grad()
+def consistency_sample(
+    eps_fn: EpsFn,
+    normalizer: FeatureNormalizer,
+    sched: NoiseSchedule,
+    cond: Condition,
+    n: int,
+    horizon: int,
+    timesteps: tuple[int, ...],
+    cost: CostFn | None = None,
+    guidance: GuidanceConfig | None = None,
+    generator: torch.Generator | None = None,
+    return_chain: bool = False,
+) -> SampleResult:
+    """Few-step consistency sampling (the paper's Algorithm 2), ``timesteps`` decreasing
+    from the noisiest (``K - 1``) to 0.
+
+    Per step m: clean estimate ``f_theta(q^{k_m}, k_m)`` (``consistencyFunction``), impose
+    q_start, one guidance step on the estimate (``eta_m`` from ``guidance`` with ``k_m``),
+    impose q_start, clamp joints to [-pi, pi], and unless last re-noise to ``k_{m+1}``."""
+    ks = list(timesteps)
+    if not ks or any(a <= b for a, b in zip(ks[:-1], ks[1:])) or ks[-1] < 0:
+        raise ValueError(f"timesteps must be strictly decreasing and >= 0, got {ks}")
+    if ks[0] >= sched.steps:
+        raise ValueError(f"timesteps must be < diffusion steps {sched.steps}, got {ks[0]}")
+    device = cond.q_start.device
+    rep = cond.repeat(n)
+    B = rep.scenes
+    start = normalizer.joints(rep.q_start)
+    lo, hi = _limits(normalizer)
+    sched = sched.to(device)
+    x = torch.randn(B, horizon, 6, generator=generator, device=device)
+    x[:, 0] = start
+    use_guide = cost is not None and guidance is not None and guidance.scale > 0
+    chain = []
+    x0 = x
+    for m, k in enumerate(ks):
+        kk = torch.full((B,), k, device=device, dtype=torch.long)
+        x0 = predict_x0(sched, x, kk, eps_fn(x, kk, rep))
+        x0[:, 0] = start
+        if use_guide:
+            x0 = guide_step(
+                x0,
+                cost,
+                normalizer,
+                guidance_eta(guidance, k, sched.steps),
+                guidance.max_grad_norm,
+            )
+        x0 = torch.maximum(torch.minimum(x0, hi), lo)
+        x0[:, 0] = start
+        if return_chain:
+            chain.append(normalizer.joints_inv(x0))
+        if m < len(ks) - 1:
+            nxt = torch.full((B,), ks[m + 1], device=device, dtype=torch.long)
+            z = torch.randn(x0.shape, generator=generator, device=device)
+            x = renoise(sched, x0, nxt, z)
+            x[:, 0] = start
+    q = normalizer.joints_inv(x0)
+    q[:, 0] = rep.q_start
+    S = cond.scenes
+    out_chain = torch.stack(chain).reshape(len(chain), S, n, horizon, 6) if return_chain else None
     return SampleResult(q.reshape(S, n, horizon, 6), out_chain, ks)

@@ -14,7 +14,14 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
-__all__ = ["experiment_name", "flatten", "log_metrics", "stage_run", "tracking_uri"]
+__all__ = [
+    "experiment_name",
+    "flatten",
+    "log_metrics",
+    "mlflow_logger",
+    "stage_run",
+    "tracking_uri",
+]
 
 
 def tracking_uri(root: str | Path = ".") -> str:
@@ -73,3 +80,16 @@ def log_metrics(metrics: Mapping[str, Any]) -> None:
         if isinstance(v, int | float) and not isinstance(v, bool)
     }
     mlflow.log_metrics(flat)
+
+
+def mlflow_logger(stage: str, variant: str, root: str | Path = "."):
+    """Lightning's ``MLFlowLogger`` on the project's store, run ``<stage>-<variant>``."""
+    from lightning.pytorch.loggers import MLFlowLogger
+
+    return MLFlowLogger(
+        experiment_name=experiment_name(),
+        run_name=f"{stage}-{variant}",
+        tracking_uri=tracking_uri(root),
+        log_model=False,
+        tags={"hatraj.stage": stage, "hatraj.variant": variant, "git_commit": git_commit(root)},
+    )

@@ -18,7 +18,7 @@ from hatraj.config import ConfigError, JerkConfig, ModelConfig, TrainConfig, fro
 from hatraj.data import TrajectoryDataModule
 from hatraj.ddpm import DiffusionPlanner, build_unet
 
-__all__ = ["VARIANTS", "lambda_for_variant", "train_diffusion"]
+__all__ = ["VARIANTS", "fit_and_save", "fit_report", "lambda_for_variant", "train_diffusion"]
 
 VARIANTS = ("jerk", "nojerk")
 HPARAM_SECTIONS = ("model", "diffusion", "jerk", "train", "robot", "collision")
@@ -50,6 +50,51 @@ class _Throughput(Callback):
         self.samples += int(batch["trajectory"].shape[0])
 
 
+def fit_and_save(
+    module: L.LightningModule,
+    dm: L.LightningDataModule,
+    accelerator: str,
+    precision: str,
+    max_epochs: int,
+    max_steps: int,
+    grad_clip: float,
+    log_every_n_steps: int,
+    ckpt_out: str | Path,
+    work_dir: str | Path,
+    logger: Any,
+    fast_dev_run: bool,
+) -> tuple[L.Trainer, _Throughput, float]:
+    """Fit with a Lightning Trainer (progress bar, ``ModelCheckpoint(dirpath=...)``) and
+    write the final checkpoint to ``ckpt_out`` via a temp file and rename."""
+    work_dir = Path(work_dir)
+    ckpt_cb = ModelCheckpoint(dirpath=work_dir / "checkpoints", filename="last", save_last=False)
+    speed = _Throughput()
+    trainer = L.Trainer(
+        accelerator=accelerator,
+        devices=1,
+        precision=precision,
+        max_epochs=max_epochs,
+        max_steps=max_steps,
+        gradient_clip_val=grad_clip or None,
+        log_every_n_steps=log_every_n_steps,
+        logger=logger if logger is not None else False,
+        callbacks=[ckpt_cb, speed],
+        default_root_dir=str(work_dir),
+        fast_dev_run=fast_dev_run,
+        enable_model_summary=False,
+    )
+    t0 = time.perf_counter()
+    trainer.fit(module, datamodule=dm)
+    wall = time.perf_counter() - t0
+    ckpt_out = Path(ckpt_out)
+    ckpt_out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp-{os.getpid()}")
+    trainer.save_checkpoint(tmp)
+    os.replace(tmp, ckpt_out)
+    shutil.rmtree(work_dir / "checkpoints", ignore_errors=True)
+    return trainer, speed, wall
+
+
 def train_diffusion(
     params: Mapping[str, Any],
     variant: str,
@@ -73,33 +118,33 @@ def train_diffusion(
     module = DiffusionPlanner(
         build_unet(model_cfg, horizon), dm.normalizer, make_robot(params).chain, hp
     )
-    work_dir = Path(work_dir)
-    ckpt_cb = ModelCheckpoint(dirpath=work_dir / "checkpoints", filename="last", save_last=False)
-    speed = _Throughput()
-    trainer = L.Trainer(
-        accelerator=cfg.accelerator,
-        devices=1,
-        precision=cfg.precision,
-        max_epochs=cfg.max_epochs,
-        max_steps=cfg.max_steps,
-        gradient_clip_val=cfg.grad_clip or None,
-        log_every_n_steps=cfg.log_every_n_steps,
-        logger=logger if logger is not None else False,
-        callbacks=[ckpt_cb, speed],
-        default_root_dir=str(work_dir),
-        deterministic=False,
-        fast_dev_run=fast_dev_run,
-        enable_model_summary=False,
+    trainer, speed, wall = fit_and_save(
+        module,
+        dm,
+        cfg.accelerator,
+        cfg.precision,
+        cfg.max_epochs,
+        cfg.max_steps,
+        cfg.grad_clip,
+        cfg.log_every_n_steps,
+        ckpt_out,
+        work_dir,
+        logger,
+        fast_dev_run,
     )
-    t0 = time.perf_counter()
-    trainer.fit(module, datamodule=dm)
-    wall = time.perf_counter() - t0
-    ckpt_out = Path(ckpt_out)
-    ckpt_out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp-{os.getpid()}")
-    trainer.save_checkpoint(tmp)
-    os.replace(tmp, ckpt_out)
-    shutil.rmtree(work_dir / "checkpoints", ignore_errors=True)
+    return fit_report(trainer, speed, wall, dm, module.net, variant, lam)
+
+
+def fit_report(
+    trainer: L.Trainer,
+    speed: _Throughput,
+    wall: float,
+    dm: TrajectoryDataModule,
+    net: torch.nn.Module,
+    variant: str,
+    lam: float,
+) -> dict[str, Any]:
+    """The stage report: sizes, steps, throughput and the final logged metrics."""
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
     return {
         "variant": variant,
@@ -108,9 +153,9 @@ def train_diffusion(
         "steps": int(trainer.global_step),
         "train_samples": len(dm.train_ds),
         "val_samples": len(dm.val_ds),
-        "parameters": sum(p.numel() for p in module.net.parameters()),
+        "parameters": sum(p.numel() for p in net.parameters()),
         "wall_s": wall,
         "train_samples_per_s": speed.samples / speed.seconds if speed.seconds else 0.0,
-        "device": str(module.device),
+        "device": str(next(net.parameters()).device),
         **metrics,
     }

@@ -1,0 +1,216 @@
+"""Consistency distillation (the paper's Algorithm 1) as a LightningModule.
+
+Holds a frozen teacher (a trained :class:`~hatraj.ddpm.DiffusionPlanner` network), a student
+initialised from it, and an explicit EMA target copy of the student used inside the loss and
+updated after every optimizer step. Loss: ``consistencyTotLoss`` = ``lossCD`` (weighted by
+alpha_bar_{k+n}) + ``lambda_jerk * lossJerk`` on the student's clean estimate.
+Sampling: Algorithm 2 (:func:`hatraj.sampling.consistency_sample`) with the student.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from torch import nn
+
+from hatraj.config import (
+    DiffusionConfig,
+    DistillConfig,
+    GuidanceConfig,
+    JerkConfig,
+    ModelConfig,
+    from_params,
+)
+from hatraj.data import FeatureNormalizer
+from hatraj.ddpm import build_unet, schedule_from_params
+from hatraj.diffusion import add_noise, predict_x0, renoise
+from hatraj.losses import jerk_loss
+from hatraj.robot import KinematicChain
+from hatraj.sampling import Condition, CostFn, SampleResult, consistency_sample
+
+__all__ = ["ConsistencyDistiller", "consistency_distillation_loss", "ema_update"]
+
+
+@torch.no_grad()
+def ema_update(target: nn.Module, online: nn.Module, decay: float) -> None:
+    """theta^- <- decay * theta^- + (1 - decay) * theta (parameters and buffers)."""
+    for t, s in zip(target.parameters(), online.parameters()):
+        t.mul_(decay).add_(s.detach(), alpha=1 - decay)
+    for t, s in zip(target.buffers(), online.buffers()):
+        t.copy_(s)
+
+
+class ConsistencyDistiller(L.LightningModule):
+    """Student ``f_theta``, EMA target ``f_theta^-`` and frozen teacher ``eps_Phi``."""
+
+    def __init__(
+        self,
+        teacher: nn.Module,
+        normalizer: FeatureNormalizer,
+        chain: KinematicChain,
+        hparams: Mapping[str, Any],
+    ) -> None:
+        super().__init__()
+        self.save_hyperparameters(dict(hparams))
+        hp = self.hparams
+        self.teacher = teacher
+        self.teacher.requires_grad_(False)
+        self.teacher.eval()
+        self.student = copy.deepcopy(teacher).requires_grad_(True)
+        self.target = copy.deepcopy(teacher).requires_grad_(False)
+        self.normalizer = normalizer
+        self.chain = chain
+        self.cfg = from_params(DistillConfig, hp["distill"], "distill")
+        self.jerk_cfg = from_params(JerkConfig, hp["jerk"], "jerk")
+        self.lambda_jerk = float(hp["lambda_jerk"])
+        self.horizon = int(hp["horizon"])
+        self.sched = schedule_from_params(
+            from_params(DiffusionConfig, hp["diffusion"], "diffusion")
+        )
+        if self.cfg.interval >= self.sched.steps:
+            raise ValueError(
+                f"distill.interval={self.cfg.interval} must be < "
+                f"diffusion.steps={self.sched.steps}"
+            )
+
+    def train(self, mode: bool = True) -> ConsistencyDistiller:
+        super().train(mode)
+        self.teacher.eval()  # frozen, always in eval mode
+        return self
+
+    def _eps(self, net: nn.Module, x: torch.Tensor, k: torch.Tensor, cond: Condition):
+        nz = self.normalizer
+        return net(
+            x,
+            k,
+            nz.joints(cond.q_start),
+            nz.goal(cond.goal_pose9),
+            nz.capsules(cond.capsules, cond.capsule_mask),
+            cond.capsule_mask,
+        )
+
+    def predict_eps(self, x: torch.Tensor, k: torch.Tensor, cond: Condition) -> torch.Tensor:
+        """The student's noise prediction ``eps_theta^C`` (used by the sampler)."""
+        return self._eps(self.student, x, k, cond)
+
+    def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
+        return consistency_distillation_loss(self, batch)
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        loss, info = self.loss(batch)
+        self.log_dict(
+            {f"train/{k}": v for k, v in info.items()},
+            on_step=False,
+            on_epoch=True,
+            batch_size=batch["trajectory"].shape[0],
+        )
+        return loss
+
+    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+        _, info = self.loss(batch)
+        self.log_dict(
+            {f"val/{k}": v for k, v in info.items()},
+            on_step=False,
+            on_epoch=True,
+            batch_size=batch["trajectory"].shape[0],
+        )
+
+    def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
+        ema_update(self.target, self.student, self.cfg.ema_decay)
+
+    def configure_optimizers(self) -> torch.optim.Optimizer:
+        return torch.optim.Adam(self.student.parameters(), lr=self.cfg.lr)
+
+    @torch.no_grad()
+    def sample(
+        self,
+        cond: Condition,
+        n: int,
+        cost: CostFn | None = None,
+        guidance: GuidanceConfig | None = None,
+        generator: torch.Generator | None = None,
+        return_chain: bool = False,
+        timesteps: tuple[int, ...] | None = None,
+    ) -> SampleResult:
+        """Algorithm 2 with the student: ``trajectories [S, n, T, 6]`` (rad)."""
+        was = self.training
+        self.eval()
+        try:
+            return consistency_sample(
+                self.predict_eps,
+                self.normalizer,
+                self.sched,
+                cond.to(self.device),
+                n,
+                self.horizon,
+                timesteps or self.cfg.sample_timesteps,
+                cost,
+                guidance,
+                generator,
+                return_chain,
+            )
+        finally:
+            self.train(was)
+
+    @classmethod
+    def from_checkpoint(cls, path: str | Path, map_location: str | torch.device = "cpu"):
+        """Rebuild the three networks from the checkpoint's hparams and load them."""
+        from hatraj.components import make_robot
+
+        path = Path(path)
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro distill`)")
+        ckpt = torch.load(path, map_location=map_location, weights_only=False)
+        hp = ckpt["hyper_parameters"]
+        net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
+        model = cls(net, FeatureNormalizer(), make_robot({"robot": hp["robot"]}).chain, hp)
+        model.load_state_dict(ckpt["state_dict"])
+        model.eval()
+        return model
+
+
+def consistency_distillation_loss(
+    m: ConsistencyDistiller, batch: dict[str, torch.Tensor]
+) -> tuple[torch.Tensor, dict[str, float]]:
+    """Algorithm 1 on one batch; returns ``(consistencyTotLoss, info)``.
+
+    k ~ U{0 .. K-1-n}; q^{k+n} by ``noiseInjectionEqu``; teacher eps at k+n -> teacher clean
+    estimate (``consistencyFunction``) -> ``teacherGuidedState`` q^{k,Phi} (re-noised with the
+    teacher's eps); target estimate f_theta^-(q^{k,Phi}, k) (no grad); student estimate
+    f_theta(q^{k+n}, k+n); ``lossCD`` = E[alpha_bar_{k+n} ||f_theta - f_theta^-||^2]."""
+    cond = Condition.from_batch(batch)
+    sched = m.sched
+    n = m.cfg.interval
+    x0 = m.normalizer.joints(batch["trajectory"])
+    B = x0.shape[0]
+    k = torch.randint(0, sched.steps - n, (B,), device=x0.device)
+    kn = k + n
+    eps = torch.randn_like(x0)
+    x_kn = add_noise(sched, x0, kn, eps)
+    x_kn[:, 0] = x0[:, 0]
+    with torch.no_grad():
+        eps_t = m._eps(m.teacher, x_kn, kn, cond)
+        x0_teacher = predict_x0(sched, x_kn, kn, eps_t)
+        q_k = renoise(sched, x0_teacher, k, eps_t)
+        q_k[:, 0] = x0[:, 0]
+        f_target = predict_x0(sched, q_k, k, m._eps(m.target, q_k, k, cond))
+        f_target[:, 0] = x0[:, 0]
+    f_student = predict_x0(sched, x_kn, kn, m._eps(m.student, x_kn, kn, cond))
+    f_student = torch.cat([x0[:, :1], f_student[:, 1:]], dim=1)
+    w = sched.alpha_bar.to(x0)[kn]
+    cd = (w * ((f_student - f_target) ** 2).flatten(1).mean(1)).mean()
+    info = {"loss_cd": float(cd.detach())}
+    loss = cd
+    with torch.set_grad_enabled(torch.is_grad_enabled() and m.lambda_jerk > 0):
+        jw = w if m.jerk_cfg.alpha_bar_weighting else None
+        jl, jinfo = jerk_loss(m.chain, m.normalizer.joints_inv(f_student), m.jerk_cfg, jw)
+    info.update(jinfo)
+    if m.lambda_jerk > 0:
+        loss = loss + m.lambda_jerk * jl
+    info["loss"] = float(loss.detach())
+    return loss, info

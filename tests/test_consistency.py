@@ -1,0 +1,146 @@
+import copy
+
+import pytest
+import torch
+
+from hatraj.config import ModelConfig, from_params
+from hatraj.consistency import ConsistencyDistiller, consistency_distillation_loss, ema_update
+from hatraj.data import TrajectoryDataModule, collate_scenes
+from hatraj.ddpm import DiffusionPlanner, build_unet
+from hatraj.distill import distill_consistency
+from hatraj.sampling import Condition, consistency_sample
+from hatraj.train import HPARAM_SECTIONS, train_diffusion
+
+STEPS = (19, 13, 6, 0)  # Algorithm 2's four timesteps for the tiny K = 20 schedule
+
+
+@pytest.fixture(scope="module")
+def dm(tiny_splits):
+    d = TrajectoryDataModule(tiny_splits, 8, 0, 0)
+    d.setup()
+    return d
+
+
+def _hp(p, dm, lam=1e-6):
+    hp = {k: p[k] for k in HPARAM_SECTIONS}
+    hp.update(horizon=dm.horizon, lambda_jerk=lam, variant="test", distill=p["distill"])
+    return hp
+
+
+def _teacher(p, dm, robot, steps=0):
+    torch.manual_seed(0)
+    net = build_unet(from_params(ModelConfig, p["model"], "model"), dm.horizon)
+    t = DiffusionPlanner(net, dm.normalizer, robot.chain, _hp(p, dm, 0.0))
+    if steps:
+        opt = torch.optim.Adam(t.net.parameters(), lr=2e-3)
+        batch = collate_scenes([dm.train_ds[i] for i in range(len(dm.train_ds))])
+        for _ in range(steps):
+            loss, _ = t.loss(batch)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+    return t
+
+
+def test_only_the_student_gets_gradients(tiny_train_params, dm, robot):
+    t = _teacher(tiny_train_params, dm, robot)
+    m = ConsistencyDistiller(t.net, dm.normalizer, robot.chain, _hp(tiny_train_params, dm))
+    batch = collate_scenes([dm.train_ds[i] for i in range(8)])
+    loss, info = consistency_distillation_loss(m, batch)
+    loss.backward()
+    assert info["loss_cd"] >= 0 and "loss_jerk" in info
+    assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in m.student.parameters())
+    assert all(p.grad is None for p in m.teacher.parameters())
+    assert all(p.grad is None for p in m.target.parameters())
+    assert not m.teacher.training
+    m.train()
+    assert not m.teacher.training  # stays frozen in eval mode
+
+
+def test_ema_target_moves_toward_the_student_by_the_decay():
+    torch.manual_seed(0)
+    target, online = torch.nn.Linear(3, 2), torch.nn.Linear(3, 2)
+    before = copy.deepcopy(target.state_dict())
+    ema_update(target, online, 0.9)
+    for name, t in target.state_dict().items():
+        torch.testing.assert_close(t, 0.9 * before[name] + 0.1 * online.state_dict()[name])
+
+
+def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
+    t = _teacher(tiny_train_params, dm, robot)
+    cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
+    res = consistency_sample(
+        t.predict_eps, t.normalizer, t.sched, cond, 5, 16, STEPS, return_chain=True
+    )
+    assert res.trajectories.shape == (2, 5, 16, 6) and res.x0_chain.shape == (4, 2, 5, 16, 6)
+    torch.testing.assert_close(res.trajectories[:, :, 0], cond.q_start[:, None].expand(2, 5, 6))
+    with pytest.raises(ValueError, match="decreasing"):
+        consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 1, 16, (0, 5))
+    with pytest.raises(ValueError, match="diffusion steps"):
+        consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 1, 16, (199, 0))
+
+
+def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
+    tiny_train_params, dm, robot
+):
+    p = copy.deepcopy(tiny_train_params)
+    p["distill"].update(interval=2, ema_decay=0.9)
+    teacher = _teacher(p, dm, robot, steps=300)
+    m = ConsistencyDistiller(
+        copy.deepcopy(teacher.net), dm.normalizer, robot.chain, _hp(p, dm, 0.0)
+    )
+    opt = torch.optim.Adam(m.student.parameters(), lr=1e-3)
+    batch = collate_scenes([dm.train_ds[i] for i in range(len(dm.train_ds))])
+    torch.manual_seed(1)
+    for _ in range(300):
+        loss, _ = consistency_distillation_loss(m, batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+        ema_update(m.target, m.student, m.cfg.ema_decay)
+    cond = Condition.from_batch(collate_scenes([dm.train_ds[i] for i in range(4)]))
+    n = 32
+    ref = teacher.sample(cond, n, generator=torch.Generator().manual_seed(5))
+    jumps = consistency_sample(
+        teacher.predict_eps,
+        teacher.normalizer,
+        teacher.sched,
+        cond,
+        n,
+        16,
+        STEPS,
+        generator=torch.Generator().manual_seed(5),
+    )
+    student = m.sample(cond, n, generator=torch.Generator().manual_seed(5), timesteps=STEPS)
+
+    # energy distance between candidate sets, per scene (a distribution distance: the
+    # teacher's own jumps match the mean but not the spread of its 20-step samples)
+    def energy(a, b):
+        a, b = a.flatten(1), b.flatten(1)
+        return (
+            torch.cdist(a, b).mean()
+            - 0.5 * torch.cdist(a, a).mean()
+            - 0.5 * torch.cdist(b, b).mean()
+        )
+
+    d_student = sum(energy(student.trajectories[s], ref.trajectories[s]) for s in range(4))
+    d_jumps = sum(energy(jumps.trajectories[s], ref.trajectories[s]) for s in range(4))
+    assert d_student < d_jumps
+
+
+def test_distill_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp_path):
+    p = copy.deepcopy(tiny_train_params)
+    p["distill"].update(batch_size=8, max_epochs=1, accelerator="cpu")
+    teacher = tmp_path / "diffusion-jerk.ckpt"
+    train_diffusion(p, "jerk", tiny_splits, teacher, tmp_path / "w1", fast_dev_run=True)
+    out = tmp_path / "consistency-jerk.ckpt"
+    rep = distill_consistency(
+        p, "jerk", teacher, tiny_splits, out, tmp_path / "w2", fast_dev_run=True
+    )
+    assert out.is_file() and rep["lambda_jerk"] == p["jerk"]["lambda_jerk"]
+    m = ConsistencyDistiller.from_checkpoint(out)
+    assert m.horizon == 16 and m.cfg.sample_timesteps == tuple(p["distill"]["sample_timesteps"])
+    d = TrajectoryDataModule(tiny_splits, 8, 0, 0)
+    d.setup()
+    res = m.sample(Condition.from_batch(collate_scenes([d.val_ds[0]])), 3, timesteps=STEPS)
+    assert res.trajectories.shape == (1, 3, 16, 6)
