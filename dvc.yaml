@@ -106,3 +106,52 @@ stages:
       metrics:
         - reports/distill-${item}.json:
             cache: false
+
+  evaluate:
+    cmd: python pipeline/evaluate.py
+    deps:
+      - pipeline/evaluate.py
+      - src/hatraj/evaluate.py
+      - src/hatraj/metrics.py
+      - src/hatraj/report.py
+      - src/hatraj/figures.py
+      - src/hatraj/sampling.py
+      - src/hatraj/consistency.py
+      - src/hatraj/ddpm.py
+      - src/hatraj/collision.py
+      - src/hatraj/planning.py
+      - src/hatraj/ik.py
+      - data/splits/test.parquet
+      - models/diffusion-jerk.ckpt
+      - models/diffusion-nojerk.ckpt
+      - models/consistency-jerk.ckpt
+      - models/consistency-nojerk.ckpt
+    params:
+      - evaluate
+      - guidance
+      - consistency_guidance
+      - jerk.dt
+      - ik
+      - generate.horizon
+      - generate.plan_reversed
+      - generate.rrtstar_iterations
+      - generate.rrtstar_range
+      - generate.goal_bias
+    outs:
+      - reports/per_scene.parquet
+      - reports/tables.md:
+          cache: false
+    metrics:
+      - reports/metrics.json:
+          cache: false
+    plots:
+      - reports/figures/scene.png:
+          cache: false
+      - reports/figures/noise_injection.png:
+          cache: false
+      - reports/figures/diffusion_chain.png:
+          cache: false
+      - reports/figures/consistency_steps.png:
+          cache: false
+      - reports/figures/comparison.png:
+          cache: false

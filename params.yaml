@@ -131,3 +131,16 @@ consistency_guidance:
   scale: 0.5                    # eta on the clean estimate at each few-step timestep
   power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
   max_grad_norm: 1.0
+
+evaluate:
+  n_candidates: 150             # per scene per learned method (paper: 150)
+  test_scenes: -1               # consistency rows and baselines; -1 = all test scenes
+  diffusion_scenes: 3           # 200-step diffusion rows (slow on CPU); -1 = all
+  position_tol: 0.05            # m (paper: 5 cm)
+  orientation_tol_deg: 10.0     # deg (paper: 10 deg)
+  seed: 0
+  warmup: 1                     # untimed warm-up calls per learned method
+  baselines: [ik_line, rrtconnect, rrtstar]
+  rrtconnect_iterations: 5000
+  device: auto
+  figures: true

@@ -21,6 +21,24 @@ def shrink(params: dict) -> dict:
         p["generate"].update(n_scenes=24, shard_size=8, workers=1)
     if "split" in p:
         p["split"].update(train=3, val=1, test=1)
+    if "model" in p:
+        p["model"].update(base_width=16, dim_mults=[1, 2], emb_dim=32, obstacle_dim=32)
+    if "diffusion" in p:
+        p["diffusion"].update(steps=20)
+    if "train" in p:
+        p["train"].update(batch_size=4, max_epochs=1, accelerator="cpu")
+    if "distill" in p:
+        p["distill"].update(
+            batch_size=4, max_epochs=1, accelerator="cpu", sample_timesteps=[19, 13, 6, 0]
+        )
+    if "evaluate" in p:
+        p["evaluate"].update(
+            n_candidates=4,
+            diffusion_scenes=1,
+            warmup=0,
+            device="cpu",
+            baselines=["ik_line", "rrtconnect"],
+        )
     return p
 
 

@@ -15,7 +15,7 @@ from .conftest import ROOT
 
 
 @pytest.mark.slow
-def test_tiny_dvc_repro_generate_split(tmp_path, params):
+def test_tiny_dvc_repro_all_stages(tmp_path, params):
     repo = tmp_path / "repo"
     repo.mkdir()
     for name in ("src", "pipeline"):
@@ -35,7 +35,35 @@ def test_tiny_dvc_repro_generate_split(tmp_path, params):
         return res
 
     run(sys.executable, "-m", "dvc", "init", "--no-scm", "-q")
-    run(sys.executable, "-m", "dvc", "repro", "split")
+    run(sys.executable, "-m", "dvc", "repro")
+    metrics = json.loads((repo / "reports/metrics.json").read_text())
+    for m in (
+        "diffusion_jerk",
+        "diffusion_nojerk",
+        "consistency_jerk",
+        "consistency_nojerk",
+        "ik_line",
+        "rrtconnect",
+    ):
+        for k in (
+            "time_ms_mean",
+            "success_paper",
+            "success_strict",
+            "pass_rate_strict",
+            "joint_jerk_strict",
+            "ee_jerk_strict",
+            "ee_path_strict",
+            "manipulability_strict",
+            "min_clearance_strict",
+        ):
+            assert f"{m}.{k}" in metrics, f"{m}.{k}"
+    assert "claims.diffusion_joint_jerk_reduction_pct_strict" in metrics
+    tables = (repo / "reports/tables.md").read_text()
+    assert "Table I" in tables and "Table II" in tables and "Table III" in tables
+    for f in ("scene", "noise_injection", "diffusion_chain", "consistency_steps", "comparison"):
+        assert (repo / f"reports/figures/{f}.png").stat().st_size > 1000
+    for f in ("diffusion-jerk", "diffusion-nojerk", "consistency-jerk", "consistency-nojerk"):
+        assert (repo / f"models/{f}.ckpt").is_file()
     gen = json.loads((repo / "reports/generate.json").read_text())
     split = json.loads((repo / "reports/split.json").read_text())
     assert gen["scenes"] == params["generate"]["n_scenes"]
@@ -43,8 +71,8 @@ def test_tiny_dvc_repro_generate_split(tmp_path, params):
     for name in ("train", "val", "test"):
         assert len(read_table(repo / f"data/splits/{name}.parquet")) == params["split"][name]
     # nothing to do the second time
-    res = run(sys.executable, "-m", "dvc", "repro", "split")
-    assert "didn't change" in res.stdout or "up to date" in res.stdout
+    res = run(sys.executable, "-m", "dvc", "status")
+    assert "up to date" in res.stdout, res.stdout
     # a bigger split than the data is a clear error
     p["split"]["train"] = 10_000
     (repo / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))

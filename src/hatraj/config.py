@@ -22,6 +22,7 @@ __all__ = [
     "ConfigError",
     "DiffusionConfig",
     "DistillConfig",
+    "EvaluateConfig",
     "GenerateConfig",
     "GuidanceConfig",
     "IKConfig",
@@ -433,4 +434,47 @@ class DistillConfig:
             len(ks) >= 1 and all(a > b for a, b in zip(ks[:-1], ks[1:])) and ks[-1] >= 0,
             f"{name}.sample_timesteps",
             f"must be strictly decreasing and >= 0 (got {list(ks)})",
+        )
+
+
+@dataclasses.dataclass(frozen=True)
+class EvaluateConfig:
+    """``evaluate:`` the paper's protocol (section IV) plus strict validity and baselines."""
+
+    n_candidates: int  # candidates per scene per learned method (paper: 150)
+    test_scenes: int  # test scenes for consistency models and baselines; -1 = all
+    diffusion_scenes: int  # test scenes for the 200-step diffusion rows; -1 = all
+    position_tol: float  # m (paper: 0.05)
+    orientation_tol_deg: float  # deg (paper: 10)
+    seed: int
+    warmup: int  # untimed warm-up calls per learned method
+    baselines: tuple[str, ...]  # any of "ik_line", "rrtconnect", "rrtstar"
+    rrtconnect_iterations: int
+    device: str  # "auto", "cpu" or "cuda"
+    figures: bool
+
+    def check(self, name: str) -> None:
+        _require(self.n_candidates >= 1, f"{name}.n_candidates", "must be >= 1")
+        _require(
+            self.test_scenes == -1 or self.test_scenes >= 1,
+            f"{name}.test_scenes",
+            "must be -1 (all) or >= 1",
+        )
+        _require(
+            self.diffusion_scenes == -1 or self.diffusion_scenes >= 0,
+            f"{name}.diffusion_scenes",
+            "must be -1 (all) or >= 0",
+        )
+        _require(self.position_tol > 0, f"{name}.position_tol", "must be > 0")
+        _require(self.orientation_tol_deg > 0, f"{name}.orientation_tol_deg", "must be > 0")
+        _require(self.warmup >= 0, f"{name}.warmup", "must be >= 0")
+        for b in self.baselines:
+            _require(
+                b in ("ik_line", "rrtconnect", "rrtstar"),
+                f"{name}.baselines",
+                f"entries must be ik_line, rrtconnect or rrtstar (got {b!r})",
+            )
+        _require(self.rrtconnect_iterations >= 1, f"{name}.rrtconnect_iterations", "must be >= 1")
+        _require(
+            self.device in ("auto", "cpu", "cuda"), f"{name}.device", "must be auto, cpu or cuda"
         )

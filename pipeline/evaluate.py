@@ -1,0 +1,169 @@
+"""DVC stage `evaluate`: Tables I-III, metrics, per-scene results, figures, MLflow run."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import torch
+from rich.progress import Progress
+
+from hatraj.components import make_collision_model
+from hatraj.config import load_params
+from hatraj.dataset import read_table, trajectories
+from hatraj.evaluate import METHOD_LABELS, evaluation_context, run_evaluate
+from hatraj.figures import (
+    chain_figure,
+    comparison_figure,
+    noise_injection_figure,
+    save_figure,
+    scene_figure,
+)
+from hatraj.io import write_json_atomic
+from hatraj.report import flat_metrics, markdown_tables, table_columns
+from hatraj.sampling import Condition, constraint_cost
+
+SECTIONS = ("evaluate", "guidance", "consistency_guidance", "jerk", "ik", "generate")
+
+
+def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
+    ctx = evaluation_context(params)
+    scene = run.scenes[0]
+    traj = trajectories(read_table(test_path))[0]
+    cond = Condition(
+        torch.as_tensor(scene.q_start[None], dtype=torch.float32),
+        torch.as_tensor(scene.goal_pose9[None], dtype=torch.float32),
+        torch.as_tensor(scene.capsules[None], dtype=torch.float32),
+        torch.ones(1, len(scene.capsules), dtype=torch.bool),
+    )
+    paths = [save_figure(scene_figure(collision, scene, traj), out / "scene.png")]
+    d = run.models["diffusion_jerk"]
+    paths.append(
+        save_figure(
+            noise_injection_figure(collision, scene, traj, d.normalizer.cpu(), d.sched),
+            out / "noise_injection.png",
+        )
+    )
+    d_chain = d.sample(
+        cond,
+        1,
+        constraint_cost(collision, cond.to(d.device)),
+        ctx["guidance"],
+        torch.Generator(device=d.device).manual_seed(0),
+        return_chain=True,
+    )
+    paths.append(
+        save_figure(
+            chain_figure(
+                collision,
+                scene,
+                d_chain.x0_chain[:, 0, 0].double().cpu().numpy(),
+                d_chain.timesteps,
+                6,
+                "diffusion x̂0",
+            ),
+            out / "diffusion_chain.png",
+        )
+    )
+    c = run.models["consistency_jerk"]
+    c_chain = c.sample(
+        cond,
+        1,
+        constraint_cost(collision, cond.to(c.device)),
+        ctx["cm_guidance"],
+        torch.Generator(device=c.device).manual_seed(0),
+        return_chain=True,
+    )
+    paths.append(
+        save_figure(
+            chain_figure(
+                collision,
+                scene,
+                c_chain.x0_chain[:, 0, 0].double().cpu().numpy(),
+                c_chain.timesteps,
+                len(c_chain.timesteps),
+                "consistency",
+            ),
+            out / "consistency_steps.png",
+        )
+    )
+    paths.append(
+        save_figure(comparison_figure(run.summary, METHOD_LABELS), out / "comparison.png")
+    )
+    return paths
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--splits", default="data/splits")
+    ap.add_argument("--models", default="models")
+    ap.add_argument("--reports", default="reports")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    collision = make_collision_model(params)
+    test_path = Path(args.splits) / "test.parquet"
+    reports = Path(args.reports)
+    with Progress() as bar:
+        tasks: dict[str, int] = {}
+
+        def progress(name: str, done: int, total: int) -> None:
+            if name not in tasks:
+                tasks[name] = bar.add_task(f"evaluate {name}", total=total)
+            bar.update(tasks[name], completed=done)
+
+        run = run_evaluate(params, collision, test_path, args.models, progress)
+    metrics = flat_metrics(run.summary, run.claims)
+    write_json_atomic(metrics, reports / "metrics.json")
+    tables = markdown_tables(run.summary, run.claims, METHOD_LABELS, run.device)
+    tmp = reports / f".tables.md.tmp-{os.getpid()}"
+    tmp.write_text(tables)
+    os.replace(tmp, reports / "tables.md")
+    per_scene = pa.Table.from_pylist(run.rows)
+    tmp = reports / f".per_scene.parquet.tmp-{os.getpid()}"
+    pq.write_table(per_scene, tmp)
+    os.replace(tmp, reports / "per_scene.parquet")
+    figures = []
+    if evaluation_context(params)["cfg"].figures:
+        figures = _figures(run, params, collision, test_path, reports / "figures")
+
+    import mlflow
+
+    from hatraj.tracking import log_metrics, stage_run
+
+    with stage_run("evaluate", {k: params[k] for k in SECTIONS}):
+        log_metrics({k: v for k, v in metrics.items() if v is not None})
+        for name in ("train-jerk", "train-nojerk", "distill-jerk", "distill-nojerk"):
+            rep = reports / f"{name}.json"
+            if rep.exists():
+                run_id = json.loads(rep.read_text()).get("mlflow_run_id")
+                if run_id:
+                    mlflow.set_tag(f"hatraj.{name}_run_id", run_id)
+        cols = table_columns(run.summary, METHOD_LABELS)
+        mlflow.log_table(
+            {k: [np.nan if v is None else v for v in vs] for k, vs in cols.items()},
+            "tables/all_methods.json",
+        )
+        for pair, file in (
+            (("diffusion_jerk", "diffusion_nojerk"), "tables/table1_diffusion.json"),
+            (("consistency_jerk", "consistency_nojerk"), "tables/table2_consistency.json"),
+        ):
+            sub = {m: run.summary[m] for m in pair if m in run.summary}
+            if sub:
+                c = table_columns(sub, METHOD_LABELS)
+                mlflow.log_table(
+                    {k: [np.nan if v is None else v for v in vs] for k, vs in c.items()}, file
+                )
+        mlflow.log_artifact(str(reports / "tables.md"))
+        for f in figures:
+            mlflow.log_artifact(str(f), "figures")
+    print(tables)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,155 @@
+"""The paper's tables as Markdown (and as column dicts for MLflow), and flat metrics keys."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+__all__ = ["flat_metrics", "format_value", "markdown_tables", "table_columns"]
+
+# (key, label, unit) rows of Tables I and II; "{c}" is the selection criterion
+_ROWS = [
+    ("time_ms_mean", "Inference time (mean)", "ms"),
+    ("time_ms_p95", "Inference time (p95)", "ms"),
+    ("success_paper", "Success rate (paper: 5 cm / 10°)", "%"),
+    ("success_strict", "Success rate (strict: + collision-free, limits, start)", "%"),
+    ("pass_rate_strict", "Candidate pass rate (strict)", "%"),
+    ("manipulability_{c}", "Manipulability", "–"),
+    ("joint_jerk_{c}", "Joint jerk", "rad²/s⁶"),
+    ("ee_jerk_{c}", "EE jerk", "m²/s⁶"),
+    ("ee_path_{c}", "EE path length", "m"),
+    ("min_clearance_{c}", "Minimum clearance", "m"),
+]
+
+
+def format_value(v: Any) -> str:
+    """3 significant digits; scientific (paper style) for large or small magnitudes."""
+    if v is None or (isinstance(v, float) and v != v):
+        return "–"
+    if isinstance(v, bool):
+        return str(v)
+    v = float(v)
+    if v != 0 and (abs(v) >= 1e4 or abs(v) < 1e-3):
+        m, e = f"{v:.2e}".split("e")
+        return f"{m}×10^{int(e)}"
+    return f"{v:.4g}" if abs(v) < 100 else f"{v:.1f}"
+
+
+def _pair_table(title: str, summary: Mapping[str, Mapping[str, Any]], a: str, b: str) -> str:
+    lines = [f"### {title}", "", "| | w/ jerk | w/o jerk | Unit |", "|---|---:|---:|---|"]
+    sa, sb = summary.get(a, {}), summary.get(b, {})
+    for crit in ("paper", "strict"):
+        for key, label, unit in _ROWS:
+            if "{c}" not in key and crit == "strict":
+                continue
+            k = key.format(c=crit)
+            lab = f"{label} ({crit} selection)" if "{c}" in key else label
+            lines.append(
+                f"| {lab} | {format_value(sa.get(k))} | {format_value(sb.get(k))} | {unit} |"
+            )
+    n = (sa.get("scenes", 0), sb.get("scenes", 0))
+    lines += ["", f"Test scenes: {n[0]} / {n[1]}.", ""]
+    return "\n".join(lines)
+
+
+def table_columns(summary: Mapping[str, Mapping[str, Any]], labels: Mapping[str, str]):
+    """Table III as columns (one row per method, strict selection) for ``mlflow.log_table``."""
+    cols: dict[str, list[Any]] = {"method": []}
+    keys = [
+        "scenes",
+        "time_ms_mean",
+        "time_ms_median",
+        "time_ms_p95",
+        "success_paper",
+        "success_strict",
+        "pass_rate_paper",
+        "pass_rate_strict",
+        "manipulability_strict",
+        "joint_jerk_strict",
+        "ee_jerk_strict",
+        "ee_path_strict",
+        "min_clearance_strict",
+    ]
+    for k in keys:
+        cols[k] = []
+    for m, s in summary.items():
+        cols["method"].append(labels.get(m, m))
+        for k in keys:
+            cols[k].append(s.get(k))
+    return cols
+
+
+def markdown_tables(
+    summary: Mapping[str, Mapping[str, Any]],
+    claims: Mapping[str, Any],
+    labels: Mapping[str, str],
+    device: str,
+) -> str:
+    """Tables I (diffusion), II (consistency), III (all methods) and the relative claims."""
+    out = [
+        "# hatraj evaluation",
+        "",
+        f"Device: {device}. Quality rows average the selected (max-manipulability passing) "
+        "trajectory over successful scenes; jerk = mean over waypoints of the squared third "
+        "finite difference / Δt³ (see README).",
+        "",
+        _pair_table(
+            "Table I — Diffusion inference (200 guided steps)",
+            summary,
+            "diffusion_jerk",
+            "diffusion_nojerk",
+        ),
+        _pair_table(
+            "Table II — Consistency inference (few-step, guided)",
+            summary,
+            "consistency_jerk",
+            "consistency_nojerk",
+        ),
+        "### Table III — All methods (strict selection)",
+        "",
+        "| Method | Scenes | Time mean (ms) | Time p95 (ms) | Success paper (%) | "
+        "Success strict (%) | Manipulability | Joint jerk | EE jerk | EE path (m) | "
+        "Min clearance (m) |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for m, s in summary.items():
+        vals = [
+            s.get(k)
+            for k in (
+                "scenes",
+                "time_ms_mean",
+                "time_ms_p95",
+                "success_paper",
+                "success_strict",
+                "manipulability_strict",
+                "joint_jerk_strict",
+                "ee_jerk_strict",
+                "ee_path_strict",
+                "min_clearance_strict",
+            )
+        ]
+        out.append(f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |")
+    out += ["", "### Relative claims (this run; paper values in brackets)", ""]
+    paper = {
+        "diffusion_joint_jerk_reduction_pct_paper": "36.89",
+        "diffusion_ee_jerk_reduction_pct_paper": "36.25",
+        "inference_time_reduction_pct_jerk": "98",
+        "consistency_jerk_vs_teacher_joint_jerk_change_pct_paper": "+9.6",
+        "consistency_nojerk_vs_teacher_joint_jerk_change_pct_paper": "+264",
+    }
+    for k, v in claims.items():
+        ref = f" [{paper[k]}]" if k in paper else ""
+        out.append(f"- `{k}`: {format_value(v)} %{ref}")
+    out.append("")
+    return "\n".join(out)
+
+
+def flat_metrics(summary: Mapping[str, Mapping[str, Any]], claims: Mapping[str, Any]):
+    """``{"consistency_jerk.success_strict": ..., "claims.<name>": ...}`` (None kept)."""
+    out: dict[str, Any] = {}
+    for m, s in summary.items():
+        for k, v in s.items():
+            out[f"{m}.{k}"] = v
+    for k, v in claims.items():
+        out[f"claims.{k}"] = v
+    return out

@@ -1,0 +1,102 @@
+import math
+
+import numpy as np
+import pytest
+
+from hatraj.evaluate import check_and_select, relative_claims, summarize
+from hatraj.kinematics import forward_kinematics
+from hatraj.metrics import (
+    ee_jerk_ms,
+    ee_path_length,
+    final_pose_errors,
+    joint_jerk_ms,
+    mean_squared_jerk,
+    select_best,
+)
+from hatraj.scene import Scene
+
+
+def test_jerk_metrics_on_known_trajectories(robot):
+    dt = 0.04
+    t = np.arange(10) * dt
+    quad = np.tile((0.3 * t**2)[:, None], (1, 6))[None]
+    assert joint_jerk_ms(quad, dt)[0] == pytest.approx(0.0, abs=1e-6)
+    cub = np.tile((0.5 * t**3)[:, None], (1, 6))[None]  # d3q/dt3 = 3 rad/s^3 per joint
+    assert joint_jerk_ms(cub, dt)[0] == pytest.approx(6 * 3.0**2)
+    assert mean_squared_jerk(cub[..., :1], dt)[0] == pytest.approx(9.0)
+    still = np.zeros((1, 10, 6))
+    assert ee_jerk_ms(robot.chain, still, dt)[0] == pytest.approx(0.0, abs=1e-12)
+    assert ee_path_length(robot.chain, still)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_ee_path_length_of_a_base_rotation(robot):
+    q = np.zeros((1, 50, 6))
+    q[0, :, 1] = -np.pi / 2
+    q[0, :, 0] = np.linspace(0.0, np.pi / 2, 50)  # EE sweeps a quarter circle about z
+    p = forward_kinematics(robot.chain, q[0, 0]).ee_pos
+    radius = np.linalg.norm(p[:2])
+    L = ee_path_length(robot.chain, q)[0]
+    assert pytest.approx(radius * np.pi / 2, rel=1e-3) == L
+
+
+def test_final_pose_errors(robot):
+    q = np.zeros((2, 5, 6))
+    q[1, -1, 0] = 0.1
+    fk = forward_kinematics(robot.chain, q[0, -1])
+    pe, ae = final_pose_errors(robot.chain, q, fk.ee_pos, fk.ee_rot)
+    assert pe[0] == pytest.approx(0.0, abs=1e-12) and ae[0] == pytest.approx(0.0, abs=1e-6)
+    assert ae[1] == pytest.approx(0.1, abs=1e-9) and pe[1] > 0
+
+
+def test_select_best_picks_max_manipulability_passing_candidate():
+    assert select_best([True, False, True], [0.1, 0.9, 0.3]) == 2
+    assert select_best([False, False], [0.1, 0.2]) == -1
+
+
+def _scene(collision):
+    q0 = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    q1 = q0 + np.array([0.5, 0.2, -0.3, 0.1, 0.2, 0.0])
+    fk = forward_kinematics(collision.chain, q1)
+    scene = Scene("s", q0, fk.ee_pos, fk.ee_rot, np.array([[2.0, 2, 2, 2, 2, 2.1, 0.1]]), ["far"])
+    return scene, q0, q1
+
+
+def test_check_and_select_and_failed_scene_summary(collision, params):
+    from hatraj.config import EvaluateConfig, from_params
+
+    cfg = from_params(EvaluateConfig, params["evaluate"], "evaluate")
+    scene, q0, q1 = _scene(collision)
+    line = q0 + np.linspace(0, 1, 16)[:, None] * (q1 - q0)
+    wrong_start = line.copy()
+    wrong_start[0] += 0.01
+    off_goal = line.copy()
+    off_goal[-1, 0] += 0.5
+    cands = np.stack([line, wrong_start, off_goal])
+    res = check_and_select(collision, scene, cands, cfg)
+    assert res["paper"].tolist() == [True, True, False]
+    assert res["strict"].tolist() == [True, False, False]
+    assert res["best_strict"] == 0
+    # a scene with no passing candidate is a failure, not a crash or a NaN
+    res = check_and_select(collision, scene, off_goal[None], cfg)
+    assert res["best_paper"] == -1 and res["best_strict"] == -1
+    empty = check_and_select(collision, scene, np.zeros((0, 16, 6)), cfg)
+    assert empty["best_strict"] == -1
+    rows = [
+        {
+            "time_ms": 5.0,
+            "n_candidates": 1,
+            "n_pass_paper": 0,
+            "n_pass_strict": 0,
+            "success_paper": False,
+            "success_strict": False,
+            **{
+                f"{k}_{c}": math.nan
+                for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance")
+                for c in ("paper", "strict")
+            },
+        }
+    ]
+    s = summarize(rows)
+    assert s["success_strict"] == 0.0 and s["joint_jerk_strict"] is None
+    claims = relative_claims({"diffusion_jerk": s, "diffusion_nojerk": s})
+    assert claims["diffusion_joint_jerk_reduction_pct_strict"] is None
