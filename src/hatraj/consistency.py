@@ -136,6 +136,7 @@ class ConsistencyDistiller(L.LightningModule):
         generator: torch.Generator | None = None,
         return_chain: bool = False,
         timesteps: tuple[int, ...] | None = None,
+        stats: dict[str, float] | None = None,
     ) -> SampleResult:
         """Algorithm 2 with the student: ``trajectories [S, n, T, 6]`` (rad)."""
         was = self.training
@@ -153,6 +154,7 @@ class ConsistencyDistiller(L.LightningModule):
                 guidance,
                 generator,
                 return_chain,
+                stats,
             )
         finally:
             self.train(was)

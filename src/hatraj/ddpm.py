@@ -144,6 +144,7 @@ class DiffusionPlanner(L.LightningModule):
         guidance: GuidanceConfig | None = None,
         generator: torch.Generator | None = None,
         return_chain: bool = False,
+        stats: dict[str, float] | None = None,
     ) -> SampleResult:
         """``n`` guided DDPM candidates per scene: ``trajectories [S, n, T, 6]`` (rad)."""
         was = self.training
@@ -160,6 +161,7 @@ class DiffusionPlanner(L.LightningModule):
                 guidance,
                 generator,
                 return_chain,
+                stats,
             )
         finally:
             self.train(was)

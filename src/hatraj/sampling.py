@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 from collections.abc import Callable
 
 import torch
@@ -114,11 +115,25 @@ def guide_step(
     normalizer: FeatureNormalizer,
     eta: float,
     max_grad_norm: float,
+    stats: dict[str, float] | None = None,
 ) -> torch.Tensor:
     """One guidance update ``x - eta * grad_x C(q(x))`` on normalized ``x [B, T, 6]``; the
-    gradient is clipped per trajectory to ``max_grad_norm``; waypoint 0 is not moved."""
+    gradient is clipped per trajectory to ``max_grad_norm``; waypoint 0 is not moved.
+    ``stats["guidance_s"]`` accumulates the wall time spent here (when given)."""
     if eta <= 0:
         return x
+    t0 = time.perf_counter() if stats is not None else 0.0
+    out = _guide(x, cost, normalizer, eta, max_grad_norm)
+    if stats is not None:
+        if out.is_cuda:
+            torch.cuda.synchronize()
+        stats["guidance_s"] = stats.get("guidance_s", 0.0) + time.perf_counter() - t0
+    return out
+
+
+def _guide(
+    x: torch.Tensor, cost: CostFn, normalizer: FeatureNormalizer, eta: float, max_grad_norm: float
+) -> torch.Tensor:
     with torch.enable_grad():
         xg = x.detach().requires_grad_(True)
         c = cost(normalizer.joints_inv(xg))
@@ -149,6 +164,7 @@ def ddpm_sample(
     guidance: GuidanceConfig | None = None,
     generator: torch.Generator | None = None,
     return_chain: bool = False,
+    stats: dict[str, float] | None = None,
 ) -> SampleResult:
     """Guided DDPM ancestral sampling, ``K = sched.steps`` steps.
 
@@ -207,6 +223,7 @@ def consistency_sample(
     guidance: GuidanceConfig | None = None,
     generator: torch.Generator | None = None,
     return_chain: bool = False,
+    stats: dict[str, float] | None = None,
 ) -> SampleResult:
     """Few-step consistency sampling (the paper's Algorithm 2), ``timesteps`` decreasing
     from the noisiest (``K - 1``) to 0.

@@ -1,0 +1,131 @@
+"""``hatraj`` command line: ``hatraj plan`` and ``hatraj show``.
+
+Exit codes: 0 all scenes planned; 2 bad input (each problem reported on its own line; the
+other scenes of a JSONL file are still planned and written).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+__all__ = ["main"]
+
+
+def _err(msg: str) -> None:
+    print(f"hatraj: error: {msg}", file=sys.stderr)
+
+
+def _plan(args: argparse.Namespace) -> int:
+    from hatraj.planner import Planner
+    from hatraj.scene import SceneError, load_scenes
+
+    problems = 0
+    try:
+        items = load_scenes(args.scenes)
+    except (OSError, SceneError) as exc:
+        _err(str(exc))
+        return 2
+    try:
+        planner = Planner.load(args.checkpoint, device=args.device, params=args.params)
+    except Exception as exc:  # unknown checkpoint, bad params: one clear line
+        _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
+        return 2
+    scenes = []
+    for it in items:
+        if isinstance(it, SceneError):
+            _err(str(it))
+            problems += 1
+            continue
+        try:
+            planner.check_scene(it)
+        except SceneError as exc:
+            _err(str(exc))
+            problems += 1
+            continue
+        scenes.append(it)
+    steps = None
+    if args.steps is not None:
+        steps = [int(s) for s in args.steps.split(",")] if "," in args.steps else int(args.steps)
+    lines = []
+    for s in scenes:
+        r = planner.plan(s, args.candidates, args.sampler, steps, args.seed, args.fallback)
+        lines.append(json.dumps(r.to_json()))
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
+    tmp.write_text("".join(line + "\n" for line in lines))
+    os.replace(tmp, out)
+    print(f"hatraj plan: {len(lines)} scene(s) planned, {problems} rejected -> {out}")
+    return 2 if problems else 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from hatraj.components import make_collision_model
+    from hatraj.config import load_params
+    from hatraj.figures import save_figure, scene_figure
+    from hatraj.scene import SceneError, load_scenes
+
+    try:
+        items = load_scenes(args.scene)
+    except (OSError, SceneError) as exc:
+        _err(str(exc))
+        return 2
+    scene = items[0]
+    if isinstance(scene, SceneError):
+        _err(str(scene))
+        return 2
+    traj = None
+    if args.result:
+        for line in Path(args.result).read_text().splitlines():
+            r = json.loads(line)
+            if r.get("scene_id") == scene.scene_id and r.get("trajectory"):
+                traj = np.asarray(r["trajectory"], float)
+        if traj is None:
+            _err(f"{args.result}: no trajectory for scene '{scene.scene_id}'")
+            return 2
+    collision = make_collision_model(load_params(args.params))
+    path = save_figure(scene_figure(collision, scene, traj), args.out)
+    print(f"hatraj show: {path}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="hatraj", description="human-aware UR5 trajectories")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    p = sub.add_parser("plan", help="plan trajectories for scenes (JSON or JSONL)")
+    p.add_argument("scenes", help="scene JSON file or JSONL file of scenes (see README)")
+    p.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    p.add_argument("--sampler", choices=["consistency", "diffusion"], default="consistency")
+    p.add_argument("--candidates", type=int, default=150)
+    p.add_argument(
+        "--steps",
+        default=None,
+        help="consistency steps: M, or a comma list of timesteps like 199,132,66,0",
+    )
+    p.add_argument("--device", default="auto")
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--fallback", choices=["rrtconnect"], default=None)
+    p.add_argument("--params", default="params.yaml")
+    p.add_argument("--out", required=True, help="results JSONL, one line per scene")
+    p.set_defaults(func=_plan)
+    s = sub.add_parser("show", help="draw a scene (and a planned trajectory) to PNG")
+    s.add_argument("scene")
+    s.add_argument("result", nargs="?", default=None)
+    s.add_argument("--params", default="params.yaml")
+    s.add_argument("--out", default="scene.png")
+    s.set_defaults(func=_show)
+    args = ap.parse_args(argv)
+    if getattr(args, "candidates", 1) < 1:
+        _err("--candidates must be >= 1")
+        return 2
+    return int(args.func(args))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

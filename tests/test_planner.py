@@ -1,0 +1,158 @@
+import copy
+import json
+
+import numpy as np
+import pytest
+
+from hatraj.cli import main
+from hatraj.distill import distill_consistency
+from hatraj.kinematics import forward_kinematics
+from hatraj.planner import Planner
+from hatraj.scene import Scene, scene_to_dict
+from hatraj.train import train_diffusion
+
+UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def ckpts(tiny_train_params, tiny_splits, tmp_path_factory):
+    p = copy.deepcopy(tiny_train_params)
+    p["distill"].update(
+        batch_size=8, max_epochs=1, accelerator="cpu", sample_timesteps=[19, 13, 6, 0]
+    )
+    d = tmp_path_factory.mktemp("models")
+    train_diffusion(p, "jerk", tiny_splits, d / "diffusion-jerk.ckpt", d / "w1", fast_dev_run=True)
+    distill_consistency(
+        p,
+        "jerk",
+        d / "diffusion-jerk.ckpt",
+        tiny_splits,
+        d / "consistency-jerk.ckpt",
+        d / "w2",
+        fast_dev_run=True,
+    )
+    return d, p
+
+
+def _scene(collision, sid="demo"):
+    goal_q = UP + np.array([0.4, 0.3, -0.5, 0.2, 0.3, 0.1])
+    fk = forward_kinematics(collision.chain, goal_q)
+    caps = np.array([[0.8, 0.3, 0.0, 0.8, 0.3, 0.5, 0.15]])
+    return Scene(sid, UP.copy(), fk.ee_pos, fk.ee_rot, caps, ["torso"])
+
+
+def test_planner_api_both_samplers_and_fallback(ckpts, collision):
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    scene = _scene(collision)
+    r = planner.plan(scene, n_candidates=8, seed=1)
+    assert r.sampler == "consistency" and r.dt == p["jerk"]["dt"]
+    assert set(r.timing_ms) >= {"sampling", "guidance", "checks", "selection", "total"}
+    assert r.n_valid_candidates >= 0 and isinstance(r.success_strict, bool)
+    # an untrained model rarely reaches the goal: the fallback makes the planner complete
+    r = planner.plan(scene, n_candidates=4, seed=1, fallback="rrtconnect")
+    assert r.success_strict
+    assert r.trajectory.ndim == 2 and r.trajectory.shape[1] == 6
+    np.testing.assert_array_equal(r.trajectory[0], scene.q_start)
+    assert collision.trajectory_reason(r.trajectory, scene.capsules) == -1
+    rd = planner.plan(scene, n_candidates=3, sampler="diffusion", seed=1)
+    assert rd.sampler == "diffusion"
+    batch = planner.plan_batch([scene, _scene(collision, "b")], n_candidates=3, steps=2)
+    assert [b.scene_id for b in batch] == ["demo", "b"]
+    with pytest.raises(ValueError, match="sampler"):
+        planner.plan(scene, sampler="ddim")
+    diff_only = Planner.load(d / "diffusion-jerk.ckpt", device="cpu", params=p)
+    with pytest.raises(ValueError, match="diffusion checkpoint"):
+        diff_only.plan(scene)
+    with pytest.raises(FileNotFoundError, match="checkpoint not found"):
+        Planner.load(d / "nope.ckpt", params=p)
+
+
+def test_cli_plans_good_scenes_and_reports_bad_ones(ckpts, collision, tmp_path, capsys):
+    d, p = ckpts
+    import yaml
+
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(p))
+    good = scene_to_dict(_scene(collision, "good"))
+    nan = dict(good, scene_id="nan", goal_position=[0.1, float("nan"), 0.2])
+    folded = dict(good, scene_id="folded", q_start=[0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0])
+    scenes = tmp_path / "scenes.jsonl"
+    scenes.write_text("\n".join(json.dumps(s) for s in (good, nan, folded)) + "\n")
+    out = tmp_path / "results.jsonl"
+    code = main(
+        [
+            "plan",
+            str(scenes),
+            "--checkpoint",
+            str(d / "consistency-jerk.ckpt"),
+            "--candidates",
+            "4",
+            "--device",
+            "cpu",
+            "--params",
+            str(params_file),
+            "--fallback",
+            "rrtconnect",
+            "--out",
+            str(out),
+        ]
+    )
+    err = capsys.readouterr().err
+    assert code == 2
+    assert "'nan'" in err and "NaN" in err
+    assert "'folded'" in err and "self" in err
+    lines = [json.loads(x) for x in out.read_text().splitlines()]
+    assert [x["scene_id"] for x in lines] == ["good"]
+    keys = {
+        "scene_id",
+        "success",
+        "success_strict",
+        "trajectory",
+        "dt",
+        "position_error_m",
+        "orientation_error_deg",
+        "min_clearance_m",
+        "manipulability",
+        "n_valid_candidates",
+        "inference_ms",
+        "fallback_used",
+    }
+    assert keys <= set(lines[0])
+    # unknown checkpoint, empty file: exit 2 with one clear line
+    assert (
+        main(
+            [
+                "plan",
+                str(scenes),
+                "--checkpoint",
+                str(tmp_path / "x.ckpt"),
+                "--params",
+                str(params_file),
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
+    assert "checkpoint not found" in capsys.readouterr().err
+    empty = tmp_path / "empty.jsonl"
+    empty.write_text("")
+    assert main(["plan", str(empty), "--params", str(params_file), "--out", str(out)]) == 2
+    assert "empty" in capsys.readouterr().err
+    png = tmp_path / "scene.png"
+    assert (
+        main(
+            [
+                "show",
+                str(scenes),
+                str(out),
+                "--params",
+                str(params_file),
+                "--out",
+                str(png),
+            ]
+        )
+        == 0
+    )
+    assert png.stat().st_size > 1000
