@@ -115,6 +115,8 @@ stages:
       - src/hatraj/metrics.py
       - src/hatraj/report.py
       - src/hatraj/figures.py
+      - src/hatraj/mlflow_model.py
+      - src/hatraj/planner.py
       - src/hatraj/sampling.py
       - src/hatraj/consistency.py
       - src/hatraj/ddpm.py

@@ -25,8 +25,10 @@ from hatraj.figures import (
     scene_figure,
 )
 from hatraj.io import write_json_atomic
+from hatraj.mlflow_model import log_planner_model
 from hatraj.report import flat_metrics, markdown_tables, table_columns
 from hatraj.sampling import Condition, constraint_cost
+from hatraj.scene import scene_to_dict
 
 SECTIONS = ("evaluate", "guidance", "consistency_guidance", "jerk", "ik", "generate")
 
@@ -162,6 +164,13 @@ def main() -> None:
         mlflow.log_artifact(str(reports / "tables.md"))
         for f in figures:
             mlflow.log_artifact(str(f), "figures")
+        # the consistency planner as a servable pyfunc model (models:/hatraj-planner/latest)
+        log_planner_model(
+            Path(args.models) / "consistency-jerk.ckpt",
+            args.params,
+            evaluation_context(params)["cfg"].n_candidates,
+            scene_to_dict(run.scenes[0]),
+        )
     print(tables)
 
 

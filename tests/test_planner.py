@@ -156,3 +156,35 @@ def test_cli_plans_good_scenes_and_reports_bad_ones(ckpts, collision, tmp_path, 
         == 0
     )
     assert png.stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_mlflow_pyfunc_planner_round_trip(ckpts, collision, tmp_path, monkeypatch):
+    import mlflow
+    import pandas as pd
+    import yaml
+
+    from hatraj.mlflow_model import log_planner_model
+
+    d, p = ckpts
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(p))
+    mlflow.set_tracking_uri(f"sqlite:///{tmp_path / 'mlflow.db'}")
+    mlflow.set_experiment("test")
+    scene = scene_to_dict(_scene(collision))
+    with mlflow.start_run():
+        info = log_planner_model(
+            d / "consistency-jerk.ckpt",
+            params_file,
+            4,
+            scene,
+            registered_model_name="hatraj-planner-test",
+            work_dir=tmp_path,
+        )
+    model = mlflow.pyfunc.load_model(info.model_uri)
+    bad = dict(scene, scene_id="bad", goal_rotation=[[2, 0, 0], [0, 1, 0], [0, 0, 1]])
+    out = model.predict(pd.DataFrame({"scene": [json.dumps(scene), json.dumps(bad)]}))
+    good, err = (json.loads(x) for x in out["result"])
+    assert good["scene_id"] == "demo" and "success_strict" in good
+    assert "proper rotation" in err["error"]
+    assert mlflow.pyfunc.load_model("models:/hatraj-planner-test/1") is not None

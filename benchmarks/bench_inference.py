@@ -1,0 +1,169 @@
+"""Benchmark: training / distillation throughput and guided inference time.
+
+Default-config networks (random weights: timing does not depend on them) on one test-like
+scene: 200-step guided DDPM vs 4-step guided consistency sampling of 150 candidates, the full
+planner call (sampling + guidance + checks + selection), a batched call, and where the time
+goes. Usage: python benchmarks/bench_inference.py [--device cpu|cuda] [--scenes 8]
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+
+import numpy as np
+import torch
+
+from hatraj.components import make_collision_model
+from hatraj.config import ModelConfig, SceneConfig, from_params, load_params
+from hatraj.consistency import ConsistencyDistiller, consistency_distillation_loss
+from hatraj.data import FeatureNormalizer, collate_scenes
+from hatraj.ddpm import DiffusionPlanner, build_unet
+from hatraj.planner import Planner
+from hatraj.scene import Scene, sample_human
+from hatraj.train import HPARAM_SECTIONS
+
+
+def _sync(dev: torch.device) -> None:
+    if dev.type == "cuda":
+        torch.cuda.synchronize()
+
+
+def _time(fn, dev, reps: int) -> float:
+    fn()
+    _sync(dev)
+    t0 = time.perf_counter()
+    for _ in range(reps):
+        fn()
+    _sync(dev)
+    return (time.perf_counter() - t0) / reps
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
+    ap.add_argument("--scenes", type=int, default=8)
+    ap.add_argument("--reps", type=int, default=5)
+    args = ap.parse_args()
+    dev = torch.device(args.device)
+    params = load_params()
+    collision = make_collision_model(params)
+    T = params["generate"]["horizon"]
+    hp = {k: params[k] for k in HPARAM_SECTIONS}
+    hp.update(
+        horizon=T,
+        lambda_jerk=params["jerk"]["lambda_jerk"],
+        variant="bench",
+        distill=params["distill"],
+    )
+    torch.manual_seed(0)
+    net = build_unet(from_params(ModelConfig, params["model"], "model"), T)
+    norm = FeatureNormalizer()
+    norm.joint_std.fill_(1.5)
+    diff = DiffusionPlanner(net, norm, collision.chain, hp).to(dev)
+    cm = ConsistencyDistiller(net, norm, collision.chain, hp).to(dev)
+    planner = Planner(cm, diff, collision, params)
+    rng = np.random.default_rng(0)
+    scfg = from_params(SceneConfig, params["scene"], "scene")
+    scenes = []
+    while len(scenes) < args.scenes:
+        s = sample_human(scfg, rng)
+        q = rng.uniform(-np.pi, np.pi, 6)
+        if collision.is_valid(q, s["capsules"]):
+            scenes.append(
+                Scene(
+                    f"b{len(scenes)}",
+                    q,
+                    s["goal_position"],
+                    s["goal_rotation"],
+                    s["capsules"],
+                    s["capsule_names"],
+                )
+            )
+    n = params["evaluate"]["n_candidates"]
+    print(
+        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"torch {torch.__version__}, device {dev}"
+        + (f" ({torch.cuda.get_device_name(dev)})" if dev.type == "cuda" else "")
+        + f", threads {torch.get_num_threads()}, U-Net parameters "
+        f"{sum(p.numel() for p in net.parameters()) / 1e6:.2f} M, T = {T}, n = {n}"
+    )
+
+    # training / distillation throughput
+    B = params["train"]["batch_size"]
+    items = []
+    for i in range(B):
+        s = scenes[i % len(scenes)]
+        line = s.q_start + np.linspace(0, 1, T)[:, None] * (rng.uniform(-1, 1, 6))
+        items.append(
+            {
+                "trajectory": torch.tensor(line, dtype=torch.float32),
+                "q_start": torch.tensor(s.q_start, dtype=torch.float32),
+                "goal_pose9": torch.tensor(s.goal_pose9, dtype=torch.float32),
+                "capsules": torch.tensor(s.capsules, dtype=torch.float32),
+            }
+        )
+    batch = {k: v.to(dev) for k, v in collate_scenes(items).items()}
+    opt = torch.optim.AdamW(diff.net.parameters(), lr=1e-4)
+
+    def train_step():
+        loss, _ = diff.loss(batch)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+
+    t = _time(train_step, dev, args.reps)
+    print(f"train step (batch {B}, jerk term on):   {t * 1e3:8.1f} ms = {B / t:8.0f} samples/s")
+    opt2 = torch.optim.Adam(cm.student.parameters(), lr=1e-4)
+
+    def distill_step():
+        loss, _ = consistency_distillation_loss(cm, batch)
+        opt2.zero_grad()
+        loss.backward()
+        opt2.step()
+
+    t = _time(distill_step, dev, args.reps)
+    print(f"distill step (batch {B}):               {t * 1e3:8.1f} ms = {B / t:8.0f} samples/s")
+
+    # inference, one scene
+    s0 = scenes[0]
+    planner.plan(s0, n, "consistency", seed=0)  # warm-up
+    res = [planner.plan(s, n, "consistency", seed=0) for s in scenes[: args.reps]]
+    tot = np.median([x.timing_ms["total"] for x in res])
+    parts = {
+        k: np.median([x.timing_ms[k] for x in res])
+        for k in ("sampling", "guidance", "checks", "selection")
+    }
+    print(
+        f"consistency 4-step, {n} candidates, full planner call: {tot:8.1f} ms/scene "
+        f"(target CPU <= 300, GPU <= 10)"
+    )
+    print(
+        "   where the time goes: "
+        + ", ".join(f"{k} {v:.1f} ms" for k, v in parts.items())
+        + " (network = sampling - guidance)"
+    )
+    t0 = time.perf_counter()
+    rd = planner.plan(s0, n, "diffusion", seed=0)
+    t_d = time.perf_counter() - t0
+    print(
+        f"diffusion 200-step, {n} candidates, full planner call:  {t_d * 1e3:8.1f} ms/scene "
+        f"(guidance {rd.timing_ms['guidance']:.0f} ms, checks {rd.timing_ms['checks']:.0f} ms)"
+    )
+    print(
+        f"   consistency / diffusion time: {tot / (t_d * 1e3) * 100:.1f} % "
+        f"(reduction {100 - tot / (t_d * 1e3) * 100:.1f} %)"
+    )
+    t0 = time.perf_counter()
+    planner.plan_batch(scenes, n, "consistency", seed=0)
+    tb = time.perf_counter() - t0
+    print(
+        f"batched consistency, {len(scenes)} scenes x {n}: {tb * 1e3:8.1f} ms "
+        f"= {len(scenes) / tb:6.1f} scenes/s (target GPU >= 100)"
+    )
+
+
+if __name__ == "__main__":
+    main()
