@@ -85,7 +85,7 @@ diffusion:
   cosine_s: 0.008
 
 jerk:
-  lambda_jerk: 1.0e-8           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
+  lambda_jerk: 1.0e-9           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
   dt: 0.04                      # s between waypoints (paper: 40 ms)
   time_gain: 1.0                # w_time = 1 + gain * (t/(T-4))^power
   time_power: 1.0
