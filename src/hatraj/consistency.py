@@ -23,11 +23,10 @@ from hatraj.config import (
     DistillConfig,
     GuidanceConfig,
     JerkConfig,
-    ModelConfig,
     from_params,
 )
 from hatraj.data import FeatureNormalizer
-from hatraj.ddpm import build_unet, schedule_from_params
+from hatraj.ddpm import eval_mode, load_checkpoint_module, schedule_from_params
 from hatraj.diffusion import add_noise, predict_x0, renoise
 from hatraj.losses import jerk_loss
 from hatraj.robot import KinematicChain
@@ -139,41 +138,28 @@ class ConsistencyDistiller(L.LightningModule):
         stats: dict[str, float] | None = None,
     ) -> SampleResult:
         """Algorithm 2 with the student: ``trajectories [S, n, T, 6]`` (rad)."""
-        was = self.training
-        self.eval()
-        try:
+        steps = timesteps or self.cfg.sample_timesteps
+        with eval_mode(self):
+            cond = cond.to(self.device)
             return consistency_sample(
                 self.predict_eps,
                 self.normalizer,
                 self.sched,
-                cond.to(self.device),
+                cond,
                 n,
                 self.horizon,
-                timesteps or self.cfg.sample_timesteps,
+                steps,
                 cost,
                 guidance,
                 generator,
                 return_chain,
                 stats,
             )
-        finally:
-            self.train(was)
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, map_location: str | torch.device = "cpu"):
         """Rebuild the three networks from the checkpoint's hparams and load them."""
-        from hatraj.components import make_robot
-
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro distill`)")
-        ckpt = torch.load(path, map_location=map_location, weights_only=False)
-        hp = ckpt["hyper_parameters"]
-        net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
-        model = cls(net, FeatureNormalizer(), make_robot({"robot": hp["robot"]}).chain, hp)
-        model.load_state_dict(ckpt["state_dict"])
-        model.eval()
-        return model
+        return load_checkpoint_module(cls, path, "distill", map_location)
 
 
 def consistency_distillation_loss(

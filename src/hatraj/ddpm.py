@@ -7,7 +7,8 @@ with waypoint 0 kept at q_start, predict eps, loss ``diffusionTotLoss`` = ``diff
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+import contextlib
+from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -30,7 +31,13 @@ from hatraj.models.unet import TemporalUNet
 from hatraj.robot import KinematicChain
 from hatraj.sampling import Condition, CostFn, SampleResult, ddpm_sample
 
-__all__ = ["DiffusionPlanner", "build_unet", "schedule_from_params"]
+__all__ = [
+    "DiffusionPlanner",
+    "build_unet",
+    "eval_mode",
+    "load_checkpoint_module",
+    "schedule_from_params",
+]
 
 
 def build_unet(cfg: ModelConfig, horizon: int) -> TemporalUNet:
@@ -48,6 +55,35 @@ def build_unet(cfg: ModelConfig, horizon: int) -> TemporalUNet:
 
 def schedule_from_params(cfg: DiffusionConfig) -> NoiseSchedule:
     return make_schedule(cfg.schedule, cfg.steps, cfg.beta_start, cfg.beta_end, cfg.cosine_s)
+
+
+@contextlib.contextmanager
+def eval_mode(module: nn.Module) -> Iterator[None]:
+    """Evaluation mode for the duration of the block, then the previous mode."""
+    was = module.training
+    module.eval()
+    try:
+        yield
+    finally:
+        module.train(was)
+
+
+def load_checkpoint_module(cls, path: str | Path, stage: str, map_location: Any = "cpu"):
+    """Rebuild a hatraj LightningModule (a U-Net from the checkpoint's ``model`` hparams,
+    a normalizer, the robot chain) and load its weights. ``stage`` names the DVC stage that
+    makes the file (for the error message)."""
+    from hatraj.components import make_robot
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro {stage}`)")
+    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    hp = ckpt["hyper_parameters"]
+    net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
+    model = cls(net, FeatureNormalizer(), make_robot({"robot": hp["robot"]}).chain, hp)
+    model.load_state_dict(ckpt["state_dict"])
+    model.eval()
+    return model
 
 
 class DiffusionPlanner(L.LightningModule):
@@ -147,14 +183,13 @@ class DiffusionPlanner(L.LightningModule):
         stats: dict[str, float] | None = None,
     ) -> SampleResult:
         """``n`` guided DDPM candidates per scene: ``trajectories [S, n, T, 6]`` (rad)."""
-        was = self.training
-        self.eval()
-        try:
+        with eval_mode(self):
+            cond = cond.to(self.device)
             return ddpm_sample(
                 self.predict_eps,
                 self.normalizer,
                 self.sched,
-                cond.to(self.device),
+                cond,
                 n,
                 self.horizon,
                 cost,
@@ -163,23 +198,9 @@ class DiffusionPlanner(L.LightningModule):
                 return_chain,
                 stats,
             )
-        finally:
-            self.train(was)
 
     # ---- persistence ---------------------------------------------------------------------
     @classmethod
     def from_checkpoint(cls, path: str | Path, map_location: str | torch.device = "cpu"):
         """Rebuild network, normalizer and chain from the checkpoint's hparams and load it."""
-        from hatraj.components import make_robot
-
-        path = Path(path)
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro train`)")
-        ckpt = torch.load(path, map_location=map_location, weights_only=False)
-        hp = ckpt["hyper_parameters"]
-        net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
-        chain = make_robot({"robot": hp["robot"]}).chain
-        model = cls(net, FeatureNormalizer(), chain, hp)
-        model.load_state_dict(ckpt["state_dict"])
-        model.eval()
-        return model
+        return load_checkpoint_module(cls, path, "train", map_location)

@@ -152,6 +152,40 @@ def _limits(normalizer: FeatureNormalizer) -> tuple[torch.Tensor, torch.Tensor]:
     return lo, hi
 
 
+def _initial_noise(
+    cond: Condition,
+    n: int,
+    normalizer: FeatureNormalizer,
+    horizon: int,
+    generator: torch.Generator | None,
+) -> tuple[Condition, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Repeated condition, normalized start, joint limits and N(0, I) noise with the start
+    imposed, ``x [S * n, T, 6]``."""
+    rep = cond.repeat(n)
+    start = normalizer.joints(rep.q_start)
+    lo, hi = _limits(normalizer)
+    x = torch.randn(rep.scenes, horizon, 6, generator=generator, device=cond.q_start.device)
+    x[:, 0] = start
+    return rep, start, lo, hi, x
+
+
+def _result(
+    x: torch.Tensor,
+    normalizer: FeatureNormalizer,
+    rep: Condition,
+    scenes: int,
+    n: int,
+    chain: list[torch.Tensor] | None,
+    ks: list[int],
+) -> SampleResult:
+    """Normalized ``x [S * n, T, 6]`` -> rad ``[S, n, T, 6]`` with the exact start."""
+    q = normalizer.joints_inv(x)
+    q[:, 0] = rep.q_start
+    T = q.shape[1]
+    out_chain = torch.stack(chain).reshape(len(chain), scenes, n, T, 6) if chain else None
+    return SampleResult(q.reshape(scenes, n, T, 6), out_chain, ks)
+
+
 @torch.no_grad()
 def ddpm_sample(
     eps_fn: EpsFn,
@@ -172,12 +206,8 @@ def ddpm_sample(
     then ``q^{k-1} = mu~ + sqrt(beta_k) z`` (``reverseDiffusion``; no noise at the last step);
     q_start is re-imposed and joints are kept within [-pi, pi] after every step."""
     device = cond.q_start.device
-    rep = cond.repeat(n)
+    rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
     B = rep.scenes
-    start = normalizer.joints(rep.q_start)
-    lo, hi = _limits(normalizer)
-    x = torch.randn(B, horizon, 6, generator=generator, device=device)
-    x[:, 0] = start
     chain, ks = [], []
     sched = sched.to(device)
     use_guide = cost is not None and guidance is not None and guidance.scale > 0
@@ -201,13 +231,7 @@ def ddpm_sample(
             mu = mu + sched.betas[k].to(mu.dtype).sqrt() * z
         x = torch.maximum(torch.minimum(mu, hi), lo)
         x[:, 0] = start
-    q = normalizer.joints_inv(x)
-    q[:, 0] = rep.q_start
-    S = cond.scenes
-    out_chain = None
-    if return_chain:
-        out_chain = torch.stack(chain).reshape(len(chain), S, n, horizon, 6)
-    return SampleResult(q.reshape(S, n, horizon, 6), out_chain, ks)
+    return _result(x, normalizer, rep, cond.scenes, n, chain if return_chain else None, ks)
 
 
 @torch.no_grad()
@@ -237,13 +261,9 @@ def consistency_sample(
     if ks[0] >= sched.steps:
         raise ValueError(f"timesteps must be < diffusion steps {sched.steps}, got {ks[0]}")
     device = cond.q_start.device
-    rep = cond.repeat(n)
+    rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
     B = rep.scenes
-    start = normalizer.joints(rep.q_start)
-    lo, hi = _limits(normalizer)
     sched = sched.to(device)
-    x = torch.randn(B, horizon, 6, generator=generator, device=device)
-    x[:, 0] = start
     use_guide = cost is not None and guidance is not None and guidance.scale > 0
     chain = []
     x0 = x
@@ -268,8 +288,4 @@ def consistency_sample(
             z = torch.randn(x0.shape, generator=generator, device=device)
             x = renoise(sched, x0, nxt, z)
             x[:, 0] = start
-    q = normalizer.joints_inv(x0)
-    q[:, 0] = rep.q_start
-    S = cond.scenes
-    out_chain = torch.stack(chain).reshape(len(chain), S, n, horizon, 6) if return_chain else None
-    return SampleResult(q.reshape(S, n, horizon, 6), out_chain, ks)
+    return _result(x0, normalizer, rep, cond.scenes, n, chain if return_chain else None, ks)
