@@ -60,8 +60,8 @@ class ConsistencyDistiller(L.LightningModule):
         self.teacher = teacher
         self.teacher.requires_grad_(False)
         self.teacher.eval()
-        self.student = copy.deepcopy(teacher).requires_grad_(True)
-        self.target = copy.deepcopy(teacher).requires_grad_(False)
+        self.student = copy.deepcopy(teacher).requires_grad_(True).train()
+        self.target = copy.deepcopy(teacher).requires_grad_(False).eval()
         self.normalizer = normalizer
         self.chain = chain
         self.cfg = from_params(DistillConfig, hp["distill"], "distill")
