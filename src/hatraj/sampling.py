@@ -152,6 +152,14 @@ def _limits(normalizer: FeatureNormalizer) -> tuple[torch.Tensor, torch.Tensor]:
     return lo, hi
 
 
+def _eps_from_x0(
+    sched: NoiseSchedule, xk: torch.Tensor, k: torch.Tensor, x0: torch.Tensor
+) -> torch.Tensor:
+    """The noise that maps ``x0`` to ``xk`` at ``k`` (inverse of ``consistencyFunction``)."""
+    ab = sched.alpha_bar.to(xk.device)[k].to(xk.dtype).reshape(-1, 1, 1)
+    return (xk - ab.sqrt() * x0) / (1 - ab).sqrt()
+
+
 def _initial_noise(
     cond: Condition,
     n: int,
@@ -204,7 +212,8 @@ def ddpm_sample(
 
     Per step: eps_hat, mean mu (``meanDiffusion``), guided mean ``mu - eta_k grad C(mu)``,
     then ``q^{k-1} = mu~ + sqrt(beta_k) z`` (``reverseDiffusion``; no noise at the last step);
-    q_start is re-imposed and joints are kept within [-pi, pi] after every step."""
+    q_start is re-imposed every step; the clean estimate is kept within [-pi, pi] before the
+    mean is formed, and so is the returned trajectory."""
     device = cond.q_start.device
     rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
     B = rep.scenes
@@ -217,7 +226,12 @@ def ddpm_sample(
         if return_chain:
             chain.append(normalizer.joints_inv(predict_x0(sched, x, kk, eps)))
             ks.append(k)
-        mu = posterior_mean(sched, x, kk, eps)
+        # meanDiffusion, written through the clean estimate so that it can be kept within
+        # the joint limits (identical to the eps form while the clamp is inactive; at the
+        # noisiest steps 1/sqrt(alpha_bar_k) makes the unclamped estimate explode)
+        x0 = predict_x0(sched, x, kk, eps)
+        x0 = torch.maximum(torch.minimum(x0, hi), lo)
+        mu = posterior_mean(sched, x, kk, _eps_from_x0(sched, x, kk, x0))
         if use_guide:
             mu = guide_step(
                 mu,
@@ -229,7 +243,9 @@ def ddpm_sample(
         if k > 0:
             z = torch.randn(mu.shape, generator=generator, device=device)
             mu = mu + sched.betas[k].to(mu.dtype).sqrt() * z
-        x = torch.maximum(torch.minimum(mu, hi), lo)
+        else:  # the returned trajectory stays within the joint limits
+            mu = torch.maximum(torch.minimum(mu, hi), lo)
+        x = mu
         x[:, 0] = start
     return _result(x, normalizer, rep, cond.scenes, n, chain if return_chain else None, ks)
 
