@@ -80,9 +80,11 @@ model:
 
 diffusion:
   steps: 200                    # K (paper: 200)
-  schedule: cosine              # cosine | linear
+  schedule: linear              # linear | cosine. Linear 1e-4..0.03 ends at alpha_bar_K ~ 0.05:
+                                # the paper's alpha_bar-weighted lossCD and x0 = (x - ..)/sqrt(ab)
+                                # degenerate where alpha_bar_K ~ 0 (cosine), see README
   beta_start: 1.0e-4            # linear only
-  beta_end: 0.02                # linear only
+  beta_end: 0.03                # linear only
   cosine_s: 0.008
 
 jerk:

@@ -24,7 +24,7 @@ def shrink(params: dict) -> dict:
     if "model" in p:
         p["model"].update(base_width=16, dim_mults=[1, 2], emb_dim=32, obstacle_dim=32)
     if "diffusion" in p:
-        p["diffusion"].update(steps=20)
+        p["diffusion"].update(steps=20, beta_start=1e-3, beta_end=0.3)  # alpha_bar_K ~ 0.05
     if "train" in p:
         p["train"].update(batch_size=4, max_epochs=1, accelerator="cpu")
     if "distill" in p:
@@ -126,6 +126,6 @@ def tiny_train_params(params):
     """The real config with a small U-Net and short schedule (same code paths)."""
     p = copy.deepcopy(params)
     p["model"].update(base_width=16, dim_mults=[1, 2], emb_dim=32, obstacle_dim=32)
-    p["diffusion"].update(steps=20)
+    p["diffusion"].update(steps=20, beta_start=1e-3, beta_end=0.3)
     p["train"].update(batch_size=8, max_epochs=1, accelerator="cpu")
     return p

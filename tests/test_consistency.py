@@ -8,7 +8,7 @@ from hatraj.consistency import ConsistencyDistiller, consistency_distillation_lo
 from hatraj.data import TrajectoryDataModule, collate_scenes
 from hatraj.ddpm import DiffusionPlanner, build_unet
 from hatraj.distill import distill_consistency
-from hatraj.sampling import Condition, consistency_sample
+from hatraj.sampling import Condition, consistency_sample, ddim_sample
 from hatraj.train import HPARAM_SECTIONS, train_diffusion
 
 STEPS = (19, 13, 6, 0)  # Algorithm 2's four timesteps for the tiny K = 20 schedule
@@ -100,32 +100,32 @@ def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
         ema_update(m.target, m.student, m.cfg.ema_decay)
     cond = Condition.from_batch(collate_scenes([dm.train_ds[i] for i in range(4)]))
     n = 32
-    ref = teacher.sample(cond, n, generator=torch.Generator().manual_seed(5))
-    jumps = consistency_sample(
+    # the teacher's full deterministic (DDIM) path from the same initial noise: what the
+    # consistency function is distilled to reach in few steps
+    ref = ddim_sample(
         teacher.predict_eps,
         teacher.normalizer,
         teacher.sched,
         cond,
         n,
         16,
-        STEPS,
-        generator=torch.Generator().manual_seed(5),
-    )
-    student = m.sample(cond, n, generator=torch.Generator().manual_seed(5), timesteps=STEPS)
-
-    # energy distance between candidate sets, per scene (a distribution distance: the
-    # teacher's own jumps match the mean but not the spread of its 20-step samples)
-    def energy(a, b):
-        a, b = a.flatten(1), b.flatten(1)
-        return (
-            torch.cdist(a, b).mean()
-            - 0.5 * torch.cdist(a, a).mean()
-            - 0.5 * torch.cdist(b, b).mean()
-        )
-
-    d_student = sum(energy(student.trajectories[s], ref.trajectories[s]) for s in range(4))
-    d_jumps = sum(energy(jumps.trajectories[s], ref.trajectories[s]) for s in range(4))
-    assert d_student < d_jumps
+        torch.Generator().manual_seed(5),
+    ).trajectories
+    for steps in ((19,), STEPS):
+        jumps = consistency_sample(
+            teacher.predict_eps,
+            teacher.normalizer,
+            teacher.sched,
+            cond,
+            n,
+            16,
+            steps,
+            generator=torch.Generator().manual_seed(5),
+        ).trajectories
+        student = m.sample(
+            cond, n, generator=torch.Generator().manual_seed(5), timesteps=steps
+        ).trajectories
+        assert (student - ref).pow(2).mean() < (jumps - ref).pow(2).mean(), steps
 
 
 def test_distill_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp_path):

@@ -27,6 +27,7 @@ __all__ = [
     "SampleResult",
     "consistency_sample",
     "constraint_cost",
+    "ddim_sample",
     "ddpm_sample",
     "guidance_eta",
     "guide_step",
@@ -305,3 +306,28 @@ def consistency_sample(
             x = renoise(sched, x0, nxt, z)
             x[:, 0] = start
     return _result(x0, normalizer, rep, cond.scenes, n, chain if return_chain else None, ks)
+
+
+@torch.no_grad()
+def ddim_sample(
+    eps_fn: EpsFn,
+    normalizer: FeatureNormalizer,
+    sched: NoiseSchedule,
+    cond: Condition,
+    n: int,
+    horizon: int,
+    generator: torch.Generator | None = None,
+) -> SampleResult:
+    """Deterministic DDIM (eta = 0) through every timestep: the probability-flow path whose
+    endpoint the consistency function is distilled to reproduce (Algorithm 1's teacher jump
+    ``teacherGuidedState`` with n = 1, repeated). No guidance; for tests and analysis."""
+    rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
+    sched = sched.to(x.device)
+    for k in reversed(range(sched.steps)):
+        kk = torch.full((rep.scenes,), k, device=x.device, dtype=torch.long)
+        eps = eps_fn(x, kk, rep)
+        x0 = predict_x0(sched, x, kk, eps)
+        x = renoise(sched, x0, kk - 1, eps) if k > 0 else x0
+        x[:, 0] = start
+    x = torch.maximum(torch.minimum(x, hi), lo)
+    return _result(x, normalizer, rep, cond.scenes, n, None, [])
