@@ -1,8 +1,17 @@
 import numpy as np
 import pytest
 
+from hatraj import planning
 from hatraj.kinematics import forward_kinematics
 from hatraj.planning import plan_path, seed_ompl
+
+
+def _seed() -> int:
+    """Seed OMPL for this process unless an earlier test did (OMPL seeds once)."""
+    if not planning._SEEDED:
+        seed_ompl(11)
+    return planning._SEEDED[0]
+
 
 UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
 
@@ -15,12 +24,12 @@ def _wall(collision):
 
 @pytest.mark.parametrize("planner", ["rrt", "rrtstar", "rrtconnect"])
 def test_planners_find_valid_paths_around_an_obstacle(collision, planner):
-    seed_ompl(11)
+    _seed()
     obs = _wall(collision)
     a, b = UP.copy(), UP.copy()
     a[0], b[0] = -1.0, 1.0
     assert not collision.is_segment_valid(a, b, obs)
-    out = plan_path(collision, obs, a, b, planner, 3000, 1.0, 0.2, True, False, True)
+    out = plan_path(collision, obs, a, b, planner, 3000, 0.0, 0.2, True, False, True)
     assert out.reason == "ok" and out.iterations > 0
     assert np.array_equal(out.path[0], a) and np.array_equal(out.path[-1], b)
     for q1, q2 in zip(out.path[:-1], out.path[1:]):
@@ -28,7 +37,7 @@ def test_planners_find_valid_paths_around_an_obstacle(collision, planner):
 
 
 def test_plan_reports_invalid_endpoints_and_unknown_planner(collision):
-    seed_ompl(11)
+    _seed()
     folded = np.array([0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0])
     out = plan_path(collision, None, folded, UP, "rrt", 10, 0.0, 0.05, False, False, True)
     assert out.path is None and out.reason == "start_invalid"
@@ -39,6 +48,7 @@ def test_plan_reports_invalid_endpoints_and_unknown_planner(collision):
 
 
 def test_seed_ompl_refuses_a_second_seed():
-    seed_ompl(11)
+    first = _seed()
+    seed_ompl(first)  # the same seed again is a no-op
     with pytest.raises(RuntimeError, match="already seeded"):
-        seed_ompl(12)
+        seed_ompl(first + 1)
