@@ -7,8 +7,7 @@ from pathlib import Path
 
 from hatraj.config import load_params
 from hatraj.distill import distill_consistency
-from hatraj.io import write_json_atomic
-from hatraj.tracking import flatten, mlflow_logger
+from hatraj.tracking import finish_model_stage, log_sections, mlflow_logger
 
 
 def main() -> None:
@@ -21,9 +20,7 @@ def main() -> None:
     args = ap.parse_args()
     params = load_params(args.params)
     logger = mlflow_logger("distill", args.variant)
-    logger.log_hyperparams(
-        {k: str(v)[:6000] for k, v in flatten({k: params[k] for k in ("distill", "jerk")}).items()}
-    )
+    log_sections(logger, params, ("distill", "jerk"))
     teacher = Path(args.models) / f"diffusion-{args.variant}.ckpt"
     ckpt = Path(args.models) / f"consistency-{args.variant}.ckpt"
     report = distill_consistency(
@@ -35,14 +32,7 @@ def main() -> None:
         Path("build") / f"distill-{args.variant}",
         logger,
     )
-    report["mlflow_run_id"] = logger.run_id
-    write_json_atomic(report, Path(args.reports) / f"distill-{args.variant}.json")
-    logger.experiment.log_artifact(logger.run_id, str(ckpt))
-    logger.finalize("success")
-    print(
-        f"distill@{args.variant}: {report['steps']} steps, "
-        f"{report['train_samples_per_s']:.0f} samples/s -> {ckpt}"
-    )
+    finish_model_stage(logger, "distill", args.variant, report, ckpt, Path(args.reports))
 
 
 if __name__ == "__main__":

@@ -37,63 +37,31 @@ def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
     ctx = evaluation_context(params)
     scene = run.scenes[0]
     traj = trajectories(read_table(test_path))[0]
-    cond = Condition(
-        torch.as_tensor(scene.q_start[None], dtype=torch.float32),
-        torch.as_tensor(scene.goal_pose9[None], dtype=torch.float32),
-        torch.as_tensor(scene.capsules[None], dtype=torch.float32),
-        torch.ones(1, len(scene.capsules), dtype=torch.bool),
-    )
+    cond = Condition.from_scenes([scene])
     paths = [save_figure(scene_figure(collision, scene, traj), out / "scene.png")]
     d = run.models["diffusion_jerk"]
-    paths.append(
-        save_figure(
-            noise_injection_figure(collision, scene, traj, d.normalizer.cpu(), d.sched),
-            out / "noise_injection.png",
+    fig = noise_injection_figure(collision, scene, traj, d.normalizer.cpu(), d.sched)
+    paths.append(save_figure(fig, out / "noise_injection.png"))
+    # the guided x0 chain of each sampler on the first test scene
+    for name, guide, panels, title, file in (
+        ("diffusion_jerk", ctx["guidance"], 6, "diffusion x̂0", "diffusion_chain.png"),
+        ("consistency_jerk", ctx["cm_guidance"], 0, "consistency", "consistency_steps.png"),
+    ):
+        m = run.models[name]
+        c = cond.to(m.device)
+        res = m.sample(
+            c,
+            1,
+            constraint_cost(collision, c),
+            guide,
+            torch.Generator(device=m.device).manual_seed(0),
+            return_chain=True,
         )
-    )
-    d_chain = d.sample(
-        cond,
-        1,
-        constraint_cost(collision, cond.to(d.device)),
-        ctx["guidance"],
-        torch.Generator(device=d.device).manual_seed(0),
-        return_chain=True,
-    )
-    paths.append(
-        save_figure(
-            chain_figure(
-                collision,
-                scene,
-                d_chain.x0_chain[:, 0, 0].double().cpu().numpy(),
-                d_chain.timesteps,
-                6,
-                "diffusion x̂0",
-            ),
-            out / "diffusion_chain.png",
+        chain = res.x0_chain[:, 0, 0].double().cpu().numpy()
+        fig = chain_figure(
+            collision, scene, chain, res.timesteps, panels or len(res.timesteps), title
         )
-    )
-    c = run.models["consistency_jerk"]
-    c_chain = c.sample(
-        cond,
-        1,
-        constraint_cost(collision, cond.to(c.device)),
-        ctx["cm_guidance"],
-        torch.Generator(device=c.device).manual_seed(0),
-        return_chain=True,
-    )
-    paths.append(
-        save_figure(
-            chain_figure(
-                collision,
-                scene,
-                c_chain.x0_chain[:, 0, 0].double().cpu().numpy(),
-                c_chain.timesteps,
-                len(c_chain.timesteps),
-                "consistency",
-            ),
-            out / "consistency_steps.png",
-        )
-    )
+        paths.append(save_figure(fig, out / file))
     paths.append(
         save_figure(comparison_figure(run.summary, METHOD_LABELS), out / "comparison.png")
     )

@@ -7,8 +7,7 @@ import hashlib
 from pathlib import Path
 
 from hatraj.config import load_params
-from hatraj.io import write_json_atomic
-from hatraj.tracking import flatten, mlflow_logger
+from hatraj.tracking import finish_model_stage, log_sections, mlflow_logger
 from hatraj.train import HPARAM_SECTIONS, train_diffusion
 
 
@@ -26,8 +25,7 @@ def main() -> None:
     args = ap.parse_args()
     params = load_params(args.params)
     logger = mlflow_logger("train", args.variant)
-    hp = flatten({k: params[k] for k in HPARAM_SECTIONS})
-    logger.log_hyperparams({k: str(v)[:6000] for k, v in hp.items()})
+    log_sections(logger, params, HPARAM_SECTIONS)
     splits = Path(args.splits)
     logger.log_hyperparams(
         {f"data.{n}_sha256": _sha(splits / f"{n}.parquet") for n in ("train", "val")}
@@ -35,14 +33,7 @@ def main() -> None:
     ckpt = Path(args.models) / f"diffusion-{args.variant}.ckpt"
     work = Path("build") / f"train-{args.variant}"
     report = train_diffusion(params, args.variant, splits, ckpt, work, logger)
-    report["mlflow_run_id"] = logger.run_id
-    write_json_atomic(report, Path(args.reports) / f"train-{args.variant}.json")
-    logger.experiment.log_artifact(logger.run_id, str(ckpt))
-    logger.finalize("success")
-    print(
-        f"train@{args.variant}: {report['steps']} steps, "
-        f"{report['train_samples_per_s']:.0f} samples/s -> {ckpt}"
-    )
+    finish_model_stage(logger, "train", args.variant, report, ckpt, Path(args.reports))
 
 
 if __name__ == "__main__":

@@ -26,9 +26,15 @@ from hatraj.config import (
     from_params,
 )
 from hatraj.data import FeatureNormalizer
-from hatraj.ddpm import eval_mode, load_checkpoint_module, schedule_from_params
+from hatraj.ddpm import (
+    LossLoggingMixin,
+    conditioned_eps,
+    eval_mode,
+    jerk_term,
+    load_checkpoint_module,
+    schedule_from_params,
+)
 from hatraj.diffusion import add_noise, predict_x0, renoise
-from hatraj.losses import jerk_loss
 from hatraj.robot import KinematicChain
 from hatraj.sampling import Condition, CostFn, SampleResult, consistency_sample
 
@@ -44,7 +50,7 @@ def ema_update(target: nn.Module, online: nn.Module, decay: float) -> None:
         t.copy_(s)
 
 
-class ConsistencyDistiller(L.LightningModule):
+class ConsistencyDistiller(LossLoggingMixin, L.LightningModule):
     """Student ``f_theta``, EMA target ``f_theta^-`` and frozen teacher ``eps_Phi``."""
 
     def __init__(
@@ -83,15 +89,7 @@ class ConsistencyDistiller(L.LightningModule):
         return self
 
     def _eps(self, net: nn.Module, x: torch.Tensor, k: torch.Tensor, cond: Condition):
-        nz = self.normalizer
-        return net(
-            x,
-            k,
-            nz.joints(cond.q_start),
-            nz.goal(cond.goal_pose9),
-            nz.capsules(cond.capsules, cond.capsule_mask),
-            cond.capsule_mask,
-        )
+        return conditioned_eps(net, self.normalizer, x, k, cond)
 
     def predict_eps(self, x: torch.Tensor, k: torch.Tensor, cond: Condition) -> torch.Tensor:
         """The student's noise prediction ``eps_theta^C`` (used by the sampler)."""
@@ -99,25 +97,6 @@ class ConsistencyDistiller(L.LightningModule):
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         return consistency_distillation_loss(self, batch)
-
-    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        loss, info = self.loss(batch)
-        self.log_dict(
-            {f"train/{k}": v for k, v in info.items()},
-            on_step=False,
-            on_epoch=True,
-            batch_size=batch["trajectory"].shape[0],
-        )
-        return loss
-
-    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
-        _, info = self.loss(batch)
-        self.log_dict(
-            {f"val/{k}": v for k, v in info.items()},
-            on_step=False,
-            on_epoch=True,
-            batch_size=batch["trajectory"].shape[0],
-        )
 
     def on_train_batch_end(self, outputs: Any, batch: Any, batch_idx: int) -> None:
         ema_update(self.target, self.student, self.cfg.ema_decay)
@@ -193,12 +172,6 @@ def consistency_distillation_loss(
     w = sched.alpha_bar.to(x0)[kn]
     cd = (w * ((f_student - f_target) ** 2).flatten(1).mean(1)).mean()
     info = {"loss_cd": float(cd.detach())}
-    loss = cd
-    with torch.set_grad_enabled(torch.is_grad_enabled() and m.lambda_jerk > 0):
-        jw = w if m.jerk_cfg.alpha_bar_weighting else None
-        jl, jinfo = jerk_loss(m.chain, m.normalizer.joints_inv(f_student), m.jerk_cfg, jw)
-    info.update(jinfo)
-    if m.lambda_jerk > 0:
-        loss = loss + m.lambda_jerk * jl
+    loss = cd + jerk_term(m, f_student, kn, info)
     info["loss"] = float(loss.detach())
     return loss, info

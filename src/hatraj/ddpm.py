@@ -33,8 +33,11 @@ from hatraj.sampling import Condition, CostFn, SampleResult, ddpm_sample
 
 __all__ = [
     "DiffusionPlanner",
+    "LossLoggingMixin",
     "build_unet",
+    "conditioned_eps",
     "eval_mode",
+    "jerk_term",
     "load_checkpoint_module",
     "schedule_from_params",
 ]
@@ -86,7 +89,58 @@ def load_checkpoint_module(cls, path: str | Path, stage: str, map_location: Any 
     return model
 
 
-class DiffusionPlanner(L.LightningModule):
+def conditioned_eps(
+    net: nn.Module, nz: FeatureNormalizer, x: torch.Tensor, k: torch.Tensor, cond: Condition
+) -> torch.Tensor:
+    """``net``'s noise prediction for normalized ``x [B, T, 6]`` at ``k [B]`` under the raw
+    condition ``cond`` (normalized here)."""
+    return net(
+        x,
+        k,
+        nz.joints(cond.q_start),
+        nz.goal(cond.goal_pose9),
+        nz.capsules(cond.capsules, cond.capsule_mask),
+        cond.capsule_mask,
+    )
+
+
+def jerk_term(
+    module: L.LightningModule, x0_hat: torch.Tensor, k: torch.Tensor, info: dict[str, float]
+) -> torch.Tensor:
+    """``lambda_jerk * lossJerk`` on a normalized clean estimate ``x0_hat [B, T, 6]`` noised at
+    ``k [B]`` (weighted by alpha_bar_k if ``jerk.alpha_bar_weighting``). The jerk is always
+    measured into ``info`` (both variants log it); it carries gradient only if lambda > 0."""
+    lam = module.lambda_jerk
+    with torch.set_grad_enabled(torch.is_grad_enabled() and lam > 0):
+        cfg = module.jerk_cfg
+        w = module.sched.alpha_bar.to(x0_hat)[k] if cfg.alpha_bar_weighting else None
+        jl, jinfo = jerk_loss(module.chain, module.normalizer.joints_inv(x0_hat), cfg, w)
+    info.update(jinfo)
+    return lam * jl if lam > 0 else x0_hat.new_zeros(())
+
+
+class LossLoggingMixin:
+    """``training_step`` / ``validation_step`` that log every ``info`` entry of
+    ``self.loss(batch)`` per epoch as ``train/<name>`` / ``val/<name>``."""
+
+    def _logged_loss(self, batch: dict[str, torch.Tensor], prefix: str) -> torch.Tensor:
+        loss, info = self.loss(batch)
+        self.log_dict(
+            {f"{prefix}/{k}": v for k, v in info.items()},
+            on_step=False,
+            on_epoch=True,
+            batch_size=batch["trajectory"].shape[0],
+        )
+        return loss
+
+    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
+        return self._logged_loss(batch, "train")
+
+    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
+        self._logged_loss(batch, "val")
+
+
+class DiffusionPlanner(LossLoggingMixin, L.LightningModule):
     """eps-prediction DDPM over ``[batch, horizon, 6]`` trajectories.
 
     ``hparams`` (saved in the checkpoint) holds the params sections needed to rebuild it:
@@ -115,15 +169,7 @@ class DiffusionPlanner(L.LightningModule):
     # ---- model ---------------------------------------------------------------------------
     def predict_eps(self, x: torch.Tensor, k: torch.Tensor, cond: Condition) -> torch.Tensor:
         """eps_hat for normalized ``x [B, T, 6]`` at timesteps ``k [B]`` under raw ``cond``."""
-        nz = self.normalizer
-        return self.net(
-            x,
-            k,
-            nz.joints(cond.q_start),
-            nz.goal(cond.goal_pose9),
-            nz.capsules(cond.capsules, cond.capsule_mask),
-            cond.capsule_mask,
-        )
+        return conditioned_eps(self.net, self.normalizer, x, k, cond)
 
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         """``diffusionTotLoss`` on one batch; returns ``(loss, info)``."""
@@ -136,34 +182,11 @@ class DiffusionPlanner(L.LightningModule):
         xk[:, 0] = x0[:, 0]  # q_start is given, never noised
         eps_hat = self.predict_eps(xk, k, cond)
         loss, info = diffusion_mse_loss(eps, eps_hat)
-        # the jerk term is always measured (logged for both variants), optimised if lambda > 0
-        with torch.set_grad_enabled(torch.is_grad_enabled() and self.lambda_jerk > 0):
-            x0_hat = predict_x0(self.sched, xk, k, eps_hat)
-            x0_hat = torch.cat([x0[:, :1], x0_hat[:, 1:]], dim=1)
-            w = self.sched.alpha_bar.to(x0)[k] if self.jerk_cfg.alpha_bar_weighting else None
-            jl, jinfo = jerk_loss(self.chain, self.normalizer.joints_inv(x0_hat), self.jerk_cfg, w)
-        info.update(jinfo)
-        if self.lambda_jerk > 0:
-            loss = loss + self.lambda_jerk * jl
+        x0_hat = predict_x0(self.sched, xk, k, eps_hat)
+        x0_hat = torch.cat([x0[:, :1], x0_hat[:, 1:]], dim=1)
+        loss = loss + jerk_term(self, x0_hat, k, info)
         info["loss"] = float(loss.detach())
         return loss, info
-
-    def training_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> torch.Tensor:
-        loss, info = self.loss(batch)
-        bs = batch["trajectory"].shape[0]
-        self.log_dict(
-            {f"train/{k}": v for k, v in info.items()}, on_step=False, on_epoch=True, batch_size=bs
-        )
-        return loss
-
-    def validation_step(self, batch: dict[str, torch.Tensor], batch_idx: int) -> None:
-        _, info = self.loss(batch)
-        self.log_dict(
-            {f"val/{k}": v for k, v in info.items()},
-            on_step=False,
-            on_epoch=True,
-            batch_size=batch["trajectory"].shape[0],
-        )
 
     def configure_optimizers(self) -> torch.optim.Optimizer:
         return torch.optim.AdamW(

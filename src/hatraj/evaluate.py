@@ -265,12 +265,7 @@ def learned_planner(
     generator = torch.Generator(device=gen_device).manual_seed(seed)
 
     def plan(scene: Scene) -> np.ndarray:
-        cond = Condition(
-            torch.as_tensor(scene.q_start[None], dtype=torch.float32),
-            torch.as_tensor(scene.goal_pose9[None], dtype=torch.float32),
-            torch.as_tensor(scene.capsules[None], dtype=torch.float32),
-            torch.ones(1, len(scene.capsules), dtype=torch.bool),
-        ).to(gen_device)
+        cond = Condition.from_scenes([scene]).to(gen_device)
         cost = constraint_cost(collision, cond.repeat(n))
         res = model.sample(cond, n, cost, guidance, generator)
         q = res.trajectories[0].double().cpu().numpy()

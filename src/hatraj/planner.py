@@ -210,18 +210,7 @@ class Planner:
         if not scenes:
             return []
         dev = self.device
-        n_max = max(len(s.capsules) for s in scenes)
-        caps = torch.zeros(len(scenes), n_max, 7)
-        mask = torch.zeros(len(scenes), n_max, dtype=torch.bool)
-        for i, s in enumerate(scenes):
-            caps[i, : len(s.capsules)] = torch.as_tensor(s.capsules, dtype=torch.float32)
-            mask[i, : len(s.capsules)] = True
-        cond = Condition(
-            torch.as_tensor(np.stack([s.q_start for s in scenes]), dtype=torch.float32),
-            torch.as_tensor(np.stack([s.goal_pose9 for s in scenes]), dtype=torch.float32),
-            caps,
-            mask,
-        ).to(dev)
+        cond = Condition.from_scenes(scenes).to(dev)
         cost = constraint_cost(self.collision, cond.repeat(n_candidates))
         gen = torch.Generator(device=dev).manual_seed(
             int(seed) if seed is not None else self.eval_cfg.seed

@@ -11,8 +11,10 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
+from typing import Any
 
+import numpy as np
 import torch
 
 from hatraj.collision import CollisionModel
@@ -76,6 +78,22 @@ class Condition:
             self.goal_pose9.to(device, dtype),
             self.capsules.to(device, dtype),
             self.capsule_mask.to(device),
+        )
+
+    @classmethod
+    def from_scenes(cls, scenes: Sequence[Any]) -> Condition:
+        """Conditions of :class:`hatraj.scene.Scene` objects, capsules zero-padded + mask."""
+        n_max = max(len(s.capsules) for s in scenes)
+        caps = torch.zeros(len(scenes), n_max, 7)
+        mask = torch.zeros(len(scenes), n_max, dtype=torch.bool)
+        for i, s in enumerate(scenes):
+            caps[i, : len(s.capsules)] = torch.as_tensor(s.capsules, dtype=torch.float32)
+            mask[i, : len(s.capsules)] = True
+        return cls(
+            torch.as_tensor(np.stack([s.q_start for s in scenes]), dtype=torch.float32),
+            torch.as_tensor(np.stack([s.goal_pose9 for s in scenes]), dtype=torch.float32),
+            caps,
+            mask,
         )
 
     @classmethod

@@ -93,3 +93,26 @@ def mlflow_logger(stage: str, variant: str, root: str | Path = "."):
         log_model=False,
         tags={"hatraj.stage": stage, "hatraj.variant": variant, "git_commit": git_commit(root)},
     )
+
+
+def log_sections(logger: Any, params: Mapping[str, Any], sections: tuple[str, ...]) -> None:
+    """Log the given params sections (flattened, values as strings) on a Lightning logger."""
+    flat = flatten({k: params[k] for k in sections})
+    logger.log_hyperparams({k: str(v)[:6000] for k, v in flat.items()})
+
+
+def finish_model_stage(
+    logger: Any, stage: str, variant: str, report: dict[str, Any], ckpt: Path, reports: Path
+) -> None:
+    """Write ``reports/<stage>-<variant>.json`` (with the MLflow run id), log the checkpoint
+    as an artifact, close the run and print a one-line summary."""
+    from hatraj.io import write_json_atomic
+
+    report["mlflow_run_id"] = logger.run_id
+    write_json_atomic(report, Path(reports) / f"{stage}-{variant}.json")
+    logger.experiment.log_artifact(logger.run_id, str(ckpt))
+    logger.finalize("success")
+    print(
+        f"{stage}@{variant}: {report['steps']} steps, "
+        f"{report['train_samples_per_s']:.0f} samples/s -> {ckpt}"
+    )
