@@ -31,6 +31,7 @@ stages:
       - generate.rrtstar_iterations
       - generate.shortcut
       - generate.smooth_bspline
+      - generate.resample
     outs:
       - data/generated:
           persist: true
@@ -139,6 +140,7 @@ stages:
       - generate.rrtstar_iterations
       - generate.rrtstar_range
       - generate.goal_bias
+      - generate.resample
     outs:
       - reports/per_scene.parquet
       - reports/tables.md:

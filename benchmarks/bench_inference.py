@@ -129,8 +129,8 @@ def main() -> None:
 
     # inference, one scene
     s0 = scenes[0]
-    planner.plan(s0, n, "consistency", seed=0)  # warm-up
-    res = [planner.plan(s, n, "consistency", seed=0) for s in scenes[: args.reps]]
+    planner.plan(s0, n_candidates=n, sampler="consistency", seed=0)  # warm-up
+    res = [planner.plan(s, n_candidates=n, sampler="consistency", seed=0) for s in scenes[: args.reps]]
     tot = np.median([x.timing_ms["total"] for x in res])
     parts = {
         k: np.median([x.timing_ms[k] for x in res])
@@ -146,7 +146,7 @@ def main() -> None:
         + " (network = sampling - guidance)"
     )
     t0 = time.perf_counter()
-    rd = planner.plan(s0, n, "diffusion", seed=0)
+    rd = planner.plan(s0, n_candidates=n, sampler="diffusion", seed=0)
     t_d = time.perf_counter() - t0
     print(
         f"diffusion 200-step, {n} candidates, full planner call:  {t_d * 1e3:8.1f} ms/scene "
@@ -157,7 +157,7 @@ def main() -> None:
         f"(reduction {100 - tot / (t_d * 1e3) * 100:.1f} %)"
     )
     t0 = time.perf_counter()
-    planner.plan_batch(scenes, n, "consistency", seed=0)
+    planner.plan_batch(scenes, n_candidates=n, sampler="consistency", seed=0)
     tb = time.perf_counter() - t0
     print(
         f"batched consistency, {len(scenes)} scenes x {n}: {tb * 1e3:8.1f} ms "

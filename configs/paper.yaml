@@ -9,7 +9,6 @@ robot:
   srdf: ur5.srdf
   tool_length: 0.05             # F/T sensor + contact plate along tool0 z: EE frame offset
   tool_radius: 0.045            # capsule radius of F/T sensor + plate
-  capsule_padding: 0.005        # extra radius on the mesh-enclosing link capsules
 
 collision:
   resolution: 0.05              # rad per joint between interpolated configurations
@@ -17,6 +16,10 @@ collision:
   cost_margin: 0.05             # m, guidance cost C(q) penalises distances below this
   self_weight: 1.0
   floor_weight: 1.0
+  capsules_per_link: 6          # fast model: capsules fitted to each link's collision mesh
+  capsule_padding: 0.0          # m on every fitted capsule (they enclose the mesh exactly)
+  mesh_max_edge: 0.01           # m, triangles subdivided to this before fitting
+  exact_check: true             # verdicts on the real meshes (coal), capsules as pre-filter
 
 scene:
   torso_radius: 0.15
@@ -63,6 +66,7 @@ generate:
   rrtstar_iterations: 300       # RRT* deterministic budget (iterations, not wall time)
   shortcut: false               # OMPL PathSimplifier.reduceVertices on the raw path
   smooth_bspline: false         # OMPL PathSimplifier.smoothBSpline (each change checked)
+  resample: keep_vertices       # keep the planner's vertices (valid stays valid) | uniform
 
 split:
   train: 42000                  # paper: 42,000
@@ -77,6 +81,7 @@ model:
   groups: 8
   emb_dim: 128                  # timestep + condition embedding
   obstacle_dim: 64              # PointNet capsule feature (paper: 64)
+  condition_q_goal: true        # IK goal configuration in the condition (paper: false)
 
 diffusion:
   steps: 200                    # K (paper: 200)
@@ -86,6 +91,9 @@ diffusion:
   beta_start: 1.0e-4            # linear only
   beta_end: 0.03                # linear only
   cosine_s: 0.008
+  parameterization: residual    # residual: deviation from the IK joint line | absolute (paper)
+  inpaint_goal: true            # last waypoint = IK goal, imposed like q_start (paper: false)
+  norm_eps: 1.0e-3              # smallest std of a normalized feature
 
 jerk:
   lambda_jerk: 1.0e-9           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
@@ -135,6 +143,13 @@ consistency_guidance:
   power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
   max_grad_norm: 1.0
 
+refine:                         # trajectory optimisation of the sampled candidates
+  enabled: true                 # false = the paper's planner (sampling + guidance only)
+  candidates: 16                # lowest-cost candidates per scene that are refined (-1 = all)
+  iterations: 30                # Adam steps on the interior waypoints (start/goal fixed)
+  lr: 0.02                      # rad
+  smooth_weight: 0.01           # sum of squared second differences (rad^2) vs C (m^2)
+
 evaluate:
   n_candidates: 150             # per scene per learned method (paper: 150)
   test_scenes: -1               # consistency rows and baselines; -1 = all test scenes
@@ -143,7 +158,7 @@ evaluate:
   orientation_tol_deg: 10.0     # deg (paper: 10 deg)
   seed: 0
   warmup: 1                     # untimed warm-up calls per learned method
-  baselines: [ik_line, rrtconnect, rrtstar]
+  baselines: [ik_line, ik_line_refined, rrtconnect, rrtstar]
   rrtconnect_iterations: 5000
   device: auto
   figures: true

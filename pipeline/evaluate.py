@@ -36,8 +36,9 @@ SECTIONS = ("evaluate", "guidance", "consistency_guidance", "jerk", "ik", "gener
 def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
     ctx = evaluation_context(params)
     scene = run.scenes[0]
-    traj = trajectories(read_table(test_path))[0]
-    cond = Condition.from_scenes([scene])
+    table = read_table(test_path)
+    traj = trajectories(table)[0]
+    cond = Condition.from_scenes([scene], np.asarray(table.column("q_goal")[0].as_py())[None])
     paths = [save_figure(scene_figure(collision, scene, traj), out / "scene.png")]
     d = run.models["diffusion_jerk"]
     fig = noise_injection_figure(collision, scene, traj, d.normalizer.cpu(), d.sched)

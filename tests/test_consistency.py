@@ -110,6 +110,7 @@ def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
         n,
         16,
         torch.Generator().manual_seed(5),
+        inpaint_goal=teacher.inpaint_goal,
     ).trajectories
     for steps in ((19,), STEPS):
         jumps = consistency_sample(
@@ -121,6 +122,7 @@ def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
             16,
             steps,
             generator=torch.Generator().manual_seed(5),
+            inpaint_goal=teacher.inpaint_goal,
         ).trajectories
         student = m.sample(
             cond, n, generator=torch.Generator().manual_seed(5), timesteps=steps

@@ -3,7 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from hatraj.evaluate import check_and_select, relative_claims, summarize
+from hatraj.evaluate import relative_claims, summarize
 from hatraj.kinematics import forward_kinematics
 from hatraj.metrics import (
     ee_jerk_ms,
@@ -14,6 +14,7 @@ from hatraj.metrics import (
     select_best,
 )
 from hatraj.scene import Scene
+from hatraj.selection import check_and_select
 
 
 def test_jerk_metrics_on_known_trajectories(robot):
@@ -72,15 +73,19 @@ def test_check_and_select_and_failed_scene_summary(collision, params):
     off_goal = line.copy()
     off_goal[-1, 0] += 0.5
     cands = np.stack([line, wrong_start, off_goal])
-    res = check_and_select(collision, scene, cands, cfg)
-    assert res["paper"].tolist() == [True, True, False]
-    assert res["strict"].tolist() == [True, False, False]
-    assert res["best_strict"] == 0
+    args = (collision, scene.q_start, scene.goal_position, scene.goal_rotation, scene.capsules)
+    res = check_and_select(*args, cands, cfg, 0.04, full=True)
+    assert res.paper.tolist() == [True, True, False]
+    assert res.strict.tolist() == [True, False, False]
+    assert res.best_strict == 0
+    # early exit: the same selection, having checked only up to it
+    fast = check_and_select(*args, cands, cfg, 0.04)
+    assert fast.best_strict == res.best_strict and fast.best_paper == res.best_paper
     # a scene with no passing candidate is a failure, not a crash or a NaN
-    res = check_and_select(collision, scene, off_goal[None], cfg)
-    assert res["best_paper"] == -1 and res["best_strict"] == -1
-    empty = check_and_select(collision, scene, np.zeros((0, 16, 6)), cfg)
-    assert empty["best_strict"] == -1
+    res = check_and_select(*args, off_goal[None], cfg, 0.04)
+    assert res.best_paper == -1 and res.best_strict == -1
+    empty = check_and_select(*args, np.zeros((0, 16, 6)), cfg, 0.04)
+    assert empty.best_strict == -1
     rows = [
         {
             "time_ms": 5.0,

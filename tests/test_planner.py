@@ -47,7 +47,7 @@ def test_planner_api_both_samplers_and_fallback(ckpts, collision):
     scene = _scene(collision)
     r = planner.plan(scene, n_candidates=8, seed=1)
     assert r.sampler == "consistency" and r.dt == p["jerk"]["dt"]
-    assert set(r.timing_ms) >= {"sampling", "guidance", "checks", "selection", "total"}
+    assert set(r.timing_ms) >= {"ik", "sampling", "guidance", "refinement", "checks", "total"}
     assert r.n_valid_candidates >= 0 and isinstance(r.success_strict, bool)
     # an untrained model rarely reaches the goal: the fallback makes the planner complete
     r = planner.plan(scene, n_candidates=4, seed=1, fallback="rrtconnect")

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from hatraj.trajectory import path_length, resample_uniform
+from hatraj.trajectory import path_length, resample_keep_vertices, resample_uniform
 
 
 def test_resample_uniform_keeps_exact_ends_and_uniform_spacing():
@@ -28,3 +28,19 @@ def test_resample_straight_line_and_errors():
     assert resample_uniform(np.stack([a, a]), 4).shape == (4, 6)
     with pytest.raises(ValueError, match="path"):
         resample_uniform(a[None], 4)
+
+
+def test_resample_keep_vertices_traces_the_polyline_through_every_vertex():
+    rng = np.random.default_rng(1)
+    path = np.cumsum(rng.normal(size=(6, 6)), axis=0)
+    out = resample_keep_vertices(path, 64)
+    assert out.shape == (64, 6)
+    assert np.array_equal(out[0], path[0]) and np.array_equal(out[-1], path[-1])
+    for v in path:  # every vertex is a waypoint
+        assert np.min(np.linalg.norm(out - v, axis=1)) < 1e-12
+    # same geometric path: same length (uniform resampling cuts corners and is shorter)
+    assert path_length(out) == pytest.approx(path_length(path), rel=1e-12)
+    assert path_length(resample_uniform(path, 64)) < path_length(path)
+    # more vertices than waypoints: falls back to uniform arc length
+    long = np.cumsum(rng.normal(size=(80, 6)), axis=0)
+    np.testing.assert_allclose(resample_keep_vertices(long, 16), resample_uniform(long, 16))

@@ -52,7 +52,14 @@ def _plan(args: argparse.Namespace) -> int:
         steps = [int(s) for s in args.steps.split(",")] if "," in args.steps else int(args.steps)
     lines = []
     for s in scenes:
-        r = planner.plan(s, args.candidates, args.sampler, steps, args.seed, args.fallback)
+        r = planner.plan(
+            s,
+            n_candidates=args.candidates,
+            sampler=args.sampler,
+            steps=steps,
+            seed=args.seed,
+            fallback=args.fallback,
+        )
         lines.append(json.dumps(r.to_json()))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

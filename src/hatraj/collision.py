@@ -14,13 +14,14 @@ boolean ``mask [..., N]`` (False = padding).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 
 import numpy as np
 
 from hatraj._array import Array, const, xp
 from hatraj.config import CollisionConfig
-from hatraj.geometry import capsule_distance, fit_enclosing_capsule
+from hatraj.geometry import capsule_distance, fit_capsule_set
 from hatraj.kinematics import FK, forward_kinematics
 from hatraj.robot import DOF, UR5, KinematicChain
 
@@ -31,13 +32,12 @@ __all__ = [
     "RobotCapsules",
     "build_robot_capsules",
     "interpolate_segment",
+    "self_collision_link_pairs",
 ]
 
 # links resting on / just above the table: exempt from the table check
 _FLOOR_EXEMPT = ("base_link", "shoulder_link")
-# links whose proximal end sits on a joint fixed above the table (the shoulder-lift axis):
-# only their distal endpoint can approach the table (a segment's lowest point is an endpoint)
-_FLOOR_DISTAL_ONLY = ("upper_arm_link",)
+_LIFT_JOINT = 2  # the upper arm's joint (shoulder lift): its table distance is tabulated
 REASONS = ("joint_limits", "environment", "self", "floor")
 
 
@@ -53,60 +53,87 @@ class RobotCapsules:
     floor_idx: np.ndarray  # [F] capsule of each table-checked endpoint
     floor_end: np.ndarray  # [F] which endpoint (0 = p1, 1 = p2) is checked
     self_pairs: np.ndarray  # [P, 2] capsule index pairs checked for self-collision
+    lift_floor: np.ndarray  # [G + 1] upper-arm mesh height lower bound (m) on a q2 grid
+
+    @property
+    def links(self) -> tuple[str, ...]:
+        """Distinct link names in capsule order."""
+        return tuple(dict.fromkeys(self.names))
 
 
-def build_robot_capsules(robot: UR5) -> RobotCapsules:
-    """One mesh-enclosing capsule per UR5 link (+ padding) and one for the F/T sensor + plate.
+def self_collision_link_pairs(robot: UR5) -> list[tuple[str, str]]:
+    """Link pairs checked for self-collision (the tool = F/T sensor + plate as ``"tool"``):
+    links not adjacent in the chain and not disabled in the SRDF. The tool counts as part
+    of ``wrist_3_link`` for adjacency, but is checked against the forearm and wrist 1 (the
+    SRDF disables those pairs for the bare flange, which cannot reach them; a tool can)."""
+    joints = {link: j for link, (j, _, _) in robot.link_meshes.items()}
+    joints["tool"] = robot.model.frames[robot.model.getFrameId("tool0")].parentJoint
+    names = list(joints)
+    disabled = robot.srdf_disabled_pairs
+    pairs = []
+    for i, a in enumerate(names):
+        for b in names[i + 1 :]:
+            if abs(joints[a] - joints[b]) <= 1:
+                continue  # same or adjacent link
+            la = "wrist_3_link" if a == "tool" else a
+            lb = "wrist_3_link" if b == "tool" else b
+            tool_extra = "tool" in (a, b) and {la, lb} & {"forearm_link", "wrist_1_link"}
+            if frozenset((la, lb)) in disabled and not tool_extra:
+                continue
+            pairs.append((a, b))
+    return pairs
 
-    Table check: every capsule but the base and shoulder stays above z = 0; for the upper arm,
-    whose proximal end lies on the fixed shoulder-lift axis (z = 0.089 m, above the table by
-    more than the mesh radius but not the enclosing radius), only the distal endpoint.
 
-    Self-collision pairs: every pair of capsules whose links are not adjacent in the chain and
-    not disabled in the SRDF. The tool capsule counts as part of ``wrist_3_link`` for
-    adjacency, but is checked against the forearm and wrist 1 (the SRDF disables those pairs
-    for the bare flange, which cannot reach them; a tool can).
+@functools.lru_cache(maxsize=8)
+def _fitted_link_capsules(
+    robot: UR5, count: int, padding: float, max_edge: float
+) -> tuple[tuple[str, int, np.ndarray, np.ndarray, float], ...]:
+    out = []
+    for link, (joint, verts, tris) in robot.link_meshes.items():
+        for a, b, r in fit_capsule_set(verts, tris, count, padding, max_edge):
+            out.append((link, joint, a, b, r))
+    return tuple(out)
+
+
+def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
+    """``collision.capsules_per_link`` capsules per UR5 link fitted to its collision mesh
+    (their union contains every mesh triangle, + ``collision.capsule_padding``), and one for
+    the F/T sensor + plate (tool0 -> EE, radius ``robot.tool_radius``).
+
+    Table check: every capsule endpoint but those of the base and shoulder links, and but
+    the upper-arm endpoints that can never come within the clearance of the table (the
+    shoulder-lift axis is at a fixed height, so a point at distance rho from it never gets
+    lower than that height - rho). Self-collision: every capsule pair of the link pairs of
+    :func:`self_collision_link_pairs`.
     """
-    cfg = robot.cfg
-    names, joints, p1s, p2s, radii = [], [], [], [], []
-    for link, (joint, verts, _) in robot.link_meshes.items():
-        a, b, r = fit_enclosing_capsule(verts, padding=cfg.capsule_padding)
-        names.append(link)
-        joints.append(joint)
-        p1s.append(a)
-        p2s.append(b)
-        radii.append(r)
+    fitted = _fitted_link_capsules(
+        robot, cfg.capsules_per_link, cfg.capsule_padding, cfg.mesh_max_edge
+    )
+    names = [f[0] for f in fitted]
+    joints = [f[1] for f in fitted]
+    p1s = [f[2] for f in fitted]
+    p2s = [f[3] for f in fitted]
+    radii = [f[4] for f in fitted]
     tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
     ee = robot.model.frames[robot.ee_frame]
     names.append("tool")
     joints.append(tool0.parentJoint)
     p1s.append(tool0.placement.translation.copy())
     p2s.append(ee.placement.translation.copy())
-    radii.append(cfg.tool_radius)
+    radii.append(robot.cfg.tool_radius)
 
-    disabled = robot.srdf_disabled_pairs
-    pairs = []
-    for i in range(len(names)):
-        for j in range(i + 1, len(names)):
-            if abs(joints[i] - joints[j]) <= 1:
-                continue  # same or adjacent link
-            li = "wrist_3_link" if names[i] == "tool" else names[i]
-            lj = "wrist_3_link" if names[j] == "tool" else names[j]
-            tool_extra = "tool" in (names[i], names[j]) and {li, lj} & {
-                "forearm_link",
-                "wrist_1_link",
-            }
-            if frozenset((li, lj)) in disabled and not tool_extra:
-                continue
-            pairs.append((i, j))
+    link_pairs = {frozenset(p) for p in self_collision_link_pairs(robot)}
+    pairs = [
+        (i, j)
+        for i in range(len(names))
+        for j in range(i + 1, len(names))
+        if frozenset((names[i], names[j])) in link_pairs
+    ]
     floor_idx, floor_end = [], []
     for i, n in enumerate(names):
-        if n in _FLOOR_EXEMPT:
-            continue
-        ends = (0, 1)
-        if n in _FLOOR_DISTAL_ONLY:  # the endpoint farther from the parent joint origin
-            ends = (int(np.linalg.norm(p2s[i]) > np.linalg.norm(p1s[i])),)
-        for e in ends:
+        if n in _FLOOR_EXEMPT or joints[i] == _LIFT_JOINT:
+            continue  # the upper arm is checked on its mesh through lift_floor
+        for e in (0, 1):
             floor_idx.append(i)
             floor_end.append(e)
     return RobotCapsules(
@@ -118,7 +145,33 @@ def build_robot_capsules(robot: UR5) -> RobotCapsules:
         floor_idx=np.asarray(floor_idx, dtype=np.int64),
         floor_end=np.asarray(floor_end, dtype=np.int64),
         self_pairs=np.asarray(pairs, dtype=np.int64).reshape(-1, 2),
+        lift_floor=lift_floor_table(robot, cfg.mesh_max_edge),
     )
+
+
+def lift_floor_table(robot: UR5, tolerance: float) -> np.ndarray:
+    """Lower bound of the upper-arm mesh's height above the table on a uniform grid of the
+    shoulder-lift angle q2 over [-pi, pi] (``[G + 1]`` m).
+
+    The shoulder pan rotates about the world z axis, so the upper arm's height depends on q2
+    alone, and a mesh's lowest point is one of its vertices: the table values are exact.
+    Linear interpolation between grid points is made conservative by subtracting
+    ``1.5 * rho_max * step`` (rho_max: the farthest vertex from the lift axis), with the
+    grid fine enough that this is at most ``tolerance / 10``.
+    """
+    chain = robot.chain
+    if not np.allclose(chain.axis[0], [0.0, 0.0, 1.0]):
+        raise ValueError("the shoulder-pan joint must rotate about the world z axis")
+    _, verts, _ = robot.link_meshes["upper_arm_link"]
+    axis = chain.axis[_LIFT_JOINT - 1]
+    rho = float(np.linalg.norm(verts - (verts @ axis)[:, None] * axis, axis=1).max())
+    G = math.ceil(2 * math.pi * 1.5 * rho / (0.1 * tolerance))
+    q = np.zeros((G + 1, DOF))
+    q[:, _LIFT_JOINT - 1] = np.linspace(-math.pi, math.pi, G + 1)
+    fk = forward_kinematics(chain, q)
+    R, o = fk.joint_rot[:, _LIFT_JOINT], fk.joint_pos[:, _LIFT_JOINT]
+    z = (verts @ R[:, 2, :].T).T + o[:, 2:3]  # [G + 1, V] world heights of every vertex
+    return z.min(1) - 1.5 * rho * (2 * math.pi / G)
 
 
 @dataclasses.dataclass
@@ -146,7 +199,7 @@ class CollisionModel:
         self.robot = robot
         self.cfg = cfg
         self.chain: KinematicChain = robot.chain
-        self.caps = build_robot_capsules(robot)
+        self.caps = build_robot_capsules(robot, cfg)
         c = self.caps
         self._sp_i, self._sp_j = c.self_pairs[:, 0].copy(), c.self_pairs[:, 1].copy()
         self._r_self = c.radius[self._sp_i] + c.radius[self._sp_j]
@@ -161,6 +214,19 @@ class CollisionModel:
     @property
     def upper(self) -> np.ndarray:
         return self.chain.upper
+
+    def _lift_floor(self, q: Array) -> Array:
+        """Upper-arm mesh height above the table ``[..., 1]`` (m), interpolated from
+        :func:`lift_floor_table` (piecewise linear in q2, differentiable in torch)."""
+        m = xp(q)
+        table = const(self.caps.lift_floor, q)
+        G = self.caps.lift_floor.shape[0] - 1
+        u = (m.clip(q[..., _LIFT_JOINT - 1], -math.pi, math.pi) + math.pi) * (G / (2 * math.pi))
+        i0 = m.clip(m.floor(u), 0, G - 1)
+        w = u - i0
+        i0 = i0.long() if m is not np else i0.astype(np.int64)
+        h = table[i0] * (1 - w) + table[i0 + 1] * w
+        return h[..., None]
 
     # ---- geometry ----------------------------------------------------------------------
     def capsules_world(self, q: Array, fk: FK | None = None) -> tuple[Array, Array]:
@@ -200,7 +266,7 @@ class CollisionModel:
         )
         # table top
         z = m.concatenate([p1[..., self._floor_p1, 2], p2[..., self._floor_p2, 2]], axis=-1)
-        d_floor = z - const(self._r_floor, q)
+        d_floor = m.concatenate([z - const(self._r_floor, q), self._lift_floor(q)], axis=-1)
         # environment
         if obstacles is None or obstacles.shape[-2] == 0:
             d_env = m.zeros_like(p1[..., :, :0]) + 1.0  # [..., C, 0]
@@ -300,6 +366,51 @@ class CollisionModel:
         """Strict validity of each trajectory of ``trajs [B, T, 6]`` -> ``[B]`` bool."""
         dense = self.densify(trajs)
         return (self.invalid_reason(dense, obstacles) < 0).all(-1)
+
+    # ---- verdicts (exact meshes when collision.exact_check) ----------------------------
+    @functools.cached_property
+    def exact(self):
+        """The :class:`hatraj.mesh_check.MeshChecker` of this robot (built on first use)."""
+        from hatraj.mesh_check import MeshChecker
+
+        return MeshChecker(self)
+
+    def trajectories_verdict(
+        self, trajs: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> np.ndarray:
+        """Strict verdict for each of ``trajs [B, T, 6]`` -> ``[B]`` int: index into
+        :data:`REASONS` of the first failure along the dense interpolation, or -1 (valid).
+
+        With ``collision.exact_check`` the verdict is the meshes' (capsules as pre-filter),
+        and the trajectory may start inside the clearance margin: a leading run of
+        configurations that are collision-free (mesh distance > 0) but closer than the
+        clearance is accepted, provided the trajectory then leaves the margin and never
+        re-enters it. Without it, the capsules decide at the full clearance everywhere."""
+        trajs = np.asarray(trajs, dtype=float)
+        if trajs.ndim != 3 or trajs.shape[-1] != DOF:
+            raise ValueError(f"trajs must be [B, T, {DOF}], got {trajs.shape}")
+        out = np.full(len(trajs), -1, dtype=np.int64)
+        if len(trajs) == 0:
+            return out
+        dense = self.densify(trajs)
+        if not self.cfg.exact_check:
+            r = self.invalid_reason(dense, obstacles)
+            for b in range(len(trajs)):
+                bad = np.nonzero(r[b] >= 0)[0]
+                out[b] = r[b, bad[0]] if len(bad) else -1
+            return out
+        for b in range(len(trajs)):
+            v = self.exact.check(dense[b], obstacles)
+            bad = v.reason >= 0
+            if bad.any():
+                first_clear = np.argmax(~bad) if (~bad).any() else 0  # must leave it
+                lead = np.arange(len(bad)) < first_clear
+                # leading margin run: collision-free and not a joint-limit failure
+                ok_lead = lead & (v.reason > 0) & (v.distance > 0.0)
+                bad &= ~ok_lead
+            idx = np.nonzero(bad)[0]
+            out[b] = v.reason[idx[0]] if len(idx) else -1
+        return out
 
     # ---- differentiable constraint cost (torch or numpy) -----------------------------
     def cost(self, q: Array, obstacles: Array | None = None, mask: Array | None = None) -> Array:

@@ -28,6 +28,7 @@ __all__ = [
     "IKConfig",
     "JerkConfig",
     "ModelConfig",
+    "RefineConfig",
     "RobotConfig",
     "SceneConfig",
     "SplitConfig",
@@ -147,12 +148,10 @@ class RobotConfig:
     srdf: str  # file name inside ur_description/srdf (self-collision pairs)
     tool_length: float  # EE frame = tool0 translated this far along tool0's z (F/T + plate)
     tool_radius: float  # radius of the F/T sensor + plate capsule
-    capsule_padding: float  # extra radius on the mesh-enclosing link capsules
 
     def check(self, name: str) -> None:
         _require(self.tool_length >= 0, f"{name}.tool_length", "must be >= 0")
         _require(self.tool_radius > 0, f"{name}.tool_radius", "must be > 0")
-        _require(self.capsule_padding >= 0, f"{name}.capsule_padding", "must be >= 0")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -164,8 +163,15 @@ class CollisionConfig:
     cost_margin: float  # safety margin (m) of the guidance cost C(q): penalise d < margin
     self_weight: float  # weight of the self-collision term in C
     floor_weight: float  # weight of the table-penetration term in C
+    capsules_per_link: int  # fast model: capsules fitted to each link's collision mesh
+    capsule_padding: float  # m added to every fitted capsule's radius
+    mesh_max_edge: float  # m, mesh triangles are subdivided to this edge length before fitting
+    exact_check: bool  # verdicts (dataset, strict check, start) on the real meshes (coal)
 
     def check(self, name: str) -> None:
+        _require(self.capsules_per_link >= 1, f"{name}.capsules_per_link", "must be >= 1")
+        _require(self.capsule_padding >= 0, f"{name}.capsule_padding", "must be >= 0")
+        _require(self.mesh_max_edge > 0, f"{name}.mesh_max_edge", "must be > 0 m")
         _require(0 < self.resolution <= 0.5, f"{name}.resolution", "must be in (0, 0.5] rad")
         _require(self.clearance >= 0, f"{name}.clearance", "must be >= 0")
         _require(self.cost_margin >= 0, f"{name}.cost_margin", "must be >= 0")
@@ -263,8 +269,14 @@ class GenerateConfig:
     rrtstar_iterations: int  # RRT* deterministic budget (iterations)
     shortcut: bool  # OMPL PathSimplifier.reduceVertices (random shortcuts) on the raw path
     smooth_bspline: bool  # OMPL PathSimplifier.smoothBSpline (checked)
+    resample: str  # keep_vertices (a valid path stays valid) | uniform (arc length)
 
     def check(self, name: str) -> None:
+        _require(
+            self.resample in ("keep_vertices", "uniform"),
+            f"{name}.resample",
+            "must be 'keep_vertices' or 'uniform'",
+        )
         _require(self.n_scenes >= 1, f"{name}.n_scenes", "must be >= 1")
         _require(self.shard_size >= 1, f"{name}.shard_size", "must be >= 1")
         _require(self.workers >= 0, f"{name}.workers", "must be >= 0 (0 = all cores)")
@@ -325,6 +337,7 @@ class ModelConfig:
     groups: int  # GroupNorm groups (must divide every width)
     emb_dim: int  # timestep / condition embedding size
     obstacle_dim: int  # PointNet feature size (paper: 64)
+    condition_q_goal: bool  # add the IK goal configuration to the condition (paper: false)
 
     def check(self, name: str) -> None:
         _require(self.base_width >= 1, f"{name}.base_width", "must be >= 1")
@@ -349,8 +362,17 @@ class DiffusionConfig:
     beta_start: float  # linear schedule only
     beta_end: float
     cosine_s: float
+    parameterization: str  # absolute (paper: normalized joints) | residual (from the IK line)
+    inpaint_goal: bool  # last waypoint fixed to the IK goal like the start (paper: false)
+    norm_eps: float  # smallest std of a normalized feature
 
     def check(self, name: str) -> None:
+        _require(
+            self.parameterization in ("absolute", "residual"),
+            f"{name}.parameterization",
+            "must be 'absolute' or 'residual'",
+        )
+        _require(self.norm_eps > 0, f"{name}.norm_eps", "must be > 0")
         _require(self.steps >= 2, f"{name}.steps", "must be >= 2")
         _require(
             self.schedule in ("cosine", "linear"), f"{name}.schedule", "must be cosine or linear"
@@ -448,7 +470,7 @@ class EvaluateConfig:
     orientation_tol_deg: float  # deg (paper: 10)
     seed: int
     warmup: int  # untimed warm-up calls per learned method
-    baselines: tuple[str, ...]  # any of "ik_line", "rrtconnect", "rrtstar"
+    baselines: tuple[str, ...]  # any of "ik_line", "ik_line_refined", "rrtconnect", "rrtstar"
     rrtconnect_iterations: int
     device: str  # "auto", "cpu" or "cuda"
     figures: bool
@@ -470,11 +492,32 @@ class EvaluateConfig:
         _require(self.warmup >= 0, f"{name}.warmup", "must be >= 0")
         for b in self.baselines:
             _require(
-                b in ("ik_line", "rrtconnect", "rrtstar"),
+                b in ("ik_line", "ik_line_refined", "rrtconnect", "rrtstar"),
                 f"{name}.baselines",
-                f"entries must be ik_line, rrtconnect or rrtstar (got {b!r})",
+                f"entries must be ik_line, ik_line_refined, rrtconnect or rrtstar (got {b!r})",
             )
         _require(self.rrtconnect_iterations >= 1, f"{name}.rrtconnect_iterations", "must be >= 1")
         _require(
             self.device in ("auto", "cpu", "cuda"), f"{name}.device", "must be auto, cpu or cuda"
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class RefineConfig:
+    """``refine:`` trajectory optimisation of sampled candidates (DiffusionSeeder-style)."""
+
+    enabled: bool
+    candidates: int  # the lowest-cost candidates per scene that are refined; -1 = all
+    iterations: int  # Adam steps on the interior waypoints
+    lr: float  # rad per step (Adam)
+    smooth_weight: float  # weight of sum ||q_{t+1} - 2 q_t + q_{t-1}||^2 (rad^2) vs C (m^2)
+
+    def check(self, name: str) -> None:
+        _require(
+            self.candidates == -1 or self.candidates >= 1,
+            f"{name}.candidates",
+            "must be -1 (all) or >= 1",
+        )
+        _require(self.iterations >= 0, f"{name}.iterations", "must be >= 0")
+        _require(self.lr > 0, f"{name}.lr", "must be > 0")
+        _require(self.smooth_weight >= 0, f"{name}.smooth_weight", "must be >= 0")

@@ -30,6 +30,7 @@ from hatraj.ddpm import (
     LossLoggingMixin,
     conditioned_eps,
     eval_mode,
+    impose_ends,
     jerk_term,
     load_checkpoint_module,
     schedule_from_params,
@@ -74,9 +75,9 @@ class ConsistencyDistiller(LossLoggingMixin, L.LightningModule):
         self.jerk_cfg = from_params(JerkConfig, hp["jerk"], "jerk")
         self.lambda_jerk = float(hp["lambda_jerk"])
         self.horizon = int(hp["horizon"])
-        self.sched = schedule_from_params(
-            from_params(DiffusionConfig, hp["diffusion"], "diffusion")
-        )
+        diffusion_cfg = from_params(DiffusionConfig, hp["diffusion"], "diffusion")
+        self.sched = schedule_from_params(diffusion_cfg)
+        self.inpaint_goal = diffusion_cfg.inpaint_goal
         if self.cfg.interval >= self.sched.steps:
             raise ValueError(
                 f"distill.interval={self.cfg.interval} must be < "
@@ -133,6 +134,7 @@ class ConsistencyDistiller(LossLoggingMixin, L.LightningModule):
                 generator,
                 return_chain,
                 stats,
+                inpaint_goal=self.inpaint_goal,
             )
 
     @classmethod
@@ -153,25 +155,24 @@ def consistency_distillation_loss(
     cond = Condition.from_batch(batch)
     sched = m.sched
     n = m.cfg.interval
-    x0 = m.normalizer.joints(batch["trajectory"])
+    x0 = m.normalizer.encode(batch["trajectory"], cond.q_start, cond.q_goal)
     B = x0.shape[0]
     k = torch.randint(0, sched.steps - n, (B,), device=x0.device)
     kn = k + n
     eps = torch.randn_like(x0)
-    x_kn = add_noise(sched, x0, kn, eps)
-    x_kn[:, 0] = x0[:, 0]
+    ends = m.inpaint_goal
+    x_kn = impose_ends(add_noise(sched, x0, kn, eps), x0, ends)
     with torch.no_grad():
         eps_t = m._eps(m.teacher, x_kn, kn, cond)
         x0_teacher = predict_x0(sched, x_kn, kn, eps_t)
-        q_k = renoise(sched, x0_teacher, k, eps_t)
-        q_k[:, 0] = x0[:, 0]
+        q_k = impose_ends(renoise(sched, x0_teacher, k, eps_t), x0, ends)
         f_target = predict_x0(sched, q_k, k, m._eps(m.target, q_k, k, cond))
-        f_target[:, 0] = x0[:, 0]
+        f_target = impose_ends(f_target, x0, ends)
     f_student = predict_x0(sched, x_kn, kn, m._eps(m.student, x_kn, kn, cond))
-    f_student = torch.cat([x0[:, :1], f_student[:, 1:]], dim=1)
+    f_student = impose_ends(f_student, x0, ends)
     w = sched.alpha_bar.to(x0)[kn]
     cd = (w * ((f_student - f_target) ** 2).flatten(1).mean(1)).mean()
     info = {"loss_cd": float(cd.detach())}
-    loss = cd + jerk_term(m, f_student, kn, info)
+    loss = cd + jerk_term(m, f_student, kn, cond, info)
     info["loss"] = float(loss.detach())
     return loss, info

@@ -37,6 +37,7 @@ __all__ = [
     "build_unet",
     "conditioned_eps",
     "eval_mode",
+    "impose_ends",
     "jerk_term",
     "load_checkpoint_module",
     "schedule_from_params",
@@ -53,6 +54,7 @@ def build_unet(cfg: ModelConfig, horizon: int) -> TemporalUNet:
         groups=cfg.groups,
         emb_dim=cfg.emb_dim,
         obstacle_dim=cfg.obstacle_dim,
+        condition_q_goal=cfg.condition_q_goal,
     )
 
 
@@ -101,20 +103,36 @@ def conditioned_eps(
         nz.goal(cond.goal_pose9),
         nz.capsules(cond.capsules, cond.capsule_mask),
         cond.capsule_mask,
+        nz.joints(cond.q_goal),
     )
 
 
+def impose_ends(x: torch.Tensor, x0: torch.Tensor, inpaint_goal: bool) -> torch.Tensor:
+    """``x [B, T, 6]`` with waypoint 0 (q_start, never noised) and, with ``inpaint_goal``,
+    the last waypoint (q_goal) taken from the clean ``x0`` (not in place)."""
+    x = torch.cat([x0[:, :1], x[:, 1:]], dim=1)
+    if inpaint_goal:
+        x = torch.cat([x[:, :-1], x0[:, -1:]], dim=1)
+    return x
+
+
 def jerk_term(
-    module: L.LightningModule, x0_hat: torch.Tensor, k: torch.Tensor, info: dict[str, float]
+    module: L.LightningModule,
+    x0_hat: torch.Tensor,
+    k: torch.Tensor,
+    cond: Condition,
+    info: dict[str, float],
 ) -> torch.Tensor:
-    """``lambda_jerk * lossJerk`` on a normalized clean estimate ``x0_hat [B, T, 6]`` noised at
-    ``k [B]`` (weighted by alpha_bar_k if ``jerk.alpha_bar_weighting``). The jerk is always
-    measured into ``info`` (both variants log it); it carries gradient only if lambda > 0."""
+    """``lambda_jerk * lossJerk`` on a network-space clean estimate ``x0_hat [B, T, 6]``
+    noised at ``k [B]`` under ``cond`` (weighted by alpha_bar_k if
+    ``jerk.alpha_bar_weighting``). The jerk is always measured into ``info`` (both variants
+    log it); it carries gradient only if lambda > 0."""
     lam = module.lambda_jerk
     with torch.set_grad_enabled(torch.is_grad_enabled() and lam > 0):
         cfg = module.jerk_cfg
         w = module.sched.alpha_bar.to(x0_hat)[k] if cfg.alpha_bar_weighting else None
-        jl, jinfo = jerk_loss(module.chain, module.normalizer.joints_inv(x0_hat), cfg, w)
+        q = module.normalizer.decode(x0_hat, cond.q_start, cond.q_goal)
+        jl, jinfo = jerk_loss(module.chain, q, cfg, w)
     info.update(jinfo)
     return lam * jl if lam > 0 else x0_hat.new_zeros(())
 
@@ -165,6 +183,7 @@ class DiffusionPlanner(LossLoggingMixin, L.LightningModule):
         self.lambda_jerk = float(hp["lambda_jerk"])
         self.horizon = int(hp["horizon"])
         self.sched = schedule_from_params(self.diffusion_cfg)
+        self.inpaint_goal = self.diffusion_cfg.inpaint_goal
 
     # ---- model ---------------------------------------------------------------------------
     def predict_eps(self, x: torch.Tensor, k: torch.Tensor, cond: Condition) -> torch.Tensor:
@@ -174,17 +193,15 @@ class DiffusionPlanner(LossLoggingMixin, L.LightningModule):
     def loss(self, batch: dict[str, torch.Tensor]) -> tuple[torch.Tensor, dict[str, float]]:
         """``diffusionTotLoss`` on one batch; returns ``(loss, info)``."""
         cond = Condition.from_batch(batch)
-        x0 = self.normalizer.joints(batch["trajectory"])
+        x0 = self.normalizer.encode(batch["trajectory"], cond.q_start, cond.q_goal)
         B = x0.shape[0]
         k = torch.randint(0, self.sched.steps, (B,), device=x0.device)
         eps = torch.randn_like(x0)
-        xk = add_noise(self.sched, x0, k, eps)
-        xk[:, 0] = x0[:, 0]  # q_start is given, never noised
+        xk = impose_ends(add_noise(self.sched, x0, k, eps), x0, self.inpaint_goal)
         eps_hat = self.predict_eps(xk, k, cond)
-        loss, info = diffusion_mse_loss(eps, eps_hat)
-        x0_hat = predict_x0(self.sched, xk, k, eps_hat)
-        x0_hat = torch.cat([x0[:, :1], x0_hat[:, 1:]], dim=1)
-        loss = loss + jerk_term(self, x0_hat, k, info)
+        loss, info = diffusion_mse_loss(eps, eps_hat, fixed_goal=self.inpaint_goal)
+        x0_hat = impose_ends(predict_x0(self.sched, xk, k, eps_hat), x0, self.inpaint_goal)
+        loss = loss + jerk_term(self, x0_hat, k, cond, info)
         info["loss"] = float(loss.detach())
         return loss, info
 
@@ -220,6 +237,7 @@ class DiffusionPlanner(LossLoggingMixin, L.LightningModule):
                 generator,
                 return_chain,
                 stats,
+                inpaint_goal=self.inpaint_goal,
             )
 
     # ---- persistence ---------------------------------------------------------------------

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from hatraj.baselines import baseline_planner
 from hatraj.collision import CollisionModel
 from hatraj.config import (
     EvaluateConfig,
@@ -30,35 +31,23 @@ from hatraj.config import (
     GuidanceConfig,
     IKConfig,
     JerkConfig,
+    RefineConfig,
     from_params,
 )
-from hatraj.consistency import ConsistencyDistiller
 from hatraj.dataset import read_table
-from hatraj.ddpm import DiffusionPlanner
-from hatraj.ik import solve_ik
-from hatraj.metrics import (
-    ee_jerk_ms,
-    ee_path_length,
-    final_manipulability,
-    final_pose_errors,
-    joint_jerk_ms,
-    select_best,
-)
-from hatraj.planning import plan_path
-from hatraj.sampling import Condition, constraint_cost
+from hatraj.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
+from hatraj.planner import Planner, PlanResult
 from hatraj.scene import Scene
-from hatraj.trajectory import resample_uniform
+from hatraj.selection import Selection, check_and_select
 
 __all__ = [
     "METHOD_LABELS",
     "EvaluationRun",
-    "baseline_planner",
-    "check_and_select",
-    "learned_planner",
     "load_test_scenes",
     "relative_claims",
+    "run_baseline",
     "run_evaluate",
-    "run_method",
+    "run_learned",
     "summarize",
 ]
 
@@ -68,11 +57,10 @@ METHOD_LABELS = {
     "consistency_jerk": "Consistency w/ jerk",
     "consistency_nojerk": "Consistency w/o jerk",
     "ik_line": "IK + joint line",
+    "ik_line_refined": "IK + joint line + refinement",
     "rrtconnect": "RRTConnect + shortcut",
     "rrtstar": "RRT* (generation budget)",
 }
-
-Planner = Callable[[Scene], np.ndarray]  # scene -> candidates [n, T, 6] (rad)
 
 
 def load_test_scenes(path: str | Path, limit: int = -1) -> list[Scene]:
@@ -94,44 +82,6 @@ def load_test_scenes(path: str | Path, limit: int = -1) -> list[Scene]:
     ]
 
 
-def check_and_select(
-    collision: CollisionModel, scene: Scene, cands: np.ndarray, cfg: EvaluateConfig
-) -> dict[str, Any]:
-    """Checks and max-manipulability selection for candidates ``[n, T, 6]`` of one scene."""
-    chain = collision.chain
-    n = len(cands)
-    if n == 0:
-        return {
-            "n": 0,
-            "paper": np.zeros(0, bool),
-            "strict": np.zeros(0, bool),
-            "best_paper": -1,
-            "best_strict": -1,
-            "pos_err": np.zeros(0),
-            "ang_err": np.zeros(0),
-            "manip": np.zeros(0),
-        }
-    pe, ae = final_pose_errors(chain, cands, scene.goal_position, scene.goal_rotation)
-    paper = (pe < cfg.position_tol) & (ae < math.radians(cfg.orientation_tol_deg))
-    strict = paper.copy()
-    strict &= np.all(cands[:, 0] == scene.q_start, axis=-1)
-    strict &= np.all(np.abs(cands) <= math.pi, axis=(1, 2))
-    idx = np.nonzero(strict)[0]
-    if len(idx):
-        strict[idx] = collision.trajectories_valid(cands[idx], scene.capsules)
-    manip = final_manipulability(chain, cands)
-    return {
-        "n": n,
-        "paper": paper,
-        "strict": strict,
-        "best_paper": select_best(paper, manip),
-        "best_strict": select_best(strict, manip),
-        "pos_err": pe,
-        "ang_err": ae,
-        "manip": manip,
-    }
-
-
 def _describe(
     collision: CollisionModel, scene: Scene, q: np.ndarray, dt: float
 ) -> dict[str, float]:
@@ -146,48 +96,139 @@ def _describe(
     }
 
 
-def run_method(
+def _row(
+    name: str,
+    scene: Scene,
+    collision: CollisionModel,
+    chk: Selection,
+    cands: np.ndarray,
+    elapsed_s: float,
+    dt: float,
+) -> dict[str, Any]:
+    """One result row of ``scene`` for ``name`` from fully checked candidates."""
+    row: dict[str, Any] = {
+        "method": name,
+        "scene_id": scene.scene_id,
+        "time_ms": 1e3 * elapsed_s,
+        "n_candidates": chk.n,
+        "n_pass_paper": int(chk.paper.sum()),
+        "n_pass_strict": int(chk.strict.sum()),
+        "success_paper": chk.best_paper >= 0,
+        "success_strict": chk.best_strict >= 0,
+        "raw_position_error_median": float(np.median(chk.pos_err)) if chk.n else float("nan"),
+        "raw_orientation_error_deg_median": float(np.degrees(np.median(chk.ang_err)))
+        if chk.n
+        else float("nan"),
+    }
+    for crit in ("paper", "strict"):
+        b = getattr(chk, f"best_{crit}")
+        desc = _describe(collision, scene, cands[b], dt) if b >= 0 else {}
+        for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
+            row[f"{k}_{crit}"] = desc.get(k, float("nan"))
+        row[f"position_error_{crit}"] = float(chk.pos_err[b]) if b >= 0 else float("nan")
+        row[f"orientation_error_deg_{crit}"] = (
+            math.degrees(float(chk.ang_err[b])) if b >= 0 else float("nan")
+        )
+    return row
+
+
+def _success_at(chk: Selection, counts: tuple[int, ...]) -> dict[str, bool]:
+    """Strict success with only the first ``c`` candidates, for each ``c`` of ``counts``."""
+    return {f"success_strict_at_{c}": bool(chk.strict[:c].any()) for c in counts}
+
+
+def run_learned(
     name: str,
     planner: Planner,
+    sampler: str,
     scenes: list[Scene],
-    collision: CollisionModel,
-    cfg: EvaluateConfig,
-    dt: float,
     warmup: int = 0,
     sync: Callable[[], None] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
 ) -> list[dict[str, Any]]:
-    """Plan, check and select on every scene; one result row per scene."""
+    """Rows of a learned method, produced by the user's :class:`Planner` itself.
+
+    Time per scene = one ``Planner.plan`` call in its user configuration (early-exit
+    selection, wall clock, GPU synchronised); the quality columns and pass rates come from
+    a second, fully checked call with the same seed (same candidates)."""
     for s in scenes[: min(warmup, len(scenes))]:
-        planner(s)
+        planner.plan(s, sampler=sampler)
     rows = []
     for i, s in enumerate(scenes):
         t0 = time.perf_counter()
-        cands = planner(s)
-        res = check_and_select(collision, s, cands, cfg)
+        planner.plan(s, sampler=sampler)
         if sync is not None:
             sync()
         elapsed = time.perf_counter() - t0
-        row: dict[str, Any] = {
-            "method": name,
-            "scene_id": s.scene_id,
-            "time_ms": 1e3 * elapsed,
-            "n_candidates": res["n"],
-            "n_pass_paper": int(res["paper"].sum()),
-            "n_pass_strict": int(res["strict"].sum()),
-            "success_paper": res["best_paper"] >= 0,
-            "success_strict": res["best_strict"] >= 0,
-        }
-        for crit in ("paper", "strict"):
-            b = res[f"best_{crit}"]
-            desc = _describe(collision, s, cands[b], dt) if b >= 0 else {}
-            for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
-                row[f"{k}_{crit}"] = desc.get(k, float("nan"))
-            row[f"position_error_{crit}"] = float(res["pos_err"][b]) if b >= 0 else float("nan")
-            row[f"orientation_error_deg_{crit}"] = (
-                math.degrees(float(res["ang_err"][b])) if b >= 0 else float("nan")
+        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True)
+        if res.selection is None:  # IK found no goal: nothing was sampled
+            chk = check_and_select(
+                planner.collision,
+                s.q_start,
+                s.goal_position,
+                s.goal_rotation,
+                s.capsules,
+                np.zeros((0, planner.gen_cfg.horizon, 6)),
+                planner.eval_cfg,
+                planner.dt,
             )
+            row = _row(name, s, planner.collision, chk, np.zeros((0,)), elapsed, planner.dt)
+        else:
+            cands = _selected_candidates(res)
+            row = _row(name, s, planner.collision, res.selection, cands, elapsed, planner.dt)
+            row.update(_success_at(res.selection, (1, 10, 50, 150)))
+            if res.selection_unrefined is not None:
+                row["success_strict_unrefined"] = res.selection_unrefined.best_strict >= 0
+        row.update({f"timing_{k}_ms": v for k, v in res.timing_ms.items()})
         rows.append(row)
+        if progress is not None:
+            progress(name, i + 1, len(scenes))
+    return rows
+
+
+def _selected_candidates(res: PlanResult) -> np.ndarray:
+    """Candidates array indexable by the selection's indices (only the selected one is
+    read: the others are placeholders of the right shape)."""
+    chk = res.selection
+    T = res.trajectory.shape[0] if res.trajectory is not None else 1
+    out = np.zeros((chk.n, T, 6))
+    for b in (chk.best_paper, chk.best_strict):
+        if b >= 0 and res.trajectory is not None:
+            out[b] = res.trajectory
+    return out
+
+
+def run_baseline(
+    name: str,
+    plan: Callable[[Scene], np.ndarray],
+    scenes: list[Scene],
+    collision: CollisionModel,
+    cfg: EvaluateConfig,
+    dt: float,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Plan, check and select on every scene with a baseline; one row per scene."""
+    rows = []
+    for i, s in enumerate(scenes):
+        t0 = time.perf_counter()
+        cands = plan(s)
+        chk = check_and_select(
+            collision, s.q_start, s.goal_position, s.goal_rotation, s.capsules, cands, cfg, dt
+        )
+        elapsed = time.perf_counter() - t0
+        full = check_and_select(
+            collision,
+            s.q_start,
+            s.goal_position,
+            s.goal_rotation,
+            s.capsules,
+            cands,
+            cfg,
+            dt,
+            full=True,
+        )
+        assert full.best_strict == chk.best_strict
+        rows.append(_row(name, s, collision, full, cands, elapsed, dt))
         if progress is not None:
             progress(name, i + 1, len(scenes))
     return rows
@@ -217,6 +258,14 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for crit in ("paper", "strict"):
         for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
             out[f"{k}_{crit}"] = _mean([r[f"{k}_{crit}"] for r in rows])
+    for k in ("raw_position_error_median", "raw_orientation_error_deg_median"):
+        vals = [r[k] for r in rows if k in r and r[k] == r[k]]
+        out[k] = float(np.median(vals)) if vals else None
+    extra = [k for k in rows[0] if k.startswith("success_strict_") or k.startswith("timing_")]
+    for k in extra:
+        vals = [float(r[k]) for r in rows if k in r]
+        scale = 100.0 if k.startswith("success") else 1.0
+        out[k] = scale * float(np.mean(vals)) if vals else None
     return out
 
 
@@ -252,76 +301,6 @@ def relative_claims(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, float
     return out
 
 
-# ---- planners ------------------------------------------------------------------------------
-def learned_planner(
-    model: DiffusionPlanner | ConsistencyDistiller,
-    collision: CollisionModel,
-    n: int,
-    guidance: GuidanceConfig,
-    seed: int,
-) -> Planner:
-    """Candidates from a trained model with constraint guidance, one scene per call."""
-    gen_device = model.device
-    generator = torch.Generator(device=gen_device).manual_seed(seed)
-
-    def plan(scene: Scene) -> np.ndarray:
-        cond = Condition.from_scenes([scene]).to(gen_device)
-        cost = constraint_cost(collision, cond.repeat(n))
-        res = model.sample(cond, n, cost, guidance, generator)
-        q = res.trajectories[0].double().cpu().numpy()
-        q[:, 0] = scene.q_start  # bit-exact start (the samplers impose it in float32)
-        return q
-
-    return plan
-
-
-def baseline_planner(
-    name: str,
-    collision: CollisionModel,
-    ik_cfg: IKConfig,
-    gen: GenerateConfig,
-    rrtconnect_iterations: int,
-    seed: int,
-) -> Planner:
-    """What a user would pick instead: IK goal + straight joint line, RRTConnect + shortcut
-    (first solution), or RRT* with the dataset's budget; one candidate, resampled to T."""
-    rng = np.random.default_rng(seed)
-    T = gen.horizon
-
-    def plan(scene: Scene) -> np.ndarray:
-        ik = solve_ik(
-            collision, scene.goal_position, scene.goal_rotation, ik_cfg, rng, scene.capsules
-        )
-        if not ik.success:
-            return np.zeros((0, T, 6))
-        if name == "ik_line":
-            path = np.stack([scene.q_start, ik.q])
-        else:
-            a, b = (ik.q, scene.q_start) if gen.plan_reversed else (scene.q_start, ik.q)
-            star = name == "rrtstar"
-            out = plan_path(
-                collision,
-                scene.capsules,
-                a,
-                b,
-                name,
-                max_iterations=gen.rrtstar_iterations if star else rrtconnect_iterations,
-                range_=gen.rrtstar_range if star else 0.0,
-                goal_bias=gen.goal_bias,
-                shortcut=not star,
-                smooth_bspline=False,
-                stop_at_first=not star,
-            )
-            if out.path is None:
-                return np.zeros((0, T, 6))
-            path = out.path[::-1] if gen.plan_reversed else out.path
-        traj = resample_uniform(path, T)
-        traj[0], traj[-1] = scene.q_start, ik.q
-        return traj[None]
-
-    return plan
-
-
 def evaluation_context(params: Mapping[str, Any]) -> dict[str, Any]:
     """Typed configs the evaluation needs, from params."""
     return {
@@ -332,6 +311,7 @@ def evaluation_context(params: Mapping[str, Any]) -> dict[str, Any]:
             GuidanceConfig, params.get("consistency_guidance"), "consistency_guidance"
         ),
         "ik": from_params(IKConfig, params.get("ik"), "ik"),
+        "refine": from_params(RefineConfig, params.get("refine"), "refine"),
         "generate": from_params(GenerateConfig, params.get("generate"), "generate"),
     }
 
@@ -377,25 +357,28 @@ def run_evaluate(
     models_dir = Path(models_dir)
     models: dict[str, Any] = {}
     rows: list[dict[str, Any]] = []
-    for kind, cls, guide, subset in (
-        ("consistency", ConsistencyDistiller, ctx["cm_guidance"], scenes),
-        ("diffusion", DiffusionPlanner, ctx["guidance"], scenes[:n_diff]),
-    ):
-        for v in ("jerk", "nojerk"):
-            name = f"{kind}_{v}"
-            model = cls.from_checkpoint(models_dir / f"{kind}-{v}.ckpt").to(device)
-            models[name] = model
-            if not subset:
-                continue
-            plan = learned_planner(model, collision, cfg.n_candidates, guide, cfg.seed)
-            rows += run_method(name, plan, subset, collision, cfg, dt, cfg.warmup, sync, progress)
+    for v in ("jerk", "nojerk"):
+        planner = Planner.load(models_dir / f"consistency-{v}.ckpt", str(device), params)
+        models[f"consistency_{v}"] = planner.consistency
+        models[f"diffusion_{v}"] = planner.diffusion
+        for kind, subset in (("consistency", scenes), ("diffusion", scenes[:n_diff])):
+            if subset:
+                rows += run_learned(
+                    f"{kind}_{v}", planner, kind, subset, cfg.warmup, sync, progress
+                )
     if cfg.baselines:
         seed_ompl(cfg.seed)
     for b in cfg.baselines:
         plan = baseline_planner(
-            b, collision, ctx["ik"], ctx["generate"], cfg.rrtconnect_iterations, cfg.seed
+            b,
+            collision,
+            ctx["ik"],
+            ctx["generate"],
+            cfg.rrtconnect_iterations,
+            cfg.seed,
+            ctx["refine"],
         )
-        rows += run_method(b, plan, scenes, collision, cfg, dt, 0, None, progress)
+        rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress)
     summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}
     summary = {m: s for m, s in summary.items() if s.get("scenes", 0) > 0}
     return EvaluationRun(summary, relative_claims(summary), rows, models, scenes, str(device))

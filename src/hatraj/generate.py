@@ -35,7 +35,7 @@ from hatraj.dataset import rows_to_table, write_table_atomic
 from hatraj.ik import solve_ik
 from hatraj.planning import plan_path, seed_ompl
 from hatraj.scene import goal_pose9, sample_human
-from hatraj.trajectory import path_length, resample_uniform
+from hatraj.trajectory import path_length, resample_path
 
 __all__ = ["generate_scene", "generate_shard", "run_generate", "shard_path"]
 
@@ -111,9 +111,9 @@ def generate_scene(
     if out.path is None:
         return None, f"plan_{out.reason}"
     path = out.path[::-1] if gen.plan_reversed else out.path
-    traj = resample_uniform(path, gen.horizon)
+    traj = resample_path(path, gen.horizon, gen.resample)
     traj[0], traj[-1] = q_start, ik.q
-    reason = collision.trajectory_reason(traj, obs)
+    reason = int(collision.trajectories_verdict(traj[None], obs)[0])
     if reason >= 0:
         return None, f"resampled_{REASONS[reason]}"
     row = {

@@ -12,9 +12,11 @@ from hatraj._array import Array, xp
 
 __all__ = [
     "capsule_distance",
+    "fit_capsule_set",
     "fit_enclosing_capsule",
     "point_capsule_distance",
     "segment_distance",
+    "subdivide_triangles",
 ]
 
 _EPS = 1e-12
@@ -74,26 +76,99 @@ def point_capsule_distance(x: Array, p: Array, q: Array, r: Array) -> Array:
 def fit_enclosing_capsule(points: np.ndarray, padding: float = 0.0) -> tuple[np.ndarray, ...]:
     """A capsule ``(p1 [3], p2 [3], radius)`` containing every point of ``points [V, 3]``.
 
-    The axis is the principal direction of the points, through the centre of their
-    cross-section's bounding box; the radius is the largest distance to that axis plus
-    ``padding``; the endpoints are the tightest that keep each point inside the end caps.
+    Each of the three principal directions of the points is tried as the axis (through the
+    centre of the cross-section's bounding box); the radius is the largest distance to that
+    axis plus ``padding``, the endpoints the tightest that keep each point inside the end
+    caps; the thinnest capsule is returned (the shortest among equally thin ones).
     """
     pts = np.asarray(points, dtype=float)
     if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
         raise ValueError(f"points must be [V >= 2, 3], got {pts.shape}")
-    centre = pts.mean(0)
-    _, _, vt = np.linalg.svd(pts - centre, full_matrices=False)
-    axis = vt[0]
-    u, v = vt[1], vt[2]
-    pu, pv = (pts - centre) @ u, (pts - centre) @ v
-    centre = centre + u * 0.5 * (pu.max() + pu.min()) + v * 0.5 * (pv.max() + pv.min())
-    rel = pts - centre
-    s = rel @ axis
-    perp2 = np.maximum((rel * rel).sum(1) - s * s, 0.0)
-    radius = float(np.sqrt(perp2.max())) + padding
-    half = np.sqrt(np.maximum(radius * radius - perp2, 0.0))
-    lo = float(np.min(s + half))  # start of the segment: every point has s >= lo - half
-    hi = float(np.max(s - half))
-    if lo > hi:
-        lo = hi = 0.5 * (lo + hi)
-    return centre + lo * axis, centre + hi * axis, radius
+    mean = pts.mean(0)
+    _, _, vt = np.linalg.svd(pts - mean, full_matrices=False)
+    best, best_vol = None, (np.inf, np.inf)
+    for a in range(len(vt)):
+        axis = vt[a]
+        u, v = vt[(a + 1) % 3], vt[(a + 2) % 3]
+        pu, pv = (pts - mean) @ u, (pts - mean) @ v
+        centre = mean + u * 0.5 * (pu.max() + pu.min()) + v * 0.5 * (pv.max() + pv.min())
+        rel = pts - centre
+        s = rel @ axis
+        perp2 = np.maximum((rel * rel).sum(1) - s * s, 0.0)
+        radius = float(np.sqrt(perp2.max())) + padding
+        half = np.sqrt(np.maximum(radius * radius - perp2, 0.0))
+        lo = float(np.min(s + half))  # start of the segment: every point has s >= lo - half
+        hi = float(np.max(s - half))
+        if lo > hi:
+            lo = hi = 0.5 * (lo + hi)
+        cap = (centre + lo * axis, centre + hi * axis, radius)
+        score = (round(radius, 4), hi - lo)
+        if best is None or score < best_vol:
+            best, best_vol = cap, score
+    return best
+
+
+def _capsule_volume(p1: np.ndarray, p2: np.ndarray, r: float) -> float:
+    return float(np.pi * r * r * (np.linalg.norm(p2 - p1) + 4.0 * r / 3.0))
+
+
+def subdivide_triangles(
+    vertices: np.ndarray, triangles: np.ndarray, max_edge: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split triangles at edge midpoints (1 -> 4) until no edge is longer than ``max_edge``
+    (m). The small triangles cover the original surface exactly. Returns ``(vertices [V', 3],
+    triangles [F', 3])``."""
+    verts = np.asarray(vertices, dtype=float)
+    tris = np.asarray(triangles, dtype=np.int64)
+    if max_edge <= 0:
+        raise ValueError(f"max_edge must be > 0, got {max_edge}")
+    done, todo = [], verts[tris]  # [F, 3, 3] corner coordinates
+    while len(todo):
+        e = np.linalg.norm(todo - np.roll(todo, -1, axis=1), axis=-1).max(-1)
+        done.append(todo[e <= max_edge])
+        big = todo[e > max_edge]
+        a, b, c = big[:, 0], big[:, 1], big[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        todo = np.concatenate(
+            [np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))]
+        )
+    corners = np.concatenate(done).reshape(-1, 3)
+    uniq, inv = np.unique(np.round(corners, 12), axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1, 3)
+
+
+def fit_capsule_set(
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    count: int,
+    padding: float = 0.0,
+    max_edge: float = 0.01,
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """``count`` capsules whose union contains every triangle of a mesh.
+
+    The mesh is first subdivided so that no edge exceeds ``max_edge`` (m). Greedy binary
+    splitting: start with all triangles in one group, then repeatedly split the
+    group whose enclosing capsule is largest (by volume) at the median of its triangle
+    centroids along the group's principal axis. Each group's capsule encloses every vertex
+    of every triangle assigned to it; a capsule is convex, so it contains those triangles
+    whole, and the union of the capsules contains the mesh surface exactly (no sampling).
+    ``vertices [V, 3]`` m, ``triangles [F, 3]`` int; returns ``[(p1 [3], p2 [3], radius)]``.
+    """
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count}")
+    tris = np.asarray(triangles, dtype=np.int64)
+    if tris.ndim != 2 or tris.shape[1] != 3 or len(tris) == 0:
+        raise ValueError(f"triangles must be [F >= 1, 3], got {tris.shape}")
+    verts, tris = subdivide_triangles(vertices, tris, max_edge)
+    centroids = verts[tris].mean(1)
+
+    def fit(group: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        return fit_enclosing_capsule(verts[np.unique(tris[group])], padding)
+
+    c = centroids - centroids.mean(0)
+    _, _, vt = np.linalg.svd(c, full_matrices=False)
+    s = c @ vt[0]
+    edges = np.linspace(s.min(), s.max(), count + 1)
+    slab = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, count - 1)
+    caps = [fit(np.nonzero(slab == i)[0]) for i in range(count) if np.any(slab == i)]
+    return caps

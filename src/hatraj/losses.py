@@ -17,13 +17,16 @@ Info = dict[str, float]
 
 
 def diffusion_mse_loss(
-    eps: torch.Tensor, eps_hat: torch.Tensor, fixed_start: bool = True
+    eps: torch.Tensor, eps_hat: torch.Tensor, fixed_start: bool = True, fixed_goal: bool = False
 ) -> tuple[torch.Tensor, Info]:
     """The paper's ``diffusionMSE`` ||eps - eps_hat||^2, averaged; waypoint 0 (always q_start,
-    imposed rather than denoised) is excluded when ``fixed_start``."""
+    imposed rather than denoised) is excluded when ``fixed_start``, the last waypoint (the
+    inpainted IK goal) when ``fixed_goal``."""
     err = (eps - eps_hat) ** 2
     if fixed_start:
         err = err[:, 1:]
+    if fixed_goal:
+        err = err[:, :-1]
     loss = err.mean()
     return loss, {"loss_mse": float(loss.detach())}
 

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
+import zlib
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -22,14 +23,27 @@ from typing import Any
 import numpy as np
 import torch
 
-from hatraj.collision import CollisionModel
+from hatraj.baselines import baseline_planner
+from hatraj.collision import REASONS, CollisionModel
 from hatraj.components import make_collision_model
-from hatraj.config import ConfigError, load_params
+from hatraj.config import (
+    ConfigError,
+    EvaluateConfig,
+    GenerateConfig,
+    GuidanceConfig,
+    IKConfig,
+    JerkConfig,
+    RefineConfig,
+    from_params,
+    load_params,
+)
 from hatraj.consistency import ConsistencyDistiller
 from hatraj.ddpm import DiffusionPlanner
-from hatraj.evaluate import baseline_planner, check_and_select, evaluation_context
+from hatraj.ik import solve_ik
+from hatraj.refinement import refine_trajectories
 from hatraj.sampling import Condition, constraint_cost
 from hatraj.scene import Scene, SceneError
+from hatraj.selection import Selection, check_and_select
 
 __all__ = ["PlanResult", "Planner"]
 
@@ -51,6 +65,10 @@ class PlanResult:
     timing_ms: dict[str, float]  # sampling, guidance, checks, selection, fallback, total
     fallback_used: bool
     sampler: str
+    q_goal: np.ndarray | None = None  # [6] the IK goal configuration the plan aimed at
+    selection: Selection | None = None  # candidate checks (all candidates when full_check)
+    selection_unrefined: Selection | None = None  # the same before refinement (full_check)
+    warnings: list[str] = dataclasses.field(default_factory=list)
 
     def to_json(self) -> dict[str, Any]:
         """The CLI's output line."""
@@ -69,6 +87,7 @@ class PlanResult:
             "timing_ms": self.timing_ms,
             "fallback_used": self.fallback_used,
             "sampler": self.sampler,
+            "warnings": list(self.warnings),
         }
 
 
@@ -85,7 +104,12 @@ def _device(device: str) -> torch.device:
 
 
 class Planner:
-    """A trained diffusion or consistency planner with the project's collision model."""
+    """A trained diffusion or consistency planner with the project's collision model.
+
+    One call: validate the start (the real meshes), solve the max-manipulability valid IK
+    goal (DLS, :func:`hatraj.ik.solve_ik`), sample ``n`` guided candidates per scene
+    conditioned on it, refine the lowest-cost ones (``refine:``), check them strictly and
+    pick the max-manipulability valid one (:mod:`hatraj.selection`)."""
 
     def __init__(
         self,
@@ -98,12 +122,15 @@ class Planner:
         self.diffusion = diffusion
         self.collision = collision
         self.params = params
-        ctx = evaluation_context(params)
-        self.eval_cfg = ctx["cfg"]
-        self.guidance = ctx["guidance"]
-        self.cm_guidance = ctx["cm_guidance"]
-        self.dt = ctx["jerk"].dt
-        self._ctx = ctx
+        self.eval_cfg = from_params(EvaluateConfig, params.get("evaluate"), "evaluate")
+        self.guidance = from_params(GuidanceConfig, params.get("guidance"), "guidance")
+        self.cm_guidance = from_params(
+            GuidanceConfig, params.get("consistency_guidance"), "consistency_guidance"
+        )
+        self.refine_cfg = from_params(RefineConfig, params.get("refine"), "refine")
+        self.ik_cfg = from_params(IKConfig, params.get("ik"), "ik")
+        self.gen_cfg = from_params(GenerateConfig, params.get("generate"), "generate")
+        self.dt = from_params(JerkConfig, params.get("jerk"), "jerk").dt
         self._fallback = None
 
     @property
@@ -140,7 +167,7 @@ class Planner:
             hp = ckpt["hyper_parameters"]
         except Exception as exc:  # not a Lightning checkpoint
             raise ValueError(f"{path}: not a hatraj checkpoint ({exc})") from exc
-        for key in ("guidance", "consistency_guidance", "evaluate", "jerk"):
+        for key in ("guidance", "consistency_guidance", "evaluate", "jerk", "refine", "ik"):
             if key not in p:
                 raise ConfigError(f"params: section '{key}' is needed by the planner")
         ip = dict(p)
@@ -155,31 +182,37 @@ class Planner:
         raise ValueError(f"{path}: not a hatraj diffusion or consistency checkpoint")
 
     # ---- planning ------------------------------------------------------------------------
-    def check_scene(self, scene: Scene) -> None:
-        """Raise :class:`SceneError` if q_start is not a valid configuration here."""
-        reason = int(self.collision.invalid_reason(scene.q_start, scene.capsules))
-        if reason >= 0:
-            from hatraj.collision import REASONS
-
+    def check_scene(self, scene: Scene) -> list[str]:
+        """Validate q_start on the real meshes: raise :class:`SceneError` (naming the pair
+        in contact) if it is out of the joint limits or in collision; return warnings if it
+        is collision-free but inside the clearance margin (the plan must leave it)."""
+        q = np.asarray(scene.q_start, float)[None]
+        if self.collision.cfg.exact_check:
+            v = self.collision.exact.check(q, scene.capsules)
+            r, d, pair = int(v.reason[0]), float(v.distance[0]), v.closest[0]
+        else:
+            r = int(self.collision.invalid_reason(q, scene.capsules)[0])
+            d, pair = (-1.0 if r > 0 else 1.0), REASONS[max(r, 0)]
+        if r == 0:
             raise SceneError(
-                f"scene '{scene.scene_id}': 'q_start' is not a valid configuration "
-                f"({REASONS[reason]} check fails); move the start out of collision"
+                f"scene '{scene.scene_id}': 'q_start' is outside the joint limits [-pi, pi]"
             )
+        if r > 0 and d <= 0.0:
+            raise SceneError(
+                f"scene '{scene.scene_id}': 'q_start' is in collision ({REASONS[r]}: {pair}, "
+                f"{1e3 * d:.1f} mm); move the start out of collision"
+            )
+        if r > 0:
+            return [
+                f"scene '{scene.scene_id}': q_start is {1e3 * d:.1f} mm from collision "
+                f"({pair}), inside the {1e3 * self.collision.cfg.clearance:.0f} mm clearance; "
+                "the plan must leave the margin"
+            ]
+        return []
 
-    def plan(
-        self,
-        scene: Scene,
-        n_candidates: int = 150,
-        sampler: str = "consistency",
-        steps: Sequence[int] | int | None = None,
-        seed: int | None = None,
-        fallback: str | None = None,
-    ) -> PlanResult:
-        """Sample ``n_candidates`` guided candidates, check them (paper and strict), return
-        the strict max-manipulability one (``steps``: the consistency timesteps, or an int M
-        for M evenly spaced ones; ignored by diffusion). ``fallback="rrtconnect"`` plans with
-        OMPL when no candidate passes."""
-        return self.plan_batch([scene], n_candidates, sampler, steps, seed, fallback)[0]
+    def plan(self, scene: Scene, **kwargs: Any) -> PlanResult:
+        """One scene; keyword arguments as :meth:`plan_batch`."""
+        return self.plan_batch([scene], **kwargs)[0]
 
     def _timesteps(self, steps: Sequence[int] | int | None) -> tuple[int, ...] | None:
         if steps is None:
@@ -191,75 +224,166 @@ class Planner:
             return tuple(int(np.rint(v)) for v in np.linspace(K - 1, 0, steps))
         return tuple(int(s) for s in steps)
 
+    def solve_goal(self, scene: Scene, seed: int) -> np.ndarray | None:
+        """The max-manipulability valid IK configuration ``[6]`` of the scene's goal pose
+        (None if IK finds none)."""
+        rng = np.random.default_rng([seed, zlib.crc32(scene.scene_id.encode())])
+        ik = solve_ik(
+            self.collision,
+            scene.goal_position,
+            scene.goal_rotation,
+            self.ik_cfg,
+            rng,
+            scene.capsules,
+        )
+        return ik.q if ik.success else None
+
     def plan_batch(
         self,
         scenes: Sequence[Scene],
-        n_candidates: int = 150,
+        *,
+        n_candidates: int | None = None,
         sampler: str = "consistency",
         steps: Sequence[int] | int | None = None,
         seed: int | None = None,
         fallback: str | None = None,
+        refine: bool | None = None,
+        full_check: bool = False,
     ) -> list[PlanResult]:
-        """Plan several scenes with one batched sampler call (``S * n`` candidates)."""
+        """Plan several scenes with one batched sampler call (``S * n`` candidates).
+
+        ``n_candidates`` defaults to ``evaluate.n_candidates``; ``steps``: the consistency
+        timesteps, or an int M for M evenly spaced ones (ignored by diffusion);
+        ``refine`` overrides ``refine.enabled``; ``fallback="rrtconnect"`` plans with OMPL
+        when no candidate passes; ``full_check`` checks every candidate (pass rates, and
+        the unrefined candidates too) instead of stopping at the selected one."""
         if sampler not in ("consistency", "diffusion"):
             raise ValueError(f"sampler must be 'consistency' or 'diffusion', got {sampler!r}")
         if sampler == "consistency" and self.consistency is None:
             raise ValueError("this is a diffusion checkpoint: use sampler='diffusion'")
         if fallback not in (None, "rrtconnect"):
             raise ValueError(f"fallback must be None or 'rrtconnect', got {fallback!r}")
+        n = self.eval_cfg.n_candidates if n_candidates is None else int(n_candidates)
+        if n < 1:
+            raise ValueError(f"n_candidates must be >= 1, got {n}")
         if not scenes:
             return []
+        do_refine = self.refine_cfg.enabled if refine is None else bool(refine)
+        seed = int(seed) if seed is not None else self.eval_cfg.seed
         dev = self.device
-        cond = Condition.from_scenes(scenes).to(dev)
-        cost = constraint_cost(self.collision, cond.repeat(n_candidates))
-        gen = torch.Generator(device=dev).manual_seed(
-            int(seed) if seed is not None else self.eval_cfg.seed
-        )
-        stats: dict[str, float] = {}
         t0 = time.perf_counter()
-        if sampler == "consistency":
-            res = self.consistency.sample(
-                cond,
-                n_candidates,
-                cost,
-                self.cm_guidance,
-                gen,
-                timesteps=self._timesteps(steps),
-                stats=stats,
-            )
-        else:
-            res = self.diffusion.sample(cond, n_candidates, cost, self.guidance, gen, stats=stats)
-        trajs = res.trajectories.double().cpu().numpy()
-        t_sample = time.perf_counter() - t0
-        out = []
-        for i, s in enumerate(scenes):
-            q = trajs[i]
-            q[:, 0] = s.q_start
-            out.append(
-                self._select(
-                    s,
-                    q,
-                    t_sample / len(scenes),
-                    stats.get("guidance_s", 0.0) / len(scenes),
+        warnings = [self.check_scene(s) for s in scenes]
+        goals = [self.solve_goal(s, seed) for s in scenes]
+        t_ik = time.perf_counter() - t0
+        live = [i for i, g in enumerate(goals) if g is not None]
+        out: list[PlanResult | None] = [None] * len(scenes)
+        for i in set(range(len(scenes))) - set(live):
+            out[i] = self._failed(scenes[i], sampler, warnings[i] + ["IK found no valid goal"])
+        if live:
+            sub = [scenes[i] for i in live]
+            cond = Condition.from_scenes(sub, np.stack([goals[i] for i in live])).to(dev)
+            rep = cond.repeat(n)
+            cost = constraint_cost(self.collision, rep)
+            gen = torch.Generator(device=dev).manual_seed(seed)
+            stats: dict[str, float] = {}
+            t1 = time.perf_counter()
+            if sampler == "consistency":
+                res = self.consistency.sample(
+                    cond,
+                    n,
+                    cost,
+                    self.cm_guidance,
+                    gen,
+                    timesteps=self._timesteps(steps),
+                    stats=stats,
+                )
+            else:
+                res = self.diffusion.sample(cond, n, cost, self.guidance, gen, stats=stats)
+            q = res.trajectories.reshape(len(sub) * n, *res.trajectories.shape[2:])
+            t_sample = time.perf_counter() - t1
+            raw = q.double().cpu().numpy().reshape(len(sub), n, *q.shape[1:])
+            t2 = time.perf_counter()
+            refined = self._refine(q, cost, len(sub), n) if do_refine else None
+            t_refine = time.perf_counter() - t2
+            for j, i in enumerate(live):
+                cands = raw[j] if refined is None else refined[j]
+                timing = {
+                    "ik": 1e3 * t_ik / len(scenes),
+                    "sampling": 1e3 * t_sample / len(sub),
+                    "guidance": 1e3 * stats.get("guidance_s", 0.0) / len(sub),
+                    "refinement": 1e3 * t_refine / len(sub),
+                }
+                r = self._select(
+                    scenes[i],
+                    goals[i],
+                    cands,
+                    timing,
                     fallback,
                     sampler,
+                    full_check,
+                    raw[j] if (full_check and refined is not None) else None,
                 )
-            )
-        return out
+                r.warnings = warnings[i] + r.warnings
+                out[i] = r
+        return [r for r in out if r is not None]
+
+    def _refine(self, q: torch.Tensor, cost, S: int, n: int) -> np.ndarray:
+        """Refine the ``refine.candidates`` lowest-cost candidates of each scene
+        (``q [S * n, T, 6]``); returns all candidates ``[S, n, T, 6]`` (float64)."""
+        cfg = self.refine_cfg
+        with torch.no_grad():
+            c = cost(q).reshape(S, n)
+        k = n if cfg.candidates < 0 else min(cfg.candidates, n)
+        pick = torch.argsort(c, dim=1)[:, :k]  # [S, k]
+        flat = (pick + torch.arange(S, device=q.device)[:, None] * n).reshape(-1)
+        sub_cost = cost.subset(flat)
+        fixed_goal = bool(self.diffusion.inpaint_goal)
+        better = refine_trajectories(q[flat], sub_cost, cfg, fixed_goal=fixed_goal)
+        out = q.detach().clone()
+        out[flat] = better.to(out.dtype)
+        return out.double().cpu().numpy().reshape(S, n, *q.shape[1:])
+
+    def _failed(self, scene: Scene, sampler: str, warnings: list[str]) -> PlanResult:
+        nan = float("nan")
+        return PlanResult(
+            scene.scene_id,
+            None,
+            self.dt,
+            False,
+            False,
+            nan,
+            nan,
+            nan,
+            nan,
+            0,
+            {"total": 0.0},
+            False,
+            sampler,
+            None,
+            None,
+            None,
+            warnings,
+        )
 
     def _select(
         self,
         scene: Scene,
+        q_goal: np.ndarray,
         cands: np.ndarray,
-        t_sample: float,
-        t_guide: float,
+        timing: dict[str, float],
         fallback: str | None,
         sampler: str,
+        full_check: bool,
+        unrefined: np.ndarray | None,
     ) -> PlanResult:
+        cands = np.array(cands)
+        cands[:, 0] = scene.q_start  # bit-exact start (the samplers work in float32)
+        if self.diffusion.inpaint_goal:
+            cands[:, -1] = q_goal
         t0 = time.perf_counter()
-        chk = check_and_select(self.collision, scene, cands, self.eval_cfg)
+        chk = self._check(scene, cands, full_check)
         t1 = time.perf_counter()
-        best = chk["best_strict"]
+        best = chk.best_strict
         used = False
         t_fb = 0.0
         if best < 0 and fallback == "rrtconnect":
@@ -271,50 +395,69 @@ class Planner:
                 self._fallback = baseline_planner(
                     "rrtconnect",
                     self.collision,
-                    self._ctx["ik"],
-                    self._ctx["generate"],
+                    self.ik_cfg,
+                    self.gen_cfg,
                     self.eval_cfg.rrtconnect_iterations,
                     self.eval_cfg.seed,
                 )
             fb = self._fallback(scene)
             t_fb = time.perf_counter() - t2
             if len(fb):
-                fchk = check_and_select(self.collision, scene, fb, self.eval_cfg)
-                if fchk["best_strict"] >= 0:
-                    cands, chk, best, used = fb, fchk, fchk["best_strict"], True
-        sel = best if best >= 0 else chk["best_paper"]
-        t_select = time.perf_counter() - t1 - t_fb
+                fchk = self._check(scene, fb, full_check)
+                if fchk.best_strict >= 0:
+                    cands, chk, best, used = fb, fchk, fchk.best_strict, True
+        sel = best if best >= 0 else chk.best_paper
         traj = cands[sel] if sel >= 0 else None
         clearance = float("nan")
         if traj is not None:
             dense = self.collision.densify(traj[None])[0]
             clearance = float(self.collision.clearance(dense, scene.capsules).min())
-        timing = {
-            "sampling": 1e3 * t_sample,
-            "guidance": 1e3 * t_guide,
-            "checks": 1e3 * (t1 - t0),
-            "selection": 1e3 * max(t_select, 0.0),
-            "fallback": 1e3 * t_fb,
-        }
+        timing = dict(timing)
+        timing["checks"] = 1e3 * (t1 - t0)
+        timing["fallback"] = 1e3 * t_fb
         timing["total"] = (
-            timing["sampling"] + timing["checks"] + timing["selection"] + timing["fallback"]
+            sum(timing[k] for k in ("ik", "sampling", "refinement", "checks"))
+            + (timing["fallback"])
         )
+        before = None
+        if unrefined is not None:
+            u = np.array(unrefined)
+            u[:, 0] = scene.q_start
+            if self.diffusion.inpaint_goal:
+                u[:, -1] = q_goal
+            before = self._check(scene, u, True)
         return PlanResult(
             scene_id=scene.scene_id,
             trajectory=traj,
             dt=self.dt,
-            success=bool(chk["best_paper"] >= 0),
+            success=bool(chk.best_paper >= 0),
             success_strict=bool(best >= 0),
-            position_error_m=float(chk["pos_err"][sel]) if sel >= 0 else float("nan"),
-            orientation_error_deg=math.degrees(float(chk["ang_err"][sel]))
+            position_error_m=float(chk.pos_err[sel]) if sel >= 0 else float("nan"),
+            orientation_error_deg=math.degrees(float(chk.ang_err[sel]))
             if sel >= 0
             else float("nan"),
             min_clearance_m=clearance,
-            manipulability=float(chk["manip"][sel]) if sel >= 0 else float("nan"),
-            n_valid_candidates=int(chk["strict"].sum()),
+            manipulability=float(chk.manip[sel]) if sel >= 0 else float("nan"),
+            n_valid_candidates=int(chk.strict.sum()),
             timing_ms=timing,
             fallback_used=used,
             sampler="rrtconnect" if used else sampler,
+            q_goal=q_goal,
+            selection=chk,
+            selection_unrefined=before,
+        )
+
+    def _check(self, scene: Scene, cands: np.ndarray, full: bool) -> Selection:
+        return check_and_select(
+            self.collision,
+            scene.q_start,
+            scene.goal_position,
+            scene.goal_rotation,
+            scene.capsules,
+            cands,
+            self.eval_cfg,
+            self.dt,
+            full=full,
         )
 
 

@@ -19,14 +19,16 @@ import torch
 
 from hatraj.collision import CollisionModel
 from hatraj.config import GuidanceConfig
-from hatraj.data import FeatureNormalizer
+from hatraj.data import FeatureNormalizer, straight_line
 from hatraj.diffusion import NoiseSchedule, posterior_mean, predict_x0, renoise
 
 __all__ = [
     "Condition",
+    "ConstraintCost",
     "CostFn",
     "EpsFn",
     "SampleResult",
+    "TrajectorySpace",
     "consistency_sample",
     "constraint_cost",
     "ddim_sample",
@@ -42,19 +44,20 @@ EpsFn = Callable[[torch.Tensor, torch.Tensor, "Condition"], torch.Tensor]
 @dataclasses.dataclass
 class Condition:
     """Raw (unnormalized) conditions of ``S`` scenes: ``q_start [S, 6]`` rad,
-    ``goal_pose9 [S, 9]``, ``capsules [S, N, 7]`` m, ``capsule_mask [S, N]``."""
+    ``goal_pose9 [S, 9]``, ``capsules [S, N, 7]`` m, ``capsule_mask [S, N]``, and the IK goal
+    configuration ``q_goal [S, 6]`` rad (the max-manipulability valid IK solution: used by
+    models trained with ``model.condition_q_goal``, ``diffusion.inpaint_goal`` or the
+    ``residual`` parameterization; ignored otherwise)."""
 
     q_start: torch.Tensor
     goal_pose9: torch.Tensor
     capsules: torch.Tensor
     capsule_mask: torch.Tensor
+    q_goal: torch.Tensor
 
     def __post_init__(self) -> None:
         S = self.q_start.shape[0]
-        for name, shape in (
-            ("q_start", (S, 6)),
-            ("goal_pose9", (S, 9)),
-        ):
+        for name, shape in (("q_start", (S, 6)), ("goal_pose9", (S, 9)), ("q_goal", (S, 6))):
             if tuple(getattr(self, name).shape) != shape:
                 raise ValueError(
                     f"{name} must be {list(shape)}, got {list(getattr(self, name).shape)}"
@@ -74,31 +77,43 @@ class Condition:
 
     def to(self, device: torch.device | str, dtype: torch.dtype = torch.float32) -> Condition:
         return Condition(
-            self.q_start.to(device, dtype),
-            self.goal_pose9.to(device, dtype),
-            self.capsules.to(device, dtype),
-            self.capsule_mask.to(device),
+            q_start=self.q_start.to(device, dtype),
+            goal_pose9=self.goal_pose9.to(device, dtype),
+            capsules=self.capsules.to(device, dtype),
+            capsule_mask=self.capsule_mask.to(device),
+            q_goal=self.q_goal.to(device, dtype),
         )
 
     @classmethod
-    def from_scenes(cls, scenes: Sequence[Any]) -> Condition:
-        """Conditions of :class:`hatraj.scene.Scene` objects, capsules zero-padded + mask."""
+    def from_scenes(cls, scenes: Sequence[Any], q_goal: np.ndarray | None = None) -> Condition:
+        """Conditions of :class:`hatraj.scene.Scene` objects, capsules zero-padded + mask;
+        ``q_goal [S, 6]`` (rad) defaults to zeros (for models that do not use it)."""
         n_max = max(len(s.capsules) for s in scenes)
         caps = torch.zeros(len(scenes), n_max, 7)
         mask = torch.zeros(len(scenes), n_max, dtype=torch.bool)
         for i, s in enumerate(scenes):
             caps[i, : len(s.capsules)] = torch.as_tensor(s.capsules, dtype=torch.float32)
             mask[i, : len(s.capsules)] = True
+        qg = np.zeros((len(scenes), 6)) if q_goal is None else np.asarray(q_goal, float)
         return cls(
-            torch.as_tensor(np.stack([s.q_start for s in scenes]), dtype=torch.float32),
-            torch.as_tensor(np.stack([s.goal_pose9 for s in scenes]), dtype=torch.float32),
-            caps,
-            mask,
+            q_start=torch.as_tensor(np.stack([s.q_start for s in scenes]), dtype=torch.float32),
+            goal_pose9=torch.as_tensor(
+                np.stack([s.goal_pose9 for s in scenes]), dtype=torch.float32
+            ),
+            capsules=caps,
+            capsule_mask=mask,
+            q_goal=torch.as_tensor(qg, dtype=torch.float32).reshape(len(scenes), 6),
         )
 
     @classmethod
     def from_batch(cls, batch: dict[str, torch.Tensor]) -> Condition:
-        return cls(batch["q_start"], batch["goal_pose9"], batch["capsules"], batch["capsule_mask"])
+        return cls(
+            q_start=batch["q_start"],
+            goal_pose9=batch["goal_pose9"],
+            capsules=batch["capsules"],
+            capsule_mask=batch["capsule_mask"],
+            q_goal=batch["q_goal"],
+        )
 
 
 @dataclasses.dataclass
@@ -111,16 +126,30 @@ class SampleResult:
     timesteps: list[int]
 
 
-def constraint_cost(collision: CollisionModel, cond: Condition) -> CostFn:
-    """``C`` of the paper's guided mean: the collision model's environment + self + table
-    cost summed over the horizon, for candidates laid out like ``cond`` (``B = S * n``
-    rows, each with its own scene's capsules)."""
+class ConstraintCost:
+    """``C`` of the paper's guided mean for candidates laid out like a condition ``cond``
+    (``B`` rows, each with its own scene's capsules): the collision model's environment +
+    self + table cost summed over the horizon, ``q [B, T, 6]`` rad -> ``[B]`` m^2."""
 
-    def cost(q: torch.Tensor) -> torch.Tensor:
-        c = collision.cost(q, cond.capsules[:, None], cond.capsule_mask[:, None])
-        return c.sum(-1)
+    def __init__(self, collision: CollisionModel, cond: Condition) -> None:
+        self.collision = collision
+        self.capsules = cond.capsules[:, None]
+        self.mask = cond.capsule_mask[:, None]
 
-    return cost
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        return self.collision.cost(q, self.capsules, self.mask).sum(-1)
+
+    def subset(self, rows: torch.Tensor) -> ConstraintCost:
+        """The same cost for the candidate rows ``rows [B']`` only."""
+        out = ConstraintCost.__new__(ConstraintCost)
+        out.collision = self.collision
+        out.capsules, out.mask = self.capsules[rows], self.mask[rows]
+        return out
+
+
+def constraint_cost(collision: CollisionModel, cond: Condition) -> ConstraintCost:
+    """:class:`ConstraintCost` for candidates laid out like ``cond``."""
+    return ConstraintCost(collision, cond)
 
 
 def guidance_eta(cfg: GuidanceConfig, k: int, steps: int) -> float:
@@ -131,18 +160,31 @@ def guidance_eta(cfg: GuidanceConfig, k: int, steps: int) -> float:
 def guide_step(
     x: torch.Tensor,
     cost: CostFn,
-    normalizer: FeatureNormalizer,
+    decode: Callable[[torch.Tensor], torch.Tensor],
     eta: float,
     max_grad_norm: float,
     stats: dict[str, float] | None = None,
+    fixed_goal: bool = False,
 ) -> torch.Tensor:
-    """One guidance update ``x - eta * grad_x C(q(x))`` on normalized ``x [B, T, 6]``; the
-    gradient is clipped per trajectory to ``max_grad_norm``; waypoint 0 is not moved.
+    """One guidance update ``x - eta * grad_x C(decode(x))`` on network-space ``x [B, T, 6]``
+    (``decode`` maps it to rad); the gradient is clipped per trajectory to
+    ``max_grad_norm``; waypoint 0 (and the last one with ``fixed_goal``) is not moved.
     ``stats["guidance_s"]`` accumulates the wall time spent here (when given)."""
     if eta <= 0:
         return x
     t0 = time.perf_counter() if stats is not None else 0.0
-    out = _guide(x, cost, normalizer, eta, max_grad_norm)
+    with torch.enable_grad():
+        xg = x.detach().requires_grad_(True)
+        c = cost(decode(xg))
+        (grad,) = torch.autograd.grad(c.sum(), xg)
+    grad = grad.clone()
+    grad[:, 0] = 0
+    if fixed_goal:
+        grad[:, -1] = 0
+    if max_grad_norm > 0:
+        norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
+        grad = grad * (max_grad_norm / norm).clamp(max=1.0)[:, None, None]
+    out = x - eta * grad
     if stats is not None:
         if out.is_cuda:
             torch.cuda.synchronize()
@@ -150,25 +192,46 @@ def guide_step(
     return out
 
 
-def _guide(
-    x: torch.Tensor, cost: CostFn, normalizer: FeatureNormalizer, eta: float, max_grad_norm: float
-) -> torch.Tensor:
-    with torch.enable_grad():
-        xg = x.detach().requires_grad_(True)
-        c = cost(normalizer.joints_inv(xg))
-        (grad,) = torch.autograd.grad(c.sum(), xg)
-    grad = grad.clone()
-    grad[:, 0] = 0
-    if max_grad_norm > 0:
-        norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
-        grad = grad * (max_grad_norm / norm).clamp(max=1.0)[:, None, None]
-    return x - eta * grad
+class TrajectorySpace:
+    """The network space of ``B = S * n`` candidates: conversion to rad, the imposed ends
+    (waypoint 0 = q_start; the last = q_goal when ``inpaint_goal``) and the joint-limit
+    projection, for a repeated condition ``rep`` and horizon ``T``."""
 
+    def __init__(
+        self, normalizer: FeatureNormalizer, rep: Condition, horizon: int, inpaint_goal: bool
+    ) -> None:
+        self.normalizer, self.rep, self.inpaint_goal = normalizer, rep, inpaint_goal
+        line = straight_line(rep.q_start, rep.q_goal, horizon)
+        self.ref = normalizer.encode(line, rep.q_start, rep.q_goal)  # [B, T, 6]
 
-def _limits(normalizer: FeatureNormalizer) -> tuple[torch.Tensor, torch.Tensor]:
-    lo = normalizer.joints(torch.full_like(normalizer.joint_mean, -math.pi))
-    hi = normalizer.joints(torch.full_like(normalizer.joint_mean, math.pi))
-    return lo, hi
+    def decode(self, x: torch.Tensor) -> torch.Tensor:
+        return self.normalizer.decode(x, self.rep.q_start, self.rep.q_goal)
+
+    def encode(self, q: torch.Tensor) -> torch.Tensor:
+        return self.normalizer.encode(q, self.rep.q_start, self.rep.q_goal)
+
+    def impose(self, x: torch.Tensor) -> torch.Tensor:
+        """Set the fixed waypoints (in place) and return ``x``."""
+        x[:, 0] = self.ref[:, 0]
+        if self.inpaint_goal:
+            x[:, -1] = self.ref[:, -1]
+        return x
+
+    def clamp(self, x: torch.Tensor) -> torch.Tensor:
+        """Project onto the joint limits [-pi, pi] (in rad) and return network space."""
+        return self.encode(self.decode(x).clamp(-math.pi, math.pi))
+
+    def guide(
+        self,
+        x: torch.Tensor,
+        cost: CostFn,
+        eta: float,
+        cfg: GuidanceConfig,
+        stats: dict[str, float] | None,
+    ) -> torch.Tensor:
+        return guide_step(
+            x, cost, self.decode, eta, cfg.max_grad_norm, stats, fixed_goal=self.inpaint_goal
+        )
 
 
 def _eps_from_x0(
@@ -185,29 +248,29 @@ def _initial_noise(
     normalizer: FeatureNormalizer,
     horizon: int,
     generator: torch.Generator | None,
-) -> tuple[Condition, torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """Repeated condition, normalized start, joint limits and N(0, I) noise with the start
-    imposed, ``x [S * n, T, 6]``."""
+    inpaint_goal: bool,
+) -> tuple[Condition, TrajectorySpace, torch.Tensor]:
+    """Repeated condition, its trajectory space and N(0, I) noise with the ends imposed,
+    ``x [S * n, T, 6]``."""
     rep = cond.repeat(n)
-    start = normalizer.joints(rep.q_start)
-    lo, hi = _limits(normalizer)
+    space = TrajectorySpace(normalizer, rep, horizon, inpaint_goal)
     x = torch.randn(rep.scenes, horizon, 6, generator=generator, device=cond.q_start.device)
-    x[:, 0] = start
-    return rep, start, lo, hi, x
+    return rep, space, space.impose(x)
 
 
 def _result(
     x: torch.Tensor,
-    normalizer: FeatureNormalizer,
-    rep: Condition,
+    space: TrajectorySpace,
     scenes: int,
     n: int,
     chain: list[torch.Tensor] | None,
     ks: list[int],
 ) -> SampleResult:
-    """Normalized ``x [S * n, T, 6]`` -> rad ``[S, n, T, 6]`` with the exact start."""
-    q = normalizer.joints_inv(x)
-    q[:, 0] = rep.q_start
+    """Network-space ``x [S * n, T, 6]`` -> rad ``[S, n, T, 6]`` with the exact ends."""
+    q = space.decode(x)
+    q[:, 0] = space.rep.q_start
+    if space.inpaint_goal:
+        q[:, -1] = space.rep.q_goal
     T = q.shape[1]
     out_chain = torch.stack(chain).reshape(len(chain), scenes, n, T, 6) if chain else None
     return SampleResult(q.reshape(scenes, n, T, 6), out_chain, ks)
@@ -226,6 +289,7 @@ def ddpm_sample(
     generator: torch.Generator | None = None,
     return_chain: bool = False,
     stats: dict[str, float] | None = None,
+    inpaint_goal: bool = False,
 ) -> SampleResult:
     """Guided DDPM ancestral sampling, ``K = sched.steps`` steps.
 
@@ -234,7 +298,7 @@ def ddpm_sample(
     q_start is re-imposed every step; the clean estimate is kept within [-pi, pi] before the
     mean is formed, and so is the returned trajectory."""
     device = cond.q_start.device
-    rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
+    rep, space, x = _initial_noise(cond, n, normalizer, horizon, generator, inpaint_goal)
     B = rep.scenes
     chain, ks = [], []
     sched = sched.to(device)
@@ -243,30 +307,22 @@ def ddpm_sample(
         kk = torch.full((B,), k, device=device, dtype=torch.long)
         eps = eps_fn(x, kk, rep)
         if return_chain:
-            chain.append(normalizer.joints_inv(predict_x0(sched, x, kk, eps)))
+            chain.append(space.decode(predict_x0(sched, x, kk, eps)))
             ks.append(k)
         # meanDiffusion, written through the clean estimate so that it can be kept within
         # the joint limits (identical to the eps form while the clamp is inactive; at the
         # noisiest steps 1/sqrt(alpha_bar_k) makes the unclamped estimate explode)
-        x0 = predict_x0(sched, x, kk, eps)
-        x0 = torch.maximum(torch.minimum(x0, hi), lo)
+        x0 = space.clamp(space.impose(predict_x0(sched, x, kk, eps)))
         mu = posterior_mean(sched, x, kk, _eps_from_x0(sched, x, kk, x0))
         if use_guide:
-            mu = guide_step(
-                mu,
-                cost,
-                normalizer,
-                guidance_eta(guidance, k, sched.steps),
-                guidance.max_grad_norm,
-            )
+            mu = space.guide(mu, cost, guidance_eta(guidance, k, sched.steps), guidance, stats)
         if k > 0:
             z = torch.randn(mu.shape, generator=generator, device=device)
             mu = mu + sched.betas[k].to(mu.dtype).sqrt() * z
         else:  # the returned trajectory stays within the joint limits
-            mu = torch.maximum(torch.minimum(mu, hi), lo)
-        x = mu
-        x[:, 0] = start
-    return _result(x, normalizer, rep, cond.scenes, n, chain if return_chain else None, ks)
+            mu = space.clamp(mu)
+        x = space.impose(mu)
+    return _result(x, space, cond.scenes, n, chain if return_chain else None, ks)
 
 
 @torch.no_grad()
@@ -283,6 +339,7 @@ def consistency_sample(
     generator: torch.Generator | None = None,
     return_chain: bool = False,
     stats: dict[str, float] | None = None,
+    inpaint_goal: bool = False,
 ) -> SampleResult:
     """Few-step consistency sampling (the paper's Algorithm 2), ``timesteps`` decreasing
     from the noisiest (``K - 1``) to 0.
@@ -296,7 +353,7 @@ def consistency_sample(
     if ks[0] >= sched.steps:
         raise ValueError(f"timesteps must be < diffusion steps {sched.steps}, got {ks[0]}")
     device = cond.q_start.device
-    rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
+    rep, space, x = _initial_noise(cond, n, normalizer, horizon, generator, inpaint_goal)
     B = rep.scenes
     sched = sched.to(device)
     use_guide = cost is not None and guidance is not None and guidance.scale > 0
@@ -304,26 +361,17 @@ def consistency_sample(
     x0 = x
     for m, k in enumerate(ks):
         kk = torch.full((B,), k, device=device, dtype=torch.long)
-        x0 = predict_x0(sched, x, kk, eps_fn(x, kk, rep))
-        x0[:, 0] = start
+        x0 = space.impose(predict_x0(sched, x, kk, eps_fn(x, kk, rep)))
         if use_guide:
-            x0 = guide_step(
-                x0,
-                cost,
-                normalizer,
-                guidance_eta(guidance, k, sched.steps),
-                guidance.max_grad_norm,
-            )
-        x0 = torch.maximum(torch.minimum(x0, hi), lo)
-        x0[:, 0] = start
+            x0 = space.guide(x0, cost, guidance_eta(guidance, k, sched.steps), guidance, stats)
+        x0 = space.impose(space.clamp(x0))
         if return_chain:
-            chain.append(normalizer.joints_inv(x0))
+            chain.append(space.decode(x0))
         if m < len(ks) - 1:
             nxt = torch.full((B,), ks[m + 1], device=device, dtype=torch.long)
             z = torch.randn(x0.shape, generator=generator, device=device)
-            x = renoise(sched, x0, nxt, z)
-            x[:, 0] = start
-    return _result(x0, normalizer, rep, cond.scenes, n, chain if return_chain else None, ks)
+            x = space.impose(renoise(sched, x0, nxt, z))
+    return _result(x0, space, cond.scenes, n, chain if return_chain else None, ks)
 
 
 @torch.no_grad()
@@ -335,17 +383,16 @@ def ddim_sample(
     n: int,
     horizon: int,
     generator: torch.Generator | None = None,
+    inpaint_goal: bool = False,
 ) -> SampleResult:
     """Deterministic DDIM (eta = 0) through every timestep: the probability-flow path whose
     endpoint the consistency function is distilled to reproduce (Algorithm 1's teacher jump
     ``teacherGuidedState`` with n = 1, repeated). No guidance; for tests and analysis."""
-    rep, start, lo, hi, x = _initial_noise(cond, n, normalizer, horizon, generator)
+    rep, space, x = _initial_noise(cond, n, normalizer, horizon, generator, inpaint_goal)
     sched = sched.to(x.device)
     for k in reversed(range(sched.steps)):
         kk = torch.full((rep.scenes,), k, device=x.device, dtype=torch.long)
         eps = eps_fn(x, kk, rep)
         x0 = predict_x0(sched, x, kk, eps)
-        x = renoise(sched, x0, kk - 1, eps) if k > 0 else x0
-        x[:, 0] = start
-    x = torch.maximum(torch.minimum(x, hi), lo)
-    return _result(x, normalizer, rep, cond.scenes, n, None, [])
+        x = space.impose(renoise(sched, x0, kk - 1, eps) if k > 0 else x0)
+    return _result(space.clamp(x), space, cond.scenes, n, None, [])

@@ -14,7 +14,14 @@ import torch
 from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 
 from hatraj.components import make_robot
-from hatraj.config import ConfigError, JerkConfig, ModelConfig, TrainConfig, from_params
+from hatraj.config import (
+    ConfigError,
+    DiffusionConfig,
+    JerkConfig,
+    ModelConfig,
+    TrainConfig,
+    from_params,
+)
 from hatraj.data import TrajectoryDataModule
 from hatraj.ddpm import DiffusionPlanner, build_unet
 
@@ -110,7 +117,15 @@ def train_diffusion(
     model_cfg = from_params(ModelConfig, params.get("model"), "model")
     lam = lambda_for_variant(params, variant)
     L.seed_everything(cfg.seed, workers=True)
-    dm = TrajectoryDataModule(split_dir, cfg.batch_size, cfg.num_workers, cfg.seed)
+    diff_cfg = from_params(DiffusionConfig, params.get("diffusion"), "diffusion")
+    dm = TrajectoryDataModule(
+        split_dir,
+        cfg.batch_size,
+        cfg.num_workers,
+        cfg.seed,
+        residual=diff_cfg.parameterization == "residual",
+        norm_eps=diff_cfg.norm_eps,
+    )
     dm.setup()
     horizon = dm.horizon
     hp = {k: params[k] for k in HPARAM_SECTIONS}

@@ -79,6 +79,7 @@ class TemporalUNet(nn.Module):
         emb_dim: int,
         obstacle_dim: int,
         goal_dim: int = 9,
+        condition_q_goal: bool = False,
     ) -> None:
         super().__init__()
         levels = len(dim_mults)
@@ -88,9 +89,10 @@ class TemporalUNet(nn.Module):
                 f"{2 ** (levels - 1)}"
             )
         self.dof, self.horizon, self.emb_dim = dof, horizon, emb_dim
+        self.condition_q_goal = condition_q_goal
         self.obstacles = ObstacleEncoder(7, obstacle_dim, obstacle_dim)
         self.cond = nn.Sequential(
-            nn.Linear(dof + goal_dim + obstacle_dim, emb_dim * 2),
+            nn.Linear(dof * (2 if condition_q_goal else 1) + goal_dim + obstacle_dim, emb_dim * 2),
             nn.Mish(),
             nn.Linear(emb_dim * 2, emb_dim),
         )
@@ -142,10 +144,16 @@ class TemporalUNet(nn.Module):
         goal9: torch.Tensor,
         obstacles: torch.Tensor,
         mask: torch.Tensor,
+        q_goal: torch.Tensor | None = None,
     ) -> torch.Tensor:
         """Condition embedding + timestep embedding ``[B, emb_dim]``."""
         obs = self.obstacles(obstacles, mask)
-        c = self.cond(torch.cat([q_start, goal9, obs], dim=-1))
+        parts = [q_start, goal9, obs]
+        if self.condition_q_goal:
+            if q_goal is None:
+                raise ValueError("this network is conditioned on q_goal: pass q_goal [B, dof]")
+            parts.insert(1, q_goal)
+        c = self.cond(torch.cat(parts, dim=-1))
         return c + self.time(sinusoidal_embedding(k, self.emb_dim))
 
     def forward(
@@ -156,12 +164,13 @@ class TemporalUNet(nn.Module):
         goal9: torch.Tensor,
         obstacles: torch.Tensor,
         mask: torch.Tensor,
+        q_goal: torch.Tensor | None = None,
     ) -> torch.Tensor:
         if x.ndim != 3 or x.shape[1:] != (self.horizon, self.dof):
             raise ValueError(
                 f"x must be [batch, {self.horizon}, {self.dof}], got {tuple(x.shape)}"
             )
-        emb = self.embed(k, q_start, goal9, obstacles, mask)
+        emb = self.embed(k, q_start, goal9, obstacles, mask, q_goal)
         h = self.inp(x.transpose(1, 2))
         skips = []
         for b1, b2, down in self.down:

@@ -1,0 +1,52 @@
+"""Refinement of sampled candidates: a few steps of trajectory optimisation.
+
+As DiffusionSeeder and PRESTO refine diffusion seeds, the planner can take the most promising
+candidates (lowest constraint cost) and run Adam on their interior waypoints against the
+collision model's cost ``C`` (:func:`hatraj.sampling.constraint_cost`, summed over the
+horizon) plus ``refine.smooth_weight`` times the sum of squared second differences; the start
+(and, for goal-inpainted trajectories, the goal) waypoint stays fixed and the joints stay
+within [-pi, pi]. Shapes: ``q [B, T, 6]`` rad.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+
+from hatraj.config import RefineConfig
+from hatraj.sampling import CostFn
+
+__all__ = ["refine_trajectories", "second_difference_cost"]
+
+
+def second_difference_cost(q: torch.Tensor) -> torch.Tensor:
+    """``sum_t ||q_{t+1} - 2 q_t + q_{t-1}||^2`` per trajectory ``[B]`` (rad^2)."""
+    d2 = q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]
+    return (d2 * d2).sum((1, 2))
+
+
+def refine_trajectories(
+    q: torch.Tensor, cost: CostFn, cfg: RefineConfig, fixed_goal: bool = True
+) -> torch.Tensor:
+    """Refined copies of ``q [B, T, 6]`` (rad): ``cfg.iterations`` Adam steps (step size
+    ``cfg.lr``) on ``C(q) + smooth_weight * second_difference_cost(q)``, waypoint 0 (and the
+    last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi] after every step."""
+    if q.ndim != 3 or q.shape[-1] != 6:
+        raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
+    if cfg.iterations == 0 or len(q) == 0:
+        return q.clone()
+    end = q.shape[1] - 1 if fixed_goal else q.shape[1]
+    head, tail = q[:, :1].detach(), q[:, end:].detach()
+    inner = q[:, 1:end].detach().clone().requires_grad_(True)
+    opt = torch.optim.Adam([inner], lr=cfg.lr)
+    with torch.enable_grad():
+        for _ in range(cfg.iterations):
+            full = torch.cat([head, inner, tail], dim=1)
+            loss = cost(full) + cfg.smooth_weight * second_difference_cost(full)
+            opt.zero_grad(set_to_none=True)
+            loss.sum().backward()
+            opt.step()
+            with torch.no_grad():
+                inner.clamp_(-math.pi, math.pi)
+    return torch.cat([head, inner.detach(), tail], dim=1)
