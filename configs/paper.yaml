@@ -16,7 +16,7 @@ collision:
   cost_margin: 0.05             # m, guidance cost C(q) penalises distances below this
   self_weight: 1.0
   floor_weight: 1.0
-  capsules_per_link: 6          # fast model: capsules fitted to each link's collision mesh
+  capsules_per_link: 4          # fast model: capsules fitted to each link's collision mesh
   capsule_padding: 0.0          # m on every fitted capsule (they enclose the mesh exactly)
   mesh_max_edge: 0.01           # m, triangles subdivided to this before fitting
   exact_check: true             # verdicts on the real meshes (coal), capsules as pre-filter

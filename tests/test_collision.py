@@ -17,8 +17,9 @@ def _surface_points(verts, tris, rng, n):
 
 
 def test_capsules_enclose_ur5_collision_meshes(robot, collision, rng):
-    """Surface points of every link's collision STL, moved by Pinocchio at random q, lie
-    inside that link's world capsules (within 5 mm)."""
+    """Every vertex and random surface points of every link's collision STL, moved by
+    Pinocchio at random q, lie inside that link's fitted world capsules (exactly: the union
+    of a link's capsules contains each of its triangles)."""
     caps = collision.caps
     qs = rng.uniform(-np.pi, np.pi, (20, 6))
     for q in qs:
@@ -33,7 +34,7 @@ def test_capsules_enclose_ur5_collision_meshes(robot, collision, rng):
             d = np.min(
                 [point_capsule_distance(world, p1[i], p2[i], caps.radius[i]) for i in idx], axis=0
             )
-            assert d.max() <= 0.005, (link, d.max())
+            assert d.max() <= -collision.cfg.capsule_padding + 1e-9, (link, d.max())
 
 
 def test_tool_capsule_spans_ft_sensor_and_plate(robot, collision):

@@ -21,7 +21,7 @@ import numpy as np
 
 from hatraj._array import Array, const, xp
 from hatraj.config import CollisionConfig
-from hatraj.geometry import capsule_distance, fit_capsule_set
+from hatraj.geometry import capsule_distance, fit_capsule_set, fit_enclosing_capsule
 from hatraj.kinematics import FK, forward_kinematics
 from hatraj.robot import DOF, UR5, KinematicChain
 
@@ -54,6 +54,14 @@ class RobotCapsules:
     floor_end: np.ndarray  # [F] which endpoint (0 = p1, 1 = p2) is checked
     self_pairs: np.ndarray  # [P, 2] capsule index pairs checked for self-collision
     lift_floor: np.ndarray  # [G + 1] upper-arm mesh height lower bound (m) on a q2 grid
+    link: np.ndarray  # [C] index of each capsule's link into ``link_names``
+    link_names: tuple[str, ...]  # [L] links (+ "tool"), the broad phase's units
+    coarse_joint: np.ndarray  # [L] one capsule per link enclosing its whole mesh: the
+    coarse_p1: np.ndarray  # [L, 3]   broad phase (a lower bound of the mesh distance)
+    coarse_p2: np.ndarray  # [L, 3]
+    coarse_radius: np.ndarray  # [L]
+    coarse_pairs: np.ndarray  # [Q, 2] link index pairs checked for self-collision
+    self_pair_link_pair: np.ndarray  # [P] index into coarse_pairs of each capsule pair
 
     @property
     def links(self) -> tuple[str, ...]:
@@ -146,7 +154,48 @@ def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
         floor_end=np.asarray(floor_end, dtype=np.int64),
         self_pairs=np.asarray(pairs, dtype=np.int64).reshape(-1, 2),
         lift_floor=lift_floor_table(robot, cfg.mesh_max_edge),
+        **_coarse(robot, names, pairs, cfg),
     )
+
+
+def _coarse(
+    robot: UR5, names: list[str], pairs: list[tuple[int, int]], cfg: CollisionConfig
+) -> dict[str, object]:
+    """The broad phase: one capsule per link around its whole collision mesh (the tool's
+    own capsule for the tool), link pairs, and the capsule -> link maps."""
+    link_names = tuple(dict.fromkeys(names))
+    index = {n: i for i, n in enumerate(link_names)}
+    joints, p1s, p2s, radii = [], [], [], []
+    for n in link_names:
+        if n == "tool":
+            t = names.index("tool")
+            tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
+            ee = robot.model.frames[robot.ee_frame]
+            joints.append(tool0.parentJoint)
+            p1s.append(tool0.placement.translation.copy())
+            p2s.append(ee.placement.translation.copy())
+            radii.append(robot.cfg.tool_radius)
+            del t
+            continue
+        joint, verts, _ = robot.link_meshes[n]
+        a, b, r = fit_enclosing_capsule(verts, cfg.capsule_padding)
+        joints.append(joint)
+        p1s.append(a)
+        p2s.append(b)
+        radii.append(r)
+    link_pairs = [(index[a], index[b]) for a, b in self_collision_link_pairs(robot)]
+    lp_index = {lp: k for k, lp in enumerate(link_pairs)}
+    fine_lp = [lp_index[(index[names[i]], index[names[j]])] for i, j in pairs]
+    return {
+        "link": np.array([index[n] for n in names], dtype=np.int64),
+        "link_names": link_names,
+        "coarse_joint": np.asarray(joints, dtype=np.int64),
+        "coarse_p1": np.asarray(p1s),
+        "coarse_p2": np.asarray(p2s),
+        "coarse_radius": np.asarray(radii),
+        "coarse_pairs": np.asarray(link_pairs, dtype=np.int64).reshape(-1, 2),
+        "self_pair_link_pair": np.asarray(fine_lp, dtype=np.int64),
+    }
 
 
 def lift_floor_table(robot: UR5, tolerance: float) -> np.ndarray:
@@ -183,6 +232,27 @@ class Distances:
     env: Array
     self: Array
     floor: Array
+
+
+def _np(idx: Array) -> np.ndarray:
+    """Index array as numpy (for indexing numpy constants)."""
+    return idx.cpu().numpy() if hasattr(idx, "cpu") else np.asarray(idx)
+
+
+def _like(a: np.ndarray, like: Array) -> Array:
+    """Integer numpy index ``a`` as an index of ``like``'s kind and device."""
+    if hasattr(like, "device"):
+        import torch
+
+        return torch.as_tensor(a, device=like.device)
+    return a
+
+
+def _put(x: Array, idx: tuple, values: Array) -> Array:
+    """``x`` with ``x[idx] = values`` (a copy: differentiable in torch)."""
+    out = x.clone() if hasattr(x, "clone") else x.copy()
+    out[idx] = values
+    return out
 
 
 def interpolate_segment(q1: np.ndarray, q2: np.ndarray, resolution: float) -> np.ndarray:
@@ -247,24 +317,49 @@ class CollisionModel:
         return m.concatenate([p1, p2, r], axis=-1)
 
     def distances(
-        self, q: Array, obstacles: Array | None = None, mask: Array | None = None
+        self,
+        q: Array,
+        obstacles: Array | None = None,
+        mask: Array | None = None,
+        threshold: float | None = None,
     ) -> Distances:
-        """Signed distances at ``q [..., 6]`` to ``obstacles [..., N, 7]`` (see module doc)."""
+        """Signed distances at ``q [..., 6]`` to ``obstacles [..., N, 7]`` (see module doc).
+
+        Broad phase first: each link's single mesh-enclosing capsule (``caps.coarse_*``);
+        a capsule pair is measured only where its links' coarse distance is below
+        ``threshold`` (default: the larger of the clearance and the cost margin), and
+        reported as the larger of the two lower bounds. Elsewhere the coarse distance
+        stands in (it is >= threshold, so no verdict and no cost term depends on it)."""
         if q.shape[-1] != DOF:
             raise ValueError(f"q must be [..., {DOF}], got {tuple(q.shape)}")
         m = xp(q)
-        p1, p2 = self.capsules_world(q)
-        rad = const(self.caps.radius, q)
-        # self-collision
-        d_self = capsule_distance(
-            p1[..., self._sp_i, :],
-            p2[..., self._sp_i, :],
-            0.0,
-            p1[..., self._sp_j, :],
-            p2[..., self._sp_j, :],
-            const(self._r_self, q),
+        c = self.caps
+        thr = max(self.cfg.clearance, self.cfg.cost_margin) if threshold is None else threshold
+        fk = forward_kinematics(self.chain, q)
+        p1, p2 = self.capsules_world(q, fk)
+        cp1, cp2 = self._coarse_world(q, fk)
+        lead = tuple(q.shape[:-1])
+        # self-collision: coarse link pairs, then the capsule pairs of the close ones
+        cr = const(c.coarse_radius, q)
+        ci, cj = c.coarse_pairs[:, 0], c.coarse_pairs[:, 1]
+        d_cs = capsule_distance(
+            cp1[..., ci, :], cp2[..., ci, :], cr[ci], cp1[..., cj, :], cp2[..., cj, :], cr[cj]
         )
-        # table top
+        d_self = d_cs[..., c.self_pair_link_pair]
+        idx = m.where(d_self < thr)
+        if len(idx[-1]):
+            pi, pj = self._sp_i[_np(idx[-1])], self._sp_j[_np(idx[-1])]
+            lead_idx = idx[:-1]
+            fine = capsule_distance(
+                p1[(*lead_idx, _like(pi, q))],
+                p2[(*lead_idx, _like(pi, q))],
+                0.0,
+                p1[(*lead_idx, _like(pj, q))],
+                p2[(*lead_idx, _like(pj, q))],
+                const(self._r_self, q)[idx[-1]],
+            )
+            d_self = _put(d_self, idx, m.maximum(fine, d_self[idx]))
+        # table top (cheap: every endpoint, plus the tabulated upper arm)
         z = m.concatenate([p1[..., self._floor_p1, 2], p2[..., self._floor_p2, 2]], axis=-1)
         d_floor = m.concatenate([z - const(self._r_floor, q), self._lift_floor(q)], axis=-1)
         # environment
@@ -273,19 +368,48 @@ class CollisionModel:
         else:
             if obstacles.shape[-1] != 7:
                 raise ValueError(f"obstacles must be [..., N, 7], got {tuple(obstacles.shape)}")
+            N = obstacles.shape[-2]
             ob = obstacles[..., None, :, :]  # [..., 1, N, 7]
-            d_env = capsule_distance(
-                p1[..., :, None, :],
-                p2[..., :, None, :],
-                rad[:, None],
+            d_ce = capsule_distance(
+                cp1[..., :, None, :],
+                cp2[..., :, None, :],
+                cr[:, None],
                 ob[..., 0:3],
                 ob[..., 3:6],
                 ob[..., 6],
-            )
+            )  # [..., L, N]
+            d_env = d_ce[..., c.link, :]  # [..., C, N]
+            if mask is not None:
+                full_mask = m.broadcast_to(mask[..., None, :], tuple(d_env.shape))
+                idx = m.where((d_env < thr) & full_mask)
+            else:
+                idx = m.where(d_env < thr)
+            if len(idx[-1]):
+                obs_full = m.broadcast_to(obstacles, (*lead, N, 7))
+                lead_idx, ci_, ni = idx[:-2], idx[-2], idx[-1]
+                o = obs_full[(*lead_idx, ni)]
+                fine = capsule_distance(
+                    p1[(*lead_idx, ci_)],
+                    p2[(*lead_idx, ci_)],
+                    const(c.radius, q)[ci_],
+                    o[..., 0:3],
+                    o[..., 3:6],
+                    o[..., 6],
+                )
+                d_env = _put(d_env, idx, m.maximum(fine, d_env[idx]))
             if mask is not None:
                 big = 1e3
                 d_env = m.where(mask[..., None, :], d_env, big + 0.0 * d_env)
         return Distances(env=d_env, self=d_self, floor=d_floor)
+
+    def _coarse_world(self, q: Array, fk: FK) -> tuple[Array, Array]:
+        """World endpoints ``(p1, p2)``, each ``[..., L, 3]``, of the broad-phase capsules."""
+        c = self.caps
+        R = fk.joint_rot[..., c.coarse_joint, :, :]
+        o = fk.joint_pos[..., c.coarse_joint, :]
+        p1 = (R @ const(c.coarse_p1, q)[..., None])[..., 0] + o
+        p2 = (R @ const(c.coarse_p2, q)[..., None])[..., 0] + o
+        return p1, p2
 
     def clearance(
         self, q: Array, obstacles: Array | None = None, mask: Array | None = None

@@ -1,0 +1,132 @@
+"""The exact mesh check (coal) and the conservativeness of the fitted capsules."""
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from hatraj.collision import REASONS
+from hatraj.kinematics import forward_kinematics
+
+
+def _fast_link_distances(collision, mesh, q, obstacles=None):
+    """Capsule lower bounds per mesh pair name, like MeshChecker.pair_distances."""
+    d = collision.distances(q, obstacles)
+    c = collision.caps
+    out = {}
+    for p, (i, j) in enumerate(c.self_pairs):
+        k = f"{c.names[i]}|{c.names[j]}"
+        out[k] = np.minimum(out.get(k, np.inf), d.self[:, p])
+    if obstacles is not None:
+        for ci, name in enumerate(c.names):
+            for k in range(len(obstacles)):
+                key = f"{name}|obstacle {k}"
+                out[key] = np.minimum(out.get(key, np.inf), d.env[:, ci, k])
+    return out
+
+
+def _near_contact(collision, mesh, rng, n):
+    """Configurations whose smallest mesh self distance is below 3 cm (found by sampling)."""
+    out = []
+    while len(out) < n:
+        q = rng.uniform(-np.pi, np.pi, (64, 6))
+        pd = mesh.pair_distances(q)
+        dmin = np.min(np.stack([v for k, v in pd.items() if "table" not in k]), axis=0)
+        out += list(q[(dmin > 0) & (dmin < 0.03)])
+    return np.asarray(out[:n])
+
+
+def test_capsule_distances_never_exceed_mesh_distances(collision, rng):
+    mesh = collision.exact
+    fk = forward_kinematics(collision.chain, np.zeros(6))
+    obs = np.array(
+        [[*(fk.joint_pos[4] + [0.1, 0.0, 0.0]), *(fk.joint_pos[4] + [0.1, 0.3, 0]), 0.05]]
+    )
+    q = np.concatenate(
+        [rng.uniform(-np.pi, np.pi, (60, 6)), _near_contact(collision, mesh, rng, 20)]
+    )
+    exact = mesh.pair_distances(q, obs)
+    fast = _fast_link_distances(collision, mesh, q, obs)
+    for key, lb in fast.items():
+        assert (lb <= exact[key] + 1e-9).all(), key
+    # no false "valid": what the capsules accept, the meshes accept
+    ok = collision.is_valid(q, obs)
+    dmin = np.min(np.stack(list(exact.values())), axis=0)
+    assert not (ok & (dmin < collision.cfg.clearance)).any()
+
+
+def test_exact_check_agrees_with_pinocchio_geometry_distances(collision, robot, rng):
+    """MeshChecker against Pinocchio's own coal wrapper (computeDistances on the URDF
+    collision model), for every mesh self pair, to 1 mm."""
+    mesh = collision.exact
+    gm = robot.collision_model.copy()
+    names = [robot.model.frames[g.parentFrame].name for g in gm.geometryObjects]
+    wanted = [k for k in mesh.pair_distances(np.zeros((1, 6))) if "obstacle" not in k]
+    pairs = {}
+    for key in wanted:
+        a, b = key.split("|")
+        if "tool" in (a, b) or b == "table":
+            continue
+        pairs[key] = len(pairs)
+        gm.addCollisionPair(pin.CollisionPair(names.index(a), names.index(b)))
+    gd = pin.GeometryData(gm)
+    q = rng.uniform(-np.pi, np.pi, (25, 6))
+    exact = mesh.pair_distances(q)
+    for m in range(len(q)):
+        pin.computeDistances(robot.model, robot.data, gm, gd, q[m])
+        for key, p in pairs.items():
+            ref = gd.distanceResults[p].min_distance
+            assert exact[key][m] == pytest.approx(ref, abs=1e-3), key
+
+
+def test_exact_verdict_matches_full_mesh_distances(collision, rng):
+    mesh = collision.exact
+    q = rng.uniform(-np.pi, np.pi, (80, 6))
+    full = np.min(np.stack(list(mesh.pair_distances(q).values())), axis=0)
+    v = mesh.check(q)
+    assert ((v.reason < 0) == (full >= collision.cfg.clearance)).all()
+    # the capsules reject more, never less
+    assert not (collision.is_valid(q) & (v.reason >= 0)).any()
+
+
+def test_lift_floor_table_is_a_lower_bound_of_the_upper_arm_mesh_height(collision, rng):
+    mesh = collision.exact
+    q = rng.uniform(-np.pi, np.pi, (200, 6))
+    exact = mesh.pair_distances(q)["upper_arm_link|table"]
+    tab = collision._lift_floor(q)[:, 0]
+    assert (tab <= exact + 1e-9).all()
+    above = exact > 0  # coal's depth below a half-space is not a signed distance
+    assert above.sum() > 50
+    assert np.max((exact - tab)[above]) < 0.1 * collision.cfg.mesh_max_edge + 1e-6  # tight
+
+
+def _obstacle_at_distance(collision, q, target):
+    """A small obstacle capsule whose mesh distance to the robot at ``q`` is ``target``."""
+    fk = forward_kinematics(collision.chain, q)
+    p, z = fk.ee_pos, fk.ee_rot[:, 2]
+    lo, hi = 0.0, 0.5
+    for _ in range(40):
+        t = 0.5 * (lo + hi)
+        c = p + t * z
+        obs = np.array([[*c, *(c + [0.0, 0.0, 1e-3]), 0.02]])
+        d = min(
+            v[0] for k, v in collision.exact.pair_distances(q[None], obs).items() if "obst" in k
+        )
+        lo, hi = (t, hi) if d < target else (lo, t)
+    return obs
+
+
+def test_start_inside_the_margin_may_be_left_but_not_kept(collision):
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    obs = _obstacle_at_distance(collision, up, 0.5 * collision.cfg.clearance)
+    v = collision.exact.check(up[None], obs)
+    assert REASONS[v.reason[0]] == "environment" and 0 < v.distance[0] < 0.01
+    away = up.copy()
+    away[0] += 0.6  # swing the base away from the obstacle
+    leaves = np.linspace(up, away, 16)[None]
+    assert collision.trajectories_verdict(leaves, obs).tolist() == [-1]
+    stays = np.repeat(up[None, None], 16, axis=1)
+    assert collision.trajectories_verdict(stays, obs).tolist() == [REASONS.index("environment")]
+    back = np.concatenate([leaves[0], leaves[0][::-1]])[None]  # leaves, then re-enters
+    assert collision.trajectories_verdict(back, obs)[0] == REASONS.index("environment")
+    touching = _obstacle_at_distance(collision, up, -0.005)
+    assert collision.trajectories_verdict(leaves, touching)[0] >= 0
