@@ -102,6 +102,7 @@ def main() -> None:
                 "trajectory": torch.tensor(line, dtype=torch.float32),
                 "q_start": torch.tensor(s.q_start, dtype=torch.float32),
                 "goal_pose9": torch.tensor(s.goal_pose9, dtype=torch.float32),
+                "q_goal": torch.tensor(line[-1], dtype=torch.float32),
                 "capsules": torch.tensor(s.capsules, dtype=torch.float32),
             }
         )
@@ -130,15 +131,17 @@ def main() -> None:
     # inference, one scene
     s0 = scenes[0]
     planner.plan(s0, n_candidates=n, sampler="consistency", seed=0)  # warm-up
-    res = [planner.plan(s, n_candidates=n, sampler="consistency", seed=0) for s in scenes[: args.reps]]
+    res = [
+        planner.plan(s, n_candidates=n, sampler="consistency", seed=0) for s in scenes[: args.reps]
+    ]
     tot = np.median([x.timing_ms["total"] for x in res])
     parts = {
         k: np.median([x.timing_ms[k] for x in res])
-        for k in ("sampling", "guidance", "checks", "selection")
+        for k in ("ik", "sampling", "guidance", "refinement", "checks")
     }
     print(
         f"consistency 4-step, {n} candidates, full planner call: {tot:8.1f} ms/scene "
-        f"(target CPU <= 300, GPU <= 10)"
+        f"(target CPU <= 150, GPU <= 10)"
     )
     print(
         "   where the time goes: "

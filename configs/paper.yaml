@@ -149,6 +149,7 @@ refine:                         # trajectory optimisation of the sampled candida
   iterations: 30                # Adam steps on the interior waypoints (start/goal fixed)
   lr: 0.02                      # rad
   smooth_weight: 0.01           # sum of squared second differences (rad^2) vs C (m^2)
+  upsample: 2                   # cost on every segment at this many sub-steps
 
 evaluate:
   n_candidates: 150             # per scene per learned method (paper: 150)

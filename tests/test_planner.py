@@ -8,7 +8,7 @@ from hatraj.cli import main
 from hatraj.distill import distill_consistency
 from hatraj.kinematics import forward_kinematics
 from hatraj.planner import Planner
-from hatraj.scene import Scene, scene_to_dict
+from hatraj.scene import Scene, SceneError, scene_to_dict
 from hatraj.train import train_diffusion
 
 UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
@@ -188,3 +188,35 @@ def test_mlflow_pyfunc_planner_round_trip(ckpts, collision, tmp_path, monkeypatc
     assert good["scene_id"] == "demo" and "success_strict" in good
     assert "proper rotation" in err["error"]
     assert mlflow.pyfunc.load_model("models:/hatraj-planner-test/1") is not None
+
+
+def test_start_inside_the_margin_is_planned_from_and_a_colliding_start_is_named(ckpts, collision):
+    from tests.test_mesh_check import _obstacle_at_distance
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    scene = _scene(collision, "margin")
+    near = _obstacle_at_distance(collision, scene.q_start, 0.5 * collision.cfg.clearance)
+    margin = Scene(
+        "margin",
+        scene.q_start,
+        scene.goal_position,
+        scene.goal_rotation,
+        np.concatenate([scene.capsules, near]),
+        ["torso", "cup"],
+    )
+    warnings = planner.check_scene(margin)
+    assert len(warnings) == 1 and "inside the 10 mm clearance" in warnings[0]
+    r = planner.plan(margin, n_candidates=4, seed=0)
+    assert r.warnings[:1] == warnings
+    folded = Scene(
+        "folded",
+        np.array([0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0]),
+        scene.goal_position,
+        scene.goal_rotation,
+        scene.capsules,
+        ["torso"],
+    )
+    with pytest.raises(SceneError, match=r"in collision \(self: upper_arm_link\|") as e:
+        planner.check_scene(folded)
+    assert "'folded'" in str(e.value)

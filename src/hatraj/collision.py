@@ -516,15 +516,14 @@ class CollisionModel:
         out = np.full(len(trajs), -1, dtype=np.int64)
         if len(trajs) == 0:
             return out
-        dense = self.densify(trajs)
-        if not self.cfg.exact_check:
-            r = self.invalid_reason(dense, obstacles)
-            for b in range(len(trajs)):
-                bad = np.nonzero(r[b] >= 0)[0]
-                out[b] = r[b, bad[0]] if len(bad) else -1
-            return out
-        for b in range(len(trajs)):
-            v = self.exact.check(dense[b], obstacles)
+        for b in range(len(trajs)):  # each densified on its own: verdicts never depend on
+            dense = self.densify(trajs[b : b + 1])[0]  # which other candidates are checked
+            if not self.cfg.exact_check:
+                r = self.invalid_reason(dense, obstacles)
+                bad = np.nonzero(r >= 0)[0]
+                out[b] = r[bad[0]] if len(bad) else -1
+                continue
+            v = self.exact.check(dense, obstacles)
             bad = v.reason >= 0
             if bad.any():
                 first_clear = np.argmax(~bad) if (~bad).any() else 0  # must leave it

@@ -511,6 +511,7 @@ class RefineConfig:
     iterations: int  # Adam steps on the interior waypoints
     lr: float  # rad per step (Adam)
     smooth_weight: float  # weight of sum ||q_{t+1} - 2 q_t + q_{t-1}||^2 (rad^2) vs C (m^2)
+    upsample: int  # the cost is evaluated on every segment at this many sub-steps
 
     def check(self, name: str) -> None:
         _require(
@@ -521,3 +522,4 @@ class RefineConfig:
         _require(self.iterations >= 0, f"{name}.iterations", "must be >= 0")
         _require(self.lr > 0, f"{name}.lr", "must be > 0")
         _require(self.smooth_weight >= 0, f"{name}.smooth_weight", "must be >= 0")
+        _require(self.upsample >= 1, f"{name}.upsample", "must be >= 1")

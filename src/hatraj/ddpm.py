@@ -40,6 +40,7 @@ __all__ = [
     "impose_ends",
     "jerk_term",
     "load_checkpoint_module",
+    "safe_load_checkpoint",
     "schedule_from_params",
 ]
 
@@ -82,13 +83,28 @@ def load_checkpoint_module(cls, path: str | Path, stage: str, map_location: Any 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro {stage}`)")
-    ckpt = torch.load(path, map_location=map_location, weights_only=False)
+    ckpt = safe_load_checkpoint(path, map_location)
     hp = ckpt["hyper_parameters"]
     net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
     model = cls(net, FeatureNormalizer(), make_robot({"robot": hp["robot"]}).chain, hp)
     model.load_state_dict(ckpt["state_dict"])
     model.eval()
     return model
+
+
+def safe_load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:
+    """``torch.load`` with ``weights_only=True`` (tensors and plain containers only: a
+    crafted pickle cannot run code); anything else is refused with a clear error."""
+    try:
+        ckpt = torch.load(path, map_location=map_location, weights_only=True)
+    except Exception as exc:
+        raise ValueError(
+            f"{path}: not a safe hatraj checkpoint (it holds objects other than tensors and "
+            f"plain data, or is not a checkpoint at all: {str(exc).splitlines()[0][:200]})"
+        ) from exc
+    if not isinstance(ckpt, dict) or "hyper_parameters" not in ckpt or "state_dict" not in ckpt:
+        raise ValueError(f"{path}: not a safe hatraj checkpoint (no hyper_parameters)")
+    return ckpt
 
 
 def conditioned_eps(

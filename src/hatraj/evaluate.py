@@ -148,19 +148,18 @@ def run_learned(
 ) -> list[dict[str, Any]]:
     """Rows of a learned method, produced by the user's :class:`Planner` itself.
 
-    Time per scene = one ``Planner.plan`` call in its user configuration (early-exit
-    selection, wall clock, GPU synchronised); the quality columns and pass rates come from
-    a second, fully checked call with the same seed (same candidates)."""
+    One ``Planner.plan`` call per scene with ``full_check``: the time per scene is the
+    call's own total (IK, sampling with guidance, refinement and the early-exit selection
+    a user call performs, GPU synchronised), without the exhaustive checks that give the
+    pass rates and the before-refinement success."""
     for s in scenes[: min(warmup, len(scenes))]:
         planner.plan(s, sampler=sampler)
     rows = []
     for i, s in enumerate(scenes):
-        t0 = time.perf_counter()
-        planner.plan(s, sampler=sampler)
+        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True)
         if sync is not None:
             sync()
-        elapsed = time.perf_counter() - t0
-        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True)
+        elapsed = 1e-3 * res.timing_ms["total"]
         if res.selection is None:  # IK found no goal: nothing was sampled
             chk = check_and_select(
                 planner.collision,

@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 import pyarrow.parquet as pq
 
+from hatraj._imports import module_closure
 from hatraj.collision import REASONS, CollisionModel
 from hatraj.components import make_collision_model
 from hatraj.config import GenerateConfig, IKConfig, SceneConfig, from_params
@@ -42,12 +43,6 @@ __all__ = ["generate_scene", "generate_shard", "run_generate", "shard_path"]
 SECTIONS = ("robot", "collision", "scene", "ik", "generate")
 
 
-_CODE = (
-    "generate", "planning", "collision", "geometry", "kinematics", "robot", "scene", "ik",
-    "trajectory", "dataset", "_array",
-)  # fmt: skip
-
-
 def config_hash(params: Mapping[str, Any]) -> str:
     """Hash of what determines the dataset: the params sections (workers excluded) and the
     source of the modules that generate it, so a resumed run never mixes in shards made by
@@ -56,9 +51,8 @@ def config_hash(params: Mapping[str, Any]) -> str:
     sub = json.loads(json.dumps(sub))
     sub["generate"].pop("workers", None)
     h = hashlib.sha256(json.dumps(sub, sort_keys=True).encode())
-    here = Path(__file__).resolve().parent
-    for mod in _CODE:
-        h.update((here / f"{mod}.py").read_bytes())
+    for path in module_closure("hatraj.generate"):  # the same closure dvc.yaml lists
+        h.update(path.read_bytes())
     return h.hexdigest()[:16]
 
 

@@ -38,7 +38,7 @@ from hatraj.config import (
     load_params,
 )
 from hatraj.consistency import ConsistencyDistiller
-from hatraj.ddpm import DiffusionPlanner
+from hatraj.ddpm import DiffusionPlanner, safe_load_checkpoint
 from hatraj.ik import solve_ik
 from hatraj.refinement import refine_trajectories
 from hatraj.sampling import Condition, constraint_cost
@@ -162,11 +162,7 @@ class Planner:
             )
         p = params if isinstance(params, Mapping) else load_params(params)
         dev = _device(device)
-        try:
-            ckpt = torch.load(path, map_location="cpu", weights_only=False)
-            hp = ckpt["hyper_parameters"]
-        except Exception as exc:  # not a Lightning checkpoint
-            raise ValueError(f"{path}: not a hatraj checkpoint ({exc})") from exc
+        hp = safe_load_checkpoint(path)["hyper_parameters"]
         for key in ("guidance", "consistency_guidance", "evaluate", "jerk", "refine", "ik"):
             if key not in p:
                 raise ConfigError(f"params: section '{key}' is needed by the planner")
@@ -302,26 +298,40 @@ class Planner:
             q = res.trajectories.reshape(len(sub) * n, *res.trajectories.shape[2:])
             t_sample = time.perf_counter() - t1
             raw = q.double().cpu().numpy().reshape(len(sub), n, *q.shape[1:])
-            t2 = time.perf_counter()
-            refined = self._refine(q, cost, len(sub), n) if do_refine else None
-            t_refine = time.perf_counter() - t2
             for j, i in enumerate(live):
-                cands = raw[j] if refined is None else refined[j]
+                self._fix_ends(raw[j], scenes[i], goals[i])
+            # refinement only where no sampled candidate passes (the learned prior first)
+            t2 = time.perf_counter()
+            first = [self._check(scenes[i], raw[j], False) for j, i in enumerate(live)]
+            t_check = time.perf_counter() - t2
+            need = [j for j, c in enumerate(first) if c.best_strict < 0] if do_refine else []
+            refined: dict[int, np.ndarray] = {}
+            t_refine = 0.0
+            if need:
+                t3 = time.perf_counter()
+                rows = torch.cat([torch.arange(j * n, (j + 1) * n) for j in need]).to(dev)
+                better = self._refine(q[rows], cost.subset(rows), len(need), n)
+                for k, j in enumerate(need):
+                    refined[j] = self._fix_ends(better[k], scenes[live[j]], goals[live[j]])
+                t_refine = time.perf_counter() - t3
+            for j, i in enumerate(live):
                 timing = {
                     "ik": 1e3 * t_ik / len(scenes),
                     "sampling": 1e3 * t_sample / len(sub),
                     "guidance": 1e3 * stats.get("guidance_s", 0.0) / len(sub),
                     "refinement": 1e3 * t_refine / len(sub),
+                    "first_checks": 1e3 * t_check / len(sub),
                 }
                 r = self._select(
                     scenes[i],
                     goals[i],
-                    cands,
+                    refined.get(j, raw[j]),
                     timing,
                     fallback,
                     sampler,
                     full_check,
-                    raw[j] if (full_check and refined is not None) else None,
+                    raw[j] if (full_check and do_refine) else None,
+                    None if j in refined else first[j],
                 )
                 r.warnings = warnings[i] + r.warnings
                 out[i] = r
@@ -375,17 +385,21 @@ class Planner:
         sampler: str,
         full_check: bool,
         unrefined: np.ndarray | None,
+        checked: Selection | None = None,
     ) -> PlanResult:
-        cands = np.array(cands)
-        cands[:, 0] = scene.q_start  # bit-exact start (the samplers work in float32)
-        if self.diffusion.inpaint_goal:
-            cands[:, -1] = q_goal
         t0 = time.perf_counter()
-        chk = self._check(scene, cands, full_check)
+        # what a user call costs: early exit (already done when the candidates are unrefined)
+        chk = checked if checked is not None else self._check(scene, cands, False)
         t1 = time.perf_counter()
+        if full_check:  # every candidate, for pass rates (not part of the call's time)
+            full = self._check(scene, cands, True)
+            if full.best_strict != chk.best_strict or full.best_paper != chk.best_paper:
+                raise AssertionError("early-exit selection differs from the exhaustive one")
+            chk = full
         best = chk.best_strict
         used = False
         t_fb = 0.0
+        t_full = time.perf_counter() - t1
         if best < 0 and fallback == "rrtconnect":
             t2 = time.perf_counter()
             if self._fallback is None:
@@ -413,7 +427,8 @@ class Planner:
             dense = self.collision.densify(traj[None])[0]
             clearance = float(self.collision.clearance(dense, scene.capsules).min())
         timing = dict(timing)
-        timing["checks"] = 1e3 * (t1 - t0)
+        timing["checks"] = 1e3 * (t1 - t0) + timing.pop("first_checks", 0.0)
+        timing["checks_full"] = 1e3 * t_full
         timing["fallback"] = 1e3 * t_fb
         timing["total"] = (
             sum(timing[k] for k in ("ik", "sampling", "refinement", "checks"))
@@ -421,11 +436,7 @@ class Planner:
         )
         before = None
         if unrefined is not None:
-            u = np.array(unrefined)
-            u[:, 0] = scene.q_start
-            if self.diffusion.inpaint_goal:
-                u[:, -1] = q_goal
-            before = self._check(scene, u, True)
+            before = chk if checked is not None else self._check(scene, unrefined, True)
         return PlanResult(
             scene_id=scene.scene_id,
             trajectory=traj,
@@ -446,6 +457,14 @@ class Planner:
             selection=chk,
             selection_unrefined=before,
         )
+
+    def _fix_ends(self, cands: np.ndarray, scene: Scene, q_goal: np.ndarray) -> np.ndarray:
+        """Bit-exact start (and inpainted goal) on candidates ``[n, T, 6]``, in place (the
+        samplers work in float32)."""
+        cands[:, 0] = scene.q_start
+        if self.diffusion.inpaint_goal:
+            cands[:, -1] = q_goal
+        return cands
 
     def _check(self, scene: Scene, cands: np.ndarray, full: bool) -> Selection:
         return check_and_select(

@@ -17,7 +17,7 @@ import torch
 from hatraj.config import RefineConfig
 from hatraj.sampling import CostFn
 
-__all__ = ["refine_trajectories", "second_difference_cost"]
+__all__ = ["refine_trajectories", "second_difference_cost", "upsample"]
 
 
 def second_difference_cost(q: torch.Tensor) -> torch.Tensor:
@@ -26,11 +26,23 @@ def second_difference_cost(q: torch.Tensor) -> torch.Tensor:
     return (d2 * d2).sum((1, 2))
 
 
+def upsample(q: torch.Tensor, factor: int) -> torch.Tensor:
+    """``q [B, T, 6]`` with ``factor - 1`` evenly spaced configurations inserted on every
+    segment: ``[B, (T - 1) * factor + 1, 6]`` (the cost then sees the segments, not only
+    the waypoints: a thin obstacle can lie between two valid waypoints)."""
+    if factor <= 1:
+        return q
+    s = torch.arange(factor, device=q.device, dtype=q.dtype) / factor
+    seg = q[:, :-1, None] + s[None, None, :, None] * (q[:, 1:, None] - q[:, :-1, None])
+    return torch.cat([seg.reshape(q.shape[0], -1, q.shape[2]), q[:, -1:]], dim=1)
+
+
 def refine_trajectories(
     q: torch.Tensor, cost: CostFn, cfg: RefineConfig, fixed_goal: bool = True
 ) -> torch.Tensor:
     """Refined copies of ``q [B, T, 6]`` (rad): ``cfg.iterations`` Adam steps (step size
-    ``cfg.lr``) on ``C(q) + smooth_weight * second_difference_cost(q)``, waypoint 0 (and the
+    ``cfg.lr``) on ``C(upsample(q, cfg.upsample)) + smooth_weight *
+    second_difference_cost(q)``, waypoint 0 (and the
     last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi] after every step."""
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
@@ -43,7 +55,8 @@ def refine_trajectories(
     with torch.enable_grad():
         for _ in range(cfg.iterations):
             full = torch.cat([head, inner, tail], dim=1)
-            loss = cost(full) + cfg.smooth_weight * second_difference_cost(full)
+            loss = cost(upsample(full, cfg.upsample))
+            loss = loss + cfg.smooth_weight * second_difference_cost(full)
             opt.zero_grad(set_to_none=True)
             loss.sum().backward()
             opt.step()

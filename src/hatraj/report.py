@@ -129,6 +129,35 @@ def markdown_tables(
             )
         ]
         out.append(f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |")
+    diag = [
+        ("success_strict_unrefined", "Strict before refinement (%)"),
+        ("success_strict_at_1", "Strict @1 (%)"),
+        ("success_strict_at_10", "Strict @10 (%)"),
+        ("success_strict_at_50", "Strict @50 (%)"),
+        ("success_strict_at_150", "Strict @150 (%)"),
+        ("pass_rate_strict", "Candidate pass rate strict (%)"),
+        ("raw_position_error_median", "Raw final pos. error (m)"),
+        ("raw_orientation_error_deg_median", "Raw final orient. error (deg)"),
+        ("timing_ik_ms", "IK (ms)"),
+        ("timing_sampling_ms", "Sampling (ms)"),
+        ("timing_guidance_ms", "of which guidance (ms)"),
+        ("timing_refinement_ms", "Refinement (ms)"),
+        ("timing_checks_ms", "Checks + selection (ms)"),
+    ]
+    learned = [m for m in summary if m.startswith(("diffusion_", "consistency_"))]
+    if learned:
+        out += [
+            "",
+            "### Table IV — Learned planners: where success comes from, where time goes",
+            "",
+            "| Method | " + " | ".join(t for _, t in diag) + " |",
+            "|---|" + "---:|" * len(diag),
+        ]
+        for m in learned:
+            vals = [summary[m].get(k) for k, _ in diag]
+            out.append(
+                f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |"
+            )
     out += ["", "### Relative claims (this run; paper values in brackets)", ""]
     paper = {
         "diffusion_joint_jerk_reduction_pct_paper": "36.89",

@@ -1,0 +1,98 @@
+"""Benchmark: the fitted capsule model against the UR5's real collision meshes (coal).
+
+Usage: python benchmarks/bench_geometry.py [--configs 2000] [--dataset data/splits]
+
+Reports, on random configurations (and on every row of the dataset splits when present):
+the fraction of mesh-valid configurations that the fast model accepts (target >= 95 %),
+false "valid" verdicts (target 0), agreement of the exact check with a full coal
+computation, and the time of the exact check of one selected trajectory (target <= 20 ms).
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from hatraj.components import make_collision_model
+from hatraj.config import SceneConfig, from_params, load_params
+from hatraj.dataset import read_table, trajectories
+from hatraj.scene import sample_human
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--configs", type=int, default=2000)
+    ap.add_argument("--dataset", default="data/splits")
+    ap.add_argument("--params", default="params.yaml")
+    args = ap.parse_args()
+    params = load_params(args.params)
+    cm = make_collision_model(params)
+    mesh = cm.exact
+    tol = cm.cfg.clearance
+    print(
+        f"machine: {platform.machine()}, {os.cpu_count()} cores; capsules per link "
+        f"{cm.cfg.capsules_per_link}, padding {cm.cfg.capsule_padding} m, clearance {tol} m"
+    )
+    rng = np.random.default_rng(0)
+    obs = sample_human(from_params(SceneConfig, params["scene"], "scene"), rng)["capsules"]
+    for label, o in (("no obstacles", None), ("one human", obs)):
+        q = rng.uniform(-np.pi, np.pi, (args.configs, 6))
+        full = np.min(np.stack(list(mesh.pair_distances(q, o).values())), axis=0)
+        mesh_ok = full >= tol
+        fast_ok = cm.is_valid(q, o)
+        v = mesh.check(q, o)
+        print(
+            f"{label:13s}: mesh-valid {mesh_ok.mean():6.1%}, capsules accept "
+            f"{fast_ok.mean():6.1%} = {(fast_ok & mesh_ok).sum() / max(mesh_ok.sum(), 1):6.1%} "
+            f"of mesh-valid (target >= 95 %), false valid {(fast_ok & ~mesh_ok).sum()}, "
+            f"exact check agrees {np.mean((v.reason < 0) == mesh_ok):6.1%}"
+        )
+    t = time.perf_counter()
+    cm.is_valid(q, obs)
+    t_fast = (time.perf_counter() - t) / len(q)
+    t = time.perf_counter()
+    mesh.check(q, obs)
+    t_exact = (time.perf_counter() - t) / len(q)
+    print(
+        f"per configuration (batch {len(q)}): capsules {t_fast * 1e6:.1f} us, "
+        f"exact (capsule pre-filter + coal) {t_exact * 1e6:.1f} us"
+    )
+    split = Path(args.dataset)
+    if (split / "test.parquet").is_file():
+        table = read_table(split / "test.parquet")
+        trajs = trajectories(table)
+        caps = [np.asarray(c, float).reshape(-1, 7) for c in table.column("capsules").to_pylist()]
+        times = []
+        bad = 0
+        for tr, c in zip(trajs, caps):
+            t = time.perf_counter()
+            bad += int(cm.trajectories_verdict(tr[None], c)[0] >= 0)
+            times.append(time.perf_counter() - t)
+        print(
+            f"exact strict check of one dataset trajectory: median {np.median(times) * 1e3:.1f}"
+            f" ms, p95 {np.percentile(times, 95) * 1e3:.1f} ms (target <= 20); "
+            f"{bad} of {len(trajs)} test rows fail it (target 0)"
+        )
+        for name in ("train", "val"):
+            t2 = read_table(split / f"{name}.parquet")
+            tr2 = trajectories(t2)
+            c2 = [np.asarray(c, float).reshape(-1, 7) for c in t2.column("capsules").to_pylist()]
+            qs = np.concatenate([x for x in tr2])
+            cs = np.repeat(np.arange(len(tr2)), tr2.shape[1])
+            fails = sum(
+                int((cm.exact.check(tr2[i], c2[i]).reason >= 0).any()) for i in range(len(tr2))
+            )
+            print(
+                f"{name}: {len(tr2)} rows, {len(qs)} waypoints; rows with a mesh-invalid "
+                f"waypoint: {fails} (target 0)"
+            )
+            del cs
+
+
+if __name__ == "__main__":
+    main()
