@@ -19,14 +19,20 @@ def path_length(path: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())
 
 
-def resample_uniform(path: np.ndarray, horizon: int) -> np.ndarray:
-    """Resample a polyline ``[K, 6]`` to ``[horizon, 6]`` waypoints at uniform joint-space arc
-    length. Waypoint 0 is ``path[0]`` and waypoint ``horizon - 1`` is ``path[-1]`` exactly."""
+def _checked(path: np.ndarray, horizon: int) -> np.ndarray:
+    """``path`` as a float ``[K >= 2, dof]`` array; ``horizon >= 2``."""
     path = np.asarray(path, dtype=float)
     if path.ndim != 2 or len(path) < 2:
         raise ValueError(f"path must be [K >= 2, dof], got {path.shape}")
     if horizon < 2:
         raise ValueError(f"horizon must be >= 2, got {horizon}")
+    return path
+
+
+def resample_uniform(path: np.ndarray, horizon: int) -> np.ndarray:
+    """Resample a polyline ``[K, 6]`` to ``[horizon, 6]`` waypoints at uniform joint-space arc
+    length. Waypoint 0 is ``path[0]`` and waypoint ``horizon - 1`` is ``path[-1]`` exactly."""
+    path = _checked(path, horizon)
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     cum = np.concatenate([[0.0], np.cumsum(seg)])
     total = cum[-1]
@@ -49,11 +55,7 @@ def resample_keep_vertices(path: np.ndarray, horizon: int) -> np.ndarray:
     valid (uniform arc-length resampling cuts corners). Paths with more than ``horizon``
     vertices cannot keep them all and fall back to :func:`resample_uniform`. Waypoint 0 and
     ``horizon - 1`` are ``path[0]`` and ``path[-1]`` exactly."""
-    path = np.asarray(path, dtype=float)
-    if path.ndim != 2 or len(path) < 2:
-        raise ValueError(f"path must be [K >= 2, dof], got {path.shape}")
-    if horizon < 2:
-        raise ValueError(f"horizon must be >= 2, got {horizon}")
+    path = _checked(path, horizon)
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     keep = np.concatenate([[True], seg > 0])  # drop repeated vertices
     path = path[keep]
