@@ -146,8 +146,8 @@ consistency_guidance:
 refine:                         # trajectory optimisation of the sampled candidates
   enabled: true                 # false = the paper's planner (sampling + guidance only)
   candidates: 16                # lowest-cost candidates per scene that are refined (-1 = all)
-  iterations: 30                # Adam steps on the interior waypoints (start/goal fixed)
-  lr: 0.02                      # rad
+  iterations: 30                # L-BFGS iterations on the interior waypoints (ends fixed)
+  lr: 1.0                       # L-BFGS initial step (strong-Wolfe line search)
   smooth_weight: 0.01           # sum of squared second differences (rad^2) vs C (m^2)
   upsample: 2                   # cost on every segment at this many sub-steps
 

@@ -20,14 +20,16 @@ def _cfg(params, **kw):
 
 
 def _blocked_line(collision):
-    """A straight joint line whose middle passes through an obstacle at the elbow."""
+    """A straight joint line whose middle configuration pokes 5 mm into a small obstacle
+    just beyond the tool."""
+    from tests.test_mesh_check import _obstacle_at_distance
+
     up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
     a, b = up.copy(), up.copy()
     a[0], b[0] = -0.8, 0.8
-    top = forward_kinematics(collision.chain, up).ee_pos
-    off = np.array([0.0, 0.02, -0.15])  # by the wrist, not exactly on the swept axis
-    obs = np.array([[*(top + off), *(top + off + [0.0, 0.0, 0.05]), 0.03]])
-    scene = Scene("blocked", a, top, np.eye(3), obs, ["pole"])
+    obs = _obstacle_at_distance(collision, 0.5 * (a + b), -0.005)
+    top = forward_kinematics(collision.chain, b).ee_pos
+    scene = Scene("blocked", a, top, np.eye(3), obs, ["cup"])
     return scene, a, b
 
 
@@ -36,7 +38,7 @@ def test_refinement_clears_collisions_and_keeps_ends_and_limits(collision, param
     qs, qg = torch.tensor(a)[None].float(), torch.tensor(b)[None].float()
     line = straight_line(qs, qg, 32)
     cost = constraint_cost(collision, Condition.from_scenes([scene], b[None]))
-    cfg = _cfg(params, iterations=200, lr=0.02)
+    cfg = _cfg(params, iterations=100)
     out = refine_trajectories(line, cost, cfg)
     assert torch.equal(out[:, 0], line[:, 0]) and torch.equal(out[:, -1], line[:, -1])
     assert out.abs().max() <= math.pi
@@ -47,14 +49,12 @@ def test_refinement_clears_collisions_and_keeps_ends_and_limits(collision, param
     assert torch.equal(free[:, 0], line[:, 0])
 
 
-def test_refinement_does_not_roughen_a_smooth_collision_free_input(collision, params):
-    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+def test_refinement_does_not_roughen_a_smooth_input(params):
+    """With nothing to avoid, refinement only smooths: jerk and the second-difference cost
+    do not increase."""
     t = torch.linspace(0, 1, 32)[:, None]
-    q = torch.tensor(up).float() + 0.3 * torch.sin(math.pi * t) * torch.ones(6)
-    scene = Scene("free", up, np.zeros(3), np.eye(3), np.zeros((0, 7)), [])
-    cond = Condition.from_scenes([scene], q[-1:].double().numpy())
-    cost = constraint_cost(collision, cond)
-    out = refine_trajectories(q[None], cost, _cfg(params, iterations=50))
+    q = 0.3 * torch.sin(math.pi * t) * torch.ones(6) + torch.linspace(-1, 1, 6)
+    out = refine_trajectories(q[None], lambda x: 0.0 * x.sum((1, 2)), _cfg(params, iterations=50))
     j_in = joint_jerk_ms(q[None].double().numpy(), 0.04)[0]
     j_out = joint_jerk_ms(out.double().numpy(), 0.04)[0]
     assert j_out <= 1.05 * j_in

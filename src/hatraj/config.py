@@ -508,8 +508,8 @@ class RefineConfig:
 
     enabled: bool
     candidates: int  # the lowest-cost candidates per scene that are refined; -1 = all
-    iterations: int  # Adam steps on the interior waypoints
-    lr: float  # rad per step (Adam)
+    iterations: int  # L-BFGS iterations on the interior waypoints
+    lr: float  # L-BFGS initial step (1 = the quasi-Newton step)
     smooth_weight: float  # weight of sum ||q_{t+1} - 2 q_t + q_{t-1}||^2 (rad^2) vs C (m^2)
     upsample: int  # the cost is evaluated on every segment at this many sub-steps
 

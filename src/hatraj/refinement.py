@@ -1,7 +1,7 @@
 """Refinement of sampled candidates: a few steps of trajectory optimisation.
 
 As DiffusionSeeder and PRESTO refine diffusion seeds, the planner can take the most promising
-candidates (lowest constraint cost) and run Adam on their interior waypoints against the
+candidates (lowest constraint cost) and run L-BFGS on their interior waypoints against the
 collision model's cost ``C`` (:func:`hatraj.sampling.constraint_cost`, summed over the
 horizon) plus ``refine.smooth_weight`` times the sum of squared second differences; the start
 (and, for goal-inpainted trajectories, the goal) waypoint stays fixed and the joints stay
@@ -40,10 +40,10 @@ def upsample(q: torch.Tensor, factor: int) -> torch.Tensor:
 def refine_trajectories(
     q: torch.Tensor, cost: CostFn, cfg: RefineConfig, fixed_goal: bool = True
 ) -> torch.Tensor:
-    """Refined copies of ``q [B, T, 6]`` (rad): ``cfg.iterations`` Adam steps (step size
-    ``cfg.lr``) on ``C(upsample(q, cfg.upsample)) + smooth_weight *
-    second_difference_cost(q)``, waypoint 0 (and the
-    last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi] after every step."""
+    """Refined copies of ``q [B, T, 6]`` (rad): at most ``cfg.iterations`` L-BFGS iterations
+    (initial step ``cfg.lr``, strong-Wolfe line search) on
+    ``C(upsample(q, cfg.upsample)) + smooth_weight * second_difference_cost(q)``; waypoint 0
+    (and the last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi]."""
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
     if cfg.iterations == 0 or len(q) == 0:
@@ -51,15 +51,23 @@ def refine_trajectories(
     end = q.shape[1] - 1 if fixed_goal else q.shape[1]
     head, tail = q[:, :1].detach(), q[:, end:].detach()
     inner = q[:, 1:end].detach().clone().requires_grad_(True)
-    opt = torch.optim.Adam([inner], lr=cfg.lr)
+    # L-BFGS with a strong-Wolfe line search: the objective never goes up, whatever the
+    # scale of C's gradient (Adam's per-coordinate normalisation turns tiny gradients into
+    # full-size random steps and roughens smooth inputs)
+    opt = torch.optim.LBFGS(
+        [inner], lr=cfg.lr, max_iter=cfg.iterations, line_search_fn="strong_wolfe"
+    )
+
+    def closure() -> torch.Tensor:
+        opt.zero_grad(set_to_none=True)
+        full = torch.cat([head, inner.clamp(-math.pi, math.pi), tail], dim=1)
+        loss = cost(upsample(full, cfg.upsample))
+        loss = (loss + cfg.smooth_weight * second_difference_cost(full)).sum()
+        loss.backward()
+        return loss
+
     with torch.enable_grad():
-        for _ in range(cfg.iterations):
-            full = torch.cat([head, inner, tail], dim=1)
-            loss = cost(upsample(full, cfg.upsample))
-            loss = loss + cfg.smooth_weight * second_difference_cost(full)
-            opt.zero_grad(set_to_none=True)
-            loss.sum().backward()
-            opt.step()
-            with torch.no_grad():
-                inner.clamp_(-math.pi, math.pi)
+        opt.step(closure)
+    with torch.no_grad():
+        inner.clamp_(-math.pi, math.pi)
     return torch.cat([head, inner.detach(), tail], dim=1)
