@@ -168,14 +168,12 @@ def _coarse(
     joints, p1s, p2s, radii = [], [], [], []
     for n in link_names:
         if n == "tool":
-            t = names.index("tool")
             tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
             ee = robot.model.frames[robot.ee_frame]
             joints.append(tool0.parentJoint)
             p1s.append(tool0.placement.translation.copy())
             p2s.append(ee.placement.translation.copy())
             radii.append(robot.cfg.tool_radius)
-            del t
             continue
         joint, verts, _ = robot.link_meshes[n]
         a, b, r = fit_enclosing_capsule(verts, cfg.capsule_padding)
