@@ -16,6 +16,7 @@ stages:
     - src/hatraj/kinematics.py
     - src/hatraj/mesh_check.py
     - src/hatraj/planning.py
+    - src/hatraj/progress.py
     - src/hatraj/robot.py
     - src/hatraj/scene.py
     - src/hatraj/tracking.py
@@ -85,6 +86,7 @@ stages:
       - src/hatraj/mesh_check.py
       - src/hatraj/models/__init__.py
       - src/hatraj/models/unet.py
+      - src/hatraj/progress.py
       - src/hatraj/robot.py
       - src/hatraj/sampling.py
       - src/hatraj/tracking.py
@@ -127,6 +129,7 @@ stages:
       - src/hatraj/mesh_check.py
       - src/hatraj/models/__init__.py
       - src/hatraj/models/unet.py
+      - src/hatraj/progress.py
       - src/hatraj/robot.py
       - src/hatraj/sampling.py
       - src/hatraj/tracking.py
@@ -169,6 +172,7 @@ stages:
     - src/hatraj/models/unet.py
     - src/hatraj/planner.py
     - src/hatraj/planning.py
+    - src/hatraj/progress.py
     - src/hatraj/refinement.py
     - src/hatraj/report.py
     - src/hatraj/robot.py
@@ -185,6 +189,7 @@ stages:
     params:
     - evaluate
     - refine
+    - smoothing
     - guidance
     - consistency_guidance
     - jerk.dt

@@ -109,6 +109,7 @@ guidance:
   scale: 0.5                    # eta at the cleanest step (normalized units); 0 = off
   power: 2.0                    # eta_k = scale * (1 - k/K)^power
   max_grad_norm: 1.0            # clip of grad C per trajectory (normalized units)
+  last_steps: -1                # guide only the last this many sampler steps; -1 = all (paper)
 
 train:
   seed: 42
@@ -142,6 +143,12 @@ consistency_guidance:
   scale: 0.5                    # eta on the clean estimate at each few-step timestep
   power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
   max_grad_norm: 1.0
+  last_steps: -1                # guide only the last this many sampler steps; -1 = all (paper)
+
+smoothing:                      # low-pass projection of every sampled candidate
+  modes: 4                      # sine modes kept of its deviation from its end-to-end joint line;
+                                # 0 = off (the paper). Ends kept exactly
+  in_sampler: false             # also at every sampler step (guidance acts on the smooth path)
 
 refine:                         # trajectory optimisation of the sampled candidates
   enabled: true                 # false = the paper's planner (sampling + guidance only)

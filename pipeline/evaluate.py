@@ -11,7 +11,6 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
-from rich.progress import Progress
 
 from hatraj.components import make_collision_model
 from hatraj.config import load_params
@@ -26,11 +25,21 @@ from hatraj.figures import (
 )
 from hatraj.io import write_json_atomic
 from hatraj.mlflow_model import log_planner_model
+from hatraj.progress import StageProgress
 from hatraj.report import flat_metrics, markdown_tables, table_columns
 from hatraj.sampling import Condition, constraint_cost
 from hatraj.scene import scene_to_dict
 
-SECTIONS = ("evaluate", "guidance", "consistency_guidance", "jerk", "ik", "generate")
+SECTIONS = (
+    "evaluate",
+    "guidance",
+    "consistency_guidance",
+    "refine",
+    "smoothing",
+    "jerk",
+    "ik",
+    "generate",
+)
 
 
 def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
@@ -80,13 +89,10 @@ def main() -> None:
     collision = make_collision_model(params)
     test_path = Path(args.splits) / "test.parquet"
     reports = Path(args.reports)
-    with Progress() as bar:
-        tasks: dict[str, int] = {}
+    with StageProgress() as bar:
 
         def progress(name: str, done: int, total: int) -> None:
-            if name not in tasks:
-                tasks[name] = bar.add_task(f"evaluate {name}", total=total)
-            bar.update(tasks[name], completed=done)
+            bar.update(f"evaluate {name}", done, total, "scenes")
 
         run = run_evaluate(params, collision, test_path, args.models, progress)
     metrics = flat_metrics(run.summary, run.claims)

@@ -5,11 +5,10 @@ from __future__ import annotations
 import argparse
 import time
 
-from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
 from hatraj.config import load_params
 from hatraj.generate import SECTIONS, run_generate
 from hatraj.io import write_json_atomic
+from hatraj.progress import StageProgress
 from hatraj.tracking import log_metrics, stage_run
 
 
@@ -22,24 +21,18 @@ def main() -> None:
     params = load_params(args.params)
     totals = {"kept": 0, "scenes": 0}
     t0 = time.perf_counter()
-    with Progress(
-        TextColumn("[bold]generate"),
-        BarColumn(),
-        TextColumn("{task.completed}/{task.total} shards"),
-        TextColumn("{task.fields[info]}"),
-        TimeElapsedColumn(),
-    ) as bar:
-        task = bar.add_task("generate", total=None, info="starting workers...")
+    with StageProgress() as bar:
+        bar.update("generate shards", 0, None, "starting workers...")
 
         def progress(stats: dict, done: int, total: int) -> None:
             totals["kept"] += stats["kept"]
             totals["scenes"] += stats["scenes"]
             rate = totals["kept"] / max(time.perf_counter() - t0, 1e-9)
             bar.update(
-                task,
-                completed=done,
-                total=total,
-                info=f"scenes {totals['scenes']}  kept {totals['kept']}  "
+                "generate shards",
+                done,
+                total,
+                f"scenes {totals['scenes']}  kept {totals['kept']}  "
                 f"rejected {totals['scenes'] - totals['kept']}  {rate:.2f} traj/s",
             )
 

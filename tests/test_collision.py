@@ -121,3 +121,77 @@ def test_cost_torch_matches_numpy_masks_padding_and_descends(collision):
     traj = torch.tensor(np.tile(up, (2, 4, 1)))
     ct = collision.cost(traj, padded[:, None], mask[:, None])
     assert ct.shape == (2, 4)
+
+
+def _dense_cost(collision, q, obstacles, mask):
+    """Reference C(q): every capsule pair measured (no broad phase); the environment pairs
+    by plain loops, each the larger of the fine and the link's coarse capsule distance
+    (both lower bounds of the mesh distance)."""
+    from hatraj.geometry import capsule_distance
+    from hatraj.kinematics import forward_kinematics as fk_torch
+
+    mg = collision.cfg.cost_margin
+    c = collision.caps
+    p1, p2 = collision.capsules_world(q)  # [B, T, C, 3]
+    cp1, cp2 = collision._coarse_world(q, fk_torch(collision.chain, q))  # [B, T, L, 3]
+    r = torch.as_tensor(c.radius, dtype=q.dtype)
+    cr = torch.as_tensor(c.coarse_radius, dtype=q.dtype)
+    d = collision.distances(q, obstacles[:, None], mask[:, None], threshold=1e9)
+    total = collision.cfg.self_weight * (mg - d.self).clamp(min=0).pow(2).sum(-1)
+    total = total + collision.cfg.floor_weight * (mg - d.floor).clamp(min=0).pow(2).sum(-1)
+    for b in range(q.shape[0]):
+        for n in range(obstacles.shape[1]):
+            if not mask[b, n]:
+                continue
+            o = obstacles[b, n]
+            for k in range(p1.shape[2]):
+                fine = capsule_distance(p1[b, :, k], p2[b, :, k], r[k], o[:3], o[3:6], o[6])
+                L = int(c.link[k])
+                coarse = capsule_distance(cp1[b, :, L], cp2[b, :, L], cr[L], o[:3], o[3:6], o[6])
+                dist = torch.maximum(fine, coarse)
+                total[b] = total[b] + (mg - dist).clamp(min=0).pow(2)
+    return total
+
+
+def test_broad_phase_cost_and_gradient_equal_the_dense_reference(collision):
+    """The guidance cost with its broad phase and flat gathers equals (values and gradients)
+    an all-pairs evaluation, on trajectories that touch, graze and pass parallel to
+    obstacles (float64: the comparison is exact up to rounding)."""
+    g = torch.Generator().manual_seed(0)
+    up = torch.tensor([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0], dtype=torch.float64)
+    q = up + 0.3 * torch.randn(3, 12, 6, generator=g, dtype=torch.float64)
+    fk = forward_kinematics(collision.chain, up.numpy())
+    elbow, wrist = fk.joint_pos[3], fk.joint_pos[5]
+    link = wrist - elbow
+    obs = torch.tensor(
+        np.array(
+            [
+                [*(elbow + [0.0, 0.0, 0.08]), *(wrist + [0.0, 0.0, 0.08]), 0.04],  # parallel
+                [*(elbow + [0.1, -0.3, 0.0]), *(elbow + [0.1, 0.3, 0.0]), 0.06],  # crossing
+                [*(wrist + 0.5 * link), *(wrist + 0.5 * link + [0, 0, 0.1]), 0.02],
+                [5.0, 5.0, 5.0, 5.0, 5.0, 6.0, 0.1],  # padding
+            ]
+        ),
+        dtype=torch.float64,
+    ).expand(3, 4, 7)
+    mask = torch.tensor([[True, True, True, False], [True, False, True, False], [True] * 4])
+    qa = q.clone().requires_grad_(True)
+    qb = q.clone().requires_grad_(True)
+    fast = collision.cost(qa, obs[:, None], mask[:, None])
+    ref = _dense_cost(collision, qb, obs, mask)
+    assert (fast > 0).any()  # configurations inside the margin
+    # ... and pairs the broad phase skipped (their coarse bound stands in)
+    dq = q.detach()
+    skipped = collision.distances(dq, obs[:, None], mask[:, None]).self
+    assert (skipped != collision.distances(dq, obs[:, None], mask[:, None], 1e9).self).any()
+    torch.testing.assert_close(fast, ref, rtol=1e-10, atol=1e-12)
+    (ga,) = torch.autograd.grad(fast.sum(), qa)
+    (gb,) = torch.autograd.grad(ref.sum(), qb)
+    torch.testing.assert_close(ga, gb, rtol=1e-9, atol=1e-12)
+    # the numpy path gives the same values
+    np.testing.assert_allclose(
+        collision.cost(q.numpy(), obs.numpy()[:, None], mask.numpy()[:, None]),
+        fast.detach().numpy(),
+        rtol=1e-10,
+        atol=1e-12,
+    )

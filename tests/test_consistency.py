@@ -1,4 +1,5 @@
 import copy
+import math
 
 import pytest
 import torch
@@ -8,7 +9,7 @@ from hatraj.consistency import ConsistencyDistiller, consistency_distillation_lo
 from hatraj.data import TrajectoryDataModule, collate_scenes
 from hatraj.ddpm import DiffusionPlanner, build_unet
 from hatraj.distill import distill_consistency
-from hatraj.sampling import Condition, consistency_sample, ddim_sample
+from hatraj.sampling import Condition, consistency_sample, ddim_sample, smoothing_projection
 from hatraj.train import HPARAM_SECTIONS, train_diffusion
 
 STEPS = (19, 13, 6, 0)  # Algorithm 2's four timesteps for the tiny K = 20 schedule
@@ -74,6 +75,39 @@ def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
     )
     assert res.trajectories.shape == (2, 5, 16, 6) and res.x0_chain.shape == (4, 2, 5, 16, 6)
     torch.testing.assert_close(res.trajectories[:, :, 0], cond.q_start[:, None].expand(2, 5, 6))
+    # the in-sampler smoothing projection: with a network whose clean estimate is a fixed
+    # rough trajectory (well inside the joint limits), the output lies in the span of 3
+    # sine modes; without the projection it does not
+    target = 0.3 * torch.randn(10, 16, 6, generator=torch.Generator().manual_seed(3))
+
+    def oracle(x, k, c):
+        ab = t.sched.alpha_bar[k].reshape(-1, 1, 1)
+        return (x - ab.sqrt() * target) / (1 - ab).sqrt()
+
+    def draw(modes):
+        out = consistency_sample(
+            oracle, t.normalizer, t.sched, cond, 5, 16, STEPS, smooth_modes=modes
+        )
+        return out.trajectories.reshape(10, 16, 6)
+
+    sm, rough = draw(3), draw(0)
+    assert sm.abs().max() < math.pi - 0.1
+    torch.testing.assert_close(smoothing_projection(sm, 3), sm, rtol=0, atol=1e-5)
+    assert (smoothing_projection(rough, 3) - rough).abs().max() > 1e-2
+    # guidance.last_steps: the cost is evaluated only at the sampler's last M steps
+    from hatraj.config import GuidanceConfig
+
+    calls = []
+
+    def cost(q):
+        calls.append(1)
+        return (q * q).sum((1, 2))
+
+    for last, want in ((-1, 4), (1, 1), (2, 2)):
+        calls.clear()
+        g = GuidanceConfig(scale=0.1, power=0.0, max_grad_norm=1.0, last_steps=last)
+        consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 2, 16, STEPS, cost, g)
+        assert len(calls) == want
     with pytest.raises(ValueError, match="decreasing"):
         consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 1, 16, (0, 5))
     with pytest.raises(ValueError, match="diffusion steps"):

@@ -58,7 +58,7 @@ def test_guided_sampling_lowers_constraint_cost(tiny_train_params, dm, robot, co
     module = _module(tiny_train_params, dm, robot, 0.0)
     cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
     cost = constraint_cost(collision, cond.repeat(6))
-    guide = GuidanceConfig(scale=2.0, power=0.0, max_grad_norm=5.0)
+    guide = GuidanceConfig(scale=2.0, power=0.0, max_grad_norm=5.0, last_steps=-1)
     free = module.sample(cond, 6, generator=torch.Generator().manual_seed(3))
     guided = module.sample(
         cond, 6, cost, guide, torch.Generator().manual_seed(3), return_chain=True

@@ -89,3 +89,32 @@ def test_same_dataset_with_two_workers_and_after_a_resume(generated, tiny, tmp_p
     p3["generate"]["n_scenes"] = 4
     rep = run_generate(p3, out2)
     assert rep["shards"] == 1 and len(list(out2.glob("shard-*.parquet"))) == 1
+
+
+def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(params, collision, tmp_path):
+    import json
+
+    import yaml
+
+    from hatraj.cli import main
+    from hatraj.config import SceneConfig, from_params
+    from hatraj.generate import draw_scenes
+    from hatraj.scene import load_scenes
+
+    cfg = from_params(SceneConfig, params["scene"], "scene")
+    a = draw_scenes(collision, cfg, 3, seed=5)
+    b = draw_scenes(collision, cfg, 3, seed=5)
+    assert [s.scene_id for s in a] == [s.scene_id for s in b]
+    assert all(np.array_equal(x.q_start, y.q_start) for x, y in zip(a, b))
+    assert all(collision.is_valid(s.q_start, s.capsules) for s in a)
+    c = draw_scenes(collision, cfg, 3, seed=6)
+    assert not np.array_equal(a[0].q_start, c[0].q_start)
+    pf = tmp_path / "params.yaml"
+    pf.write_text(yaml.safe_dump(params))
+    out = tmp_path / "scenes.jsonl"
+    assert main(["scenes", "--n", "3", "--seed", "5", "--params", str(pf), "--out", str(out)]) == 0
+    loaded = load_scenes(out)
+    assert [s.scene_id for s in loaded] == [s.scene_id for s in a]
+    np.testing.assert_allclose(loaded[1].capsules, a[1].capsules)
+    assert json.loads(out.read_text().splitlines()[0])["scene_id"] == a[0].scene_id
+    assert main(["scenes", "--n", "0", "--params", str(pf), "--out", str(out)]) == 2

@@ -32,3 +32,31 @@ def test_malicious_checkpoint_is_refused_and_runs_nothing(tmp_path, params):
         with pytest.raises(ValueError, match="not a safe hatraj checkpoint"):
             load()
     assert not target.exists()
+
+
+def test_checkpoint_for_another_format_or_robot_is_refused(
+    tiny_train_params, tiny_splits, tmp_path
+):
+    from hatraj.components import make_robot
+    from hatraj.ddpm import CHECKPOINT_FORMAT
+    from hatraj.train import train_diffusion
+
+    good = tmp_path / "diffusion-jerk.ckpt"
+    train_diffusion(
+        tiny_train_params, "jerk", tiny_splits, good, tmp_path / "w", fast_dev_run=True
+    )
+    ckpt = torch.load(good, weights_only=True)
+    hp = ckpt["hyper_parameters"]
+    assert hp["checkpoint_format"] == CHECKPOINT_FORMAT
+    assert hp["robot_digest"] == make_robot(tiny_train_params).digest
+    DiffusionPlanner.from_checkpoint(good)  # fits
+    for key, value, message in (
+        ("checkpoint_format", CHECKPOINT_FORMAT + 1, "checkpoint format"),
+        ("robot_digest", "0" * 16, "another robot model"),
+    ):
+        bad = tmp_path / f"bad-{key}.ckpt"
+        torch.save(dict(ckpt, hyper_parameters=dict(hp, **{key: value})), bad)
+        with pytest.raises(ValueError, match=message):
+            DiffusionPlanner.from_checkpoint(bad)
+        with pytest.raises(ValueError, match=message):
+            Planner.load(bad, device="cpu", params=tiny_train_params)

@@ -1,4 +1,4 @@
-"""``hatraj`` command line: ``hatraj plan`` and ``hatraj show``.
+"""``hatraj`` command line: ``hatraj scenes``, ``hatraj plan`` and ``hatraj show``.
 
 Exit codes: 0 all scenes planned; 2 bad input (each problem reported on its own line; the
 other scenes of a JSONL file are still planned and written).
@@ -102,14 +102,46 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _scenes(args: argparse.Namespace) -> int:
+    from hatraj.components import make_collision_model
+    from hatraj.config import ConfigError, SceneConfig, from_params, load_params
+    from hatraj.generate import draw_scenes
+    from hatraj.io import write_text_atomic
+    from hatraj.scene import scene_to_dict
+
+    if args.n < 1:
+        _err("--n must be >= 1")
+        return 2
+    try:
+        params = load_params(args.params)
+        cfg = from_params(SceneConfig, params.get("scene"), "scene")
+        collision = make_collision_model(params)
+    except (OSError, ConfigError) as exc:
+        _err(str(exc))
+        return 2
+    scenes = draw_scenes(collision, cfg, args.n, args.seed)
+    text = "".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes)
+    write_text_atomic(text, args.out)
+    print(f"hatraj scenes: {len(scenes)} scenes (seed {args.seed}) -> {args.out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hatraj", description="human-aware UR5 trajectories")
     sub = ap.add_subparsers(dest="cmd", required=True)
+    g = sub.add_parser(
+        "scenes", help="draw new scenes the way the dataset draws them (JSONL, for `plan`)"
+    )
+    g.add_argument("--n", type=int, default=20, help="number of scenes")
+    g.add_argument("--seed", type=int, default=1, help="any seed but generate.seed: new scenes")
+    g.add_argument("--params", default="params.yaml")
+    g.add_argument("--out", required=True, help="scenes JSONL")
+    g.set_defaults(func=_scenes)
     p = sub.add_parser("plan", help="plan trajectories for scenes (JSON or JSONL)")
     p.add_argument("scenes", help="scene JSON file or JSONL file of scenes (see README)")
     p.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
     p.add_argument("--sampler", choices=["consistency", "diffusion"], default="consistency")
-    p.add_argument("--candidates", type=int, default=150)
+    p.add_argument("--candidates", type=int, default=None, help="default: evaluate.n_candidates")
     p.add_argument(
         "--steps",
         default=None,
@@ -128,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--out", default="scene.png")
     s.set_defaults(func=_show)
     args = ap.parse_args(argv)
-    if getattr(args, "candidates", 1) < 1:
+    if getattr(args, "candidates", None) is not None and args.candidates < 1:
         _err("--candidates must be >= 1")
         return 2
     return int(args.func(args))

@@ -239,17 +239,51 @@ def _np(idx: Array) -> np.ndarray:
 
 def _like(a: np.ndarray, like: Array) -> Array:
     """Integer numpy index ``a`` as an index of ``like``'s kind and device."""
-    if hasattr(like, "device"):
-        import torch
+    if isinstance(like, np.ndarray):
+        return a
+    import torch
 
-        return torch.as_tensor(a, device=like.device)
-    return a
+    return torch.as_tensor(a, device=like.device)
+
+
+def _sel(x: Array, idx: np.ndarray, dim: int) -> Array:
+    """``x`` indexed by the integer array ``idx`` along ``dim`` (torch: ``index_select``,
+    whose backward is a fast ``index_add`` instead of an accumulating ``index_put``)."""
+    if isinstance(x, np.ndarray):
+        return np.take(x, idx, axis=dim)
+    import torch
+
+    return x.index_select(dim, torch.as_tensor(idx, device=x.device))
+
+
+def _flat_index(shape: tuple[int, ...], idx: tuple) -> Array:
+    """Row-major flat index of the multi-index ``idx`` (one index array per leading dim of
+    ``shape``)."""
+    if not isinstance(idx[0], np.ndarray):
+        flat = idx[0]
+        for dim, i in zip(shape[1 : len(idx)], idx[1:]):
+            flat = flat * dim + i
+        return flat
+    return np.ravel_multi_index(idx, shape[: len(idx)])
+
+
+def _take(x: Array, idx: tuple) -> Array:
+    """``x[idx]`` for a multi-index over x's leading ``len(idx)`` dims, as a flat gather
+    (in torch ``index_select``, whose backward is a fast ``index_add``; advanced indexing
+    backpropagates through a slow accumulating ``index_put``)."""
+    n = len(idx)
+    flat = _flat_index(tuple(x.shape), idx)
+    rows = x.reshape(-1, *x.shape[n:])
+    return rows[flat] if isinstance(rows, np.ndarray) else rows.index_select(0, flat)
 
 
 def _put(x: Array, idx: tuple, values: Array) -> Array:
     """``x`` with ``x[idx] = values`` (a copy: differentiable in torch)."""
-    out = x.clone() if hasattr(x, "clone") else x.copy()
-    out[idx] = values
+    flat = _flat_index(tuple(x.shape), idx)
+    if not isinstance(x, np.ndarray):
+        return x.reshape(-1).index_copy(0, flat, values.to(x.dtype)).reshape(x.shape)
+    out = x.copy()
+    out.reshape(-1)[flat] = values
     return out
 
 
@@ -301,10 +335,10 @@ class CollisionModel:
         """World endpoints ``(p1, p2)``, each ``[..., C, 3]``, of the robot capsules at q."""
         fk = forward_kinematics(self.chain, q) if fk is None else fk
         c = self.caps
-        R = fk.joint_rot[..., c.joint, :, :]  # [..., C, 3, 3]
-        o = fk.joint_pos[..., c.joint, :]
-        p1 = (R @ const(c.p1, q)[..., None])[..., 0] + o
-        p2 = (R @ const(c.p2, q)[..., None])[..., 0] + o
+        R = _sel(fk.joint_rot, c.joint, -3)  # [..., C, 3, 3]
+        o = _sel(fk.joint_pos, c.joint, -2)
+        p1 = (R * const(c.p1, q)[:, None, :]).sum(-1) + o
+        p2 = (R * const(c.p2, q)[:, None, :]).sum(-1) + o
         return p1, p2
 
     def robot_capsule_features(self, q: Array) -> Array:
@@ -341,24 +375,33 @@ class CollisionModel:
         cr = const(c.coarse_radius, q)
         ci, cj = c.coarse_pairs[:, 0], c.coarse_pairs[:, 1]
         d_cs = capsule_distance(
-            cp1[..., ci, :], cp2[..., ci, :], cr[ci], cp1[..., cj, :], cp2[..., cj, :], cr[cj]
+            _sel(cp1, ci, -2),
+            _sel(cp2, ci, -2),
+            cr[ci],
+            _sel(cp1, cj, -2),
+            _sel(cp2, cj, -2),
+            cr[cj],
         )
-        d_self = d_cs[..., c.self_pair_link_pair]
+        d_self = _sel(d_cs, c.self_pair_link_pair, -1)
         idx = m.where(d_self < thr)
         if len(idx[-1]):
             pi, pj = self._sp_i[_np(idx[-1])], self._sp_j[_np(idx[-1])]
             lead_idx = idx[:-1]
+            ii, jj = (*lead_idx, _like(pi, q)), (*lead_idx, _like(pj, q))
             fine = capsule_distance(
-                p1[(*lead_idx, _like(pi, q))],
-                p2[(*lead_idx, _like(pi, q))],
+                _take(p1, ii),
+                _take(p2, ii),
                 0.0,
-                p1[(*lead_idx, _like(pj, q))],
-                p2[(*lead_idx, _like(pj, q))],
+                _take(p1, jj),
+                _take(p2, jj),
                 const(self._r_self, q)[idx[-1]],
             )
-            d_self = _put(d_self, idx, m.maximum(fine, d_self[idx]))
+            d_self = _put(d_self, idx, m.maximum(fine, _take(d_self, idx)))
         # table top (cheap: every endpoint, plus the tabulated upper arm)
-        z = m.concatenate([p1[..., self._floor_p1, 2], p2[..., self._floor_p2, 2]], axis=-1)
+        z = m.concatenate(
+            [_sel(p1[..., 2], self._floor_p1, -1), _sel(p2[..., 2], self._floor_p2, -1)],
+            axis=-1,
+        )
         d_floor = m.concatenate([z - const(self._r_floor, q), self._lift_floor(q)], axis=-1)
         # environment
         if obstacles is None or obstacles.shape[-2] == 0:
@@ -376,7 +419,7 @@ class CollisionModel:
                 ob[..., 3:6],
                 ob[..., 6],
             )  # [..., L, N]
-            d_env = d_ce[..., c.link, :]  # [..., C, N]
+            d_env = _sel(d_ce, c.link, -2)  # [..., C, N]
             if mask is not None:
                 full_mask = m.broadcast_to(mask[..., None, :], tuple(d_env.shape))
                 idx = m.where((d_env < thr) & full_mask)
@@ -387,14 +430,14 @@ class CollisionModel:
                 lead_idx, ci_, ni = idx[:-2], idx[-2], idx[-1]
                 o = obs_full[(*lead_idx, ni)]
                 fine = capsule_distance(
-                    p1[(*lead_idx, ci_)],
-                    p2[(*lead_idx, ci_)],
+                    _take(p1, (*lead_idx, ci_)),
+                    _take(p2, (*lead_idx, ci_)),
                     const(c.radius, q)[ci_],
                     o[..., 0:3],
                     o[..., 3:6],
                     o[..., 6],
                 )
-                d_env = _put(d_env, idx, m.maximum(fine, d_env[idx]))
+                d_env = _put(d_env, idx, m.maximum(fine, _take(d_env, idx)))
             if mask is not None:
                 big = 1e3
                 d_env = m.where(mask[..., None, :], d_env, big + 0.0 * d_env)
@@ -403,10 +446,10 @@ class CollisionModel:
     def _coarse_world(self, q: Array, fk: FK) -> tuple[Array, Array]:
         """World endpoints ``(p1, p2)``, each ``[..., L, 3]``, of the broad-phase capsules."""
         c = self.caps
-        R = fk.joint_rot[..., c.coarse_joint, :, :]
-        o = fk.joint_pos[..., c.coarse_joint, :]
-        p1 = (R @ const(c.coarse_p1, q)[..., None])[..., 0] + o
-        p2 = (R @ const(c.coarse_p2, q)[..., None])[..., 0] + o
+        R = _sel(fk.joint_rot, c.coarse_joint, -3)
+        o = _sel(fk.joint_pos, c.coarse_joint, -2)
+        p1 = (R * const(c.coarse_p1, q)[:, None, :]).sum(-1) + o
+        p2 = (R * const(c.coarse_p2, q)[:, None, :]).sum(-1) + o
         return p1, p2
 
     def clearance(

@@ -31,6 +31,7 @@ __all__ = [
     "RefineConfig",
     "RobotConfig",
     "SceneConfig",
+    "SmoothingConfig",
     "SplitConfig",
     "TrainConfig",
     "from_params",
@@ -389,9 +390,15 @@ class GuidanceConfig:
     scale: float  # eta at the last (cleanest) step; 0 disables guidance
     power: float  # eta_k = scale * (1 - k / K) ** power (k = K-1 noisiest)
     max_grad_norm: float  # per-trajectory clip of grad C (normalized units); 0 = no clip
+    last_steps: int  # guide only the sampler's last this many steps; -1 = every step
 
     def check(self, name: str) -> None:
         _require(self.scale >= 0, f"{name}.scale", "must be >= 0")
+        _require(
+            self.last_steps == -1 or self.last_steps >= 1,
+            f"{name}.last_steps",
+            "must be -1 (every step) or >= 1",
+        )
         _require(self.power >= 0, f"{name}.power", "must be >= 0")
         _require(self.max_grad_norm >= 0, f"{name}.max_grad_norm", "must be >= 0")
 
@@ -500,6 +507,20 @@ class EvaluateConfig:
         _require(
             self.device in ("auto", "cpu", "cuda"), f"{name}.device", "must be auto, cpu or cuda"
         )
+
+
+@dataclasses.dataclass(frozen=True)
+class SmoothingConfig:
+    """``smoothing:`` low-pass projection of every sampled candidate: its deviation from
+    the joint line between its own ends keeps only the lowest ``modes`` sine modes (ends
+    exactly kept); 0 = off (the paper). ``in_sampler``: also project the clean estimate at
+    every sampler step (guidance then acts on the smooth trajectory), not only the output."""
+
+    modes: int
+    in_sampler: bool
+
+    def check(self, name: str) -> None:
+        _require(self.modes >= 0, f"{name}.modes", "must be >= 0 (0 = off)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -116,6 +116,7 @@ class ConsistencyDistiller(LossLoggingMixin, L.LightningModule):
         return_chain: bool = False,
         timesteps: tuple[int, ...] | None = None,
         stats: dict[str, float] | None = None,
+        smooth_modes: int = 0,
     ) -> SampleResult:
         """Algorithm 2 with the student: ``trajectories [S, n, T, 6]`` (rad)."""
         steps = timesteps or self.cfg.sample_timesteps
@@ -135,6 +136,7 @@ class ConsistencyDistiller(LossLoggingMixin, L.LightningModule):
                 return_chain,
                 stats,
                 inpaint_goal=self.inpaint_goal,
+                smooth_modes=smooth_modes,
             )
 
     @classmethod

@@ -85,11 +85,36 @@ def load_checkpoint_module(cls, path: str | Path, stage: str, map_location: Any 
         raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro {stage}`)")
     ckpt = safe_load_checkpoint(path, map_location)
     hp = ckpt["hyper_parameters"]
+    robot = make_robot({"robot": hp["robot"]})
+    check_checkpoint_fits(hp, robot.digest, path)
     net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
-    model = cls(net, FeatureNormalizer(), make_robot({"robot": hp["robot"]}).chain, hp)
+    model = cls(net, FeatureNormalizer(), robot.chain, hp)
     model.load_state_dict(ckpt["state_dict"])
     model.eval()
     return model
+
+
+CHECKPOINT_FORMAT = 1  # bump when a checkpoint written before cannot be read correctly
+
+
+def check_checkpoint_fits(hp: Mapping[str, Any], robot_digest: str, path: str | Path) -> None:
+    """Refuse a checkpoint written for another checkpoint format or another robot model
+    (``hp["checkpoint_format"]``, ``hp["robot_digest"]`` vs :attr:`hatraj.robot.UR5.digest`
+    of the robot it names), with the fix in the message. Checkpoints from before these
+    keys existed are format 1 and carry no digest."""
+    fmt = hp.get("checkpoint_format", 1)
+    if fmt != CHECKPOINT_FORMAT:
+        raise ValueError(
+            f"{path}: checkpoint format {fmt}, this hatraj reads format {CHECKPOINT_FORMAT}: "
+            "retrain it (`dvc repro train distill`) or use the hatraj version that wrote it"
+        )
+    stored = hp.get("robot_digest")
+    if stored is not None and stored != robot_digest:
+        raise ValueError(
+            f"{path}: trained for another robot model (URDF/SRDF or robot: section digest "
+            f"{stored}, installed {robot_digest}): retrain it on this robot "
+            "(`dvc repro train distill`) or install the example-robot-data that it used"
+        )
 
 
 def safe_load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:
@@ -237,6 +262,7 @@ class DiffusionPlanner(LossLoggingMixin, L.LightningModule):
         generator: torch.Generator | None = None,
         return_chain: bool = False,
         stats: dict[str, float] | None = None,
+        smooth_modes: int = 0,
     ) -> SampleResult:
         """``n`` guided DDPM candidates per scene: ``trajectories [S, n, T, 6]`` (rad)."""
         with eval_mode(self):
@@ -254,6 +280,7 @@ class DiffusionPlanner(LossLoggingMixin, L.LightningModule):
                 return_chain,
                 stats,
                 inpaint_goal=self.inpaint_goal,
+                smooth_modes=smooth_modes,
             )
 
     # ---- persistence ---------------------------------------------------------------------

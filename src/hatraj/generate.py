@@ -35,10 +35,17 @@ from hatraj.config import GenerateConfig, IKConfig, SceneConfig, from_params
 from hatraj.dataset import rows_to_table, write_table_atomic
 from hatraj.ik import solve_ik
 from hatraj.planning import plan_path, seed_ompl
-from hatraj.scene import goal_pose9, sample_human
+from hatraj.scene import Scene, goal_pose9, sample_human
 from hatraj.trajectory import path_length, resample_path
 
-__all__ = ["generate_scene", "generate_shard", "run_generate", "shard_path"]
+__all__ = [
+    "draw_scene",
+    "draw_scenes",
+    "generate_scene",
+    "generate_shard",
+    "run_generate",
+    "shard_path",
+]
 
 SECTIONS = ("robot", "collision", "scene", "ik", "generate")
 
@@ -64,6 +71,45 @@ def _scene_seed(seed: int, shard: int, index: int) -> int:
     return int(np.random.SeedSequence([seed, shard, index]).generate_state(1, np.uint64)[0] >> 1)
 
 
+def draw_scene(
+    collision: CollisionModel, scene_cfg: SceneConfig, rng: np.random.Generator
+) -> tuple[dict[str, Any], np.ndarray | None]:
+    """A human (:func:`hatraj.scene.sample_human`) and a uniformly drawn valid start
+    ``q_start [6]`` rad (rejection sampling, ``scene.max_start_tries``; None if none)."""
+    scene = sample_human(scene_cfg, rng)
+    for _ in range(scene_cfg.max_start_tries):
+        q = rng.uniform(collision.lower, collision.upper)
+        if collision.is_valid(q, scene["capsules"]):
+            return scene, q
+    return scene, None
+
+
+def draw_scenes(
+    collision: CollisionModel, scene_cfg: SceneConfig, n: int, seed: int, prefix: str = "scene"
+) -> list[Scene]:
+    """``n`` scenes drawn as the dataset draws them (human, goal near the hand, valid start),
+    from ``SeedSequence([seed, i])``: with a seed other than ``generate.seed`` they are new
+    to the model. Scenes without a valid start are skipped and redrawn."""
+    out: list[Scene] = []
+    i = 0
+    while len(out) < n:
+        rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
+        d, q = draw_scene(collision, scene_cfg, rng)
+        if q is not None:
+            out.append(
+                Scene(
+                    scene_id=f"{prefix}-{seed}-{i:05d}",
+                    q_start=q,
+                    goal_position=d["goal_position"],
+                    goal_rotation=d["goal_rotation"],
+                    capsules=d["capsules"],
+                    capsule_names=list(d["capsule_names"]),
+                )
+            )
+        i += 1
+    return out
+
+
 def generate_scene(
     collision: CollisionModel,
     scene_cfg: SceneConfig,
@@ -74,14 +120,8 @@ def generate_scene(
 ) -> tuple[dict[str, Any] | None, str]:
     """One dataset row for one scene, or ``(None, rejection_reason)``."""
     rng = np.random.default_rng(seed)
-    scene = sample_human(scene_cfg, rng)
+    scene, q_start = draw_scene(collision, scene_cfg, rng)
     obs = scene["capsules"]
-    q_start = None
-    for _ in range(scene_cfg.max_start_tries):
-        q = rng.uniform(collision.lower, collision.upper)
-        if collision.is_valid(q, obs):
-            q_start = q
-            break
     if q_start is None:
         return None, "start_invalid"
     ik = solve_ik(collision, scene["goal_position"], scene["goal_rotation"], ik_cfg, rng, obs)

@@ -34,6 +34,7 @@ from hatraj.config import (
     IKConfig,
     JerkConfig,
     RefineConfig,
+    SmoothingConfig,
     from_params,
     load_params,
 )
@@ -41,7 +42,7 @@ from hatraj.consistency import ConsistencyDistiller
 from hatraj.ddpm import DiffusionPlanner, safe_load_checkpoint
 from hatraj.ik import solve_ik
 from hatraj.refinement import refine_trajectories
-from hatraj.sampling import Condition, constraint_cost
+from hatraj.sampling import Condition, constraint_cost, smoothing_projection
 from hatraj.scene import Scene, SceneError
 from hatraj.selection import Selection, check_and_select
 
@@ -128,6 +129,7 @@ class Planner:
             GuidanceConfig, params.get("consistency_guidance"), "consistency_guidance"
         )
         self.refine_cfg = from_params(RefineConfig, params.get("refine"), "refine")
+        self.smooth_cfg = from_params(SmoothingConfig, params.get("smoothing"), "smoothing")
         self.ik_cfg = from_params(IKConfig, params.get("ik"), "ik")
         self.gen_cfg = from_params(GenerateConfig, params.get("generate"), "generate")
         self.dt = from_params(JerkConfig, params.get("jerk"), "jerk").dt
@@ -163,7 +165,15 @@ class Planner:
         p = params if isinstance(params, Mapping) else load_params(params)
         dev = _device(device)
         hp = safe_load_checkpoint(path)["hyper_parameters"]
-        for key in ("guidance", "consistency_guidance", "evaluate", "jerk", "refine", "ik"):
+        for key in (
+            "guidance",
+            "consistency_guidance",
+            "evaluate",
+            "jerk",
+            "refine",
+            "smoothing",
+            "ik",
+        ):
             if key not in p:
                 raise ConfigError(f"params: section '{key}' is needed by the planner")
         ip = dict(p)
@@ -282,6 +292,7 @@ class Planner:
             cost = constraint_cost(self.collision, rep)
             gen = torch.Generator(device=dev).manual_seed(seed)
             stats: dict[str, float] = {}
+            in_loop = self.smooth_cfg.modes if self.smooth_cfg.in_sampler else 0
             t1 = time.perf_counter()
             if sampler == "consistency":
                 res = self.consistency.sample(
@@ -292,10 +303,14 @@ class Planner:
                     gen,
                     timesteps=self._timesteps(steps),
                     stats=stats,
+                    smooth_modes=in_loop,
                 )
             else:
-                res = self.diffusion.sample(cond, n, cost, self.guidance, gen, stats=stats)
+                res = self.diffusion.sample(
+                    cond, n, cost, self.guidance, gen, stats=stats, smooth_modes=in_loop
+                )
             q = res.trajectories.reshape(len(sub) * n, *res.trajectories.shape[2:])
+            q = smoothing_projection(q, self.smooth_cfg.modes)
             t_sample = time.perf_counter() - t1
             raw = q.double().cpu().numpy().reshape(len(sub), n, *q.shape[1:])
             for j, i in enumerate(live):

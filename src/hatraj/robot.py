@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import hashlib
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
@@ -88,6 +89,16 @@ class UR5:
         self.data = model.createData()
         if model.nq != DOF:
             raise ConfigError(f"params.yaml: robot.urdf has {model.nq} joints, expected {DOF}")
+
+    @functools.cached_property
+    def digest(self) -> str:
+        """Short SHA-256 of what a trained model depends on: the URDF and SRDF files and the
+        ``robot:`` section (stored in checkpoints, checked when they are loaded)."""
+        h = hashlib.sha256()
+        h.update(self.urdf_path.read_bytes())
+        h.update(self.srdf_path.read_bytes())
+        h.update(repr(sorted(dataclasses.asdict(self.cfg).items())).encode())
+        return h.hexdigest()[:16]
 
     # ---- Pinocchio reference API (one configuration) -------------------------------------
     def _update(self, q: np.ndarray) -> None:

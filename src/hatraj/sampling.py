@@ -35,6 +35,7 @@ __all__ = [
     "ddpm_sample",
     "guidance_eta",
     "guide_step",
+    "smoothing_projection",
 ]
 
 CostFn = Callable[[torch.Tensor], torch.Tensor]  # q [B, T, 6] rad -> cost [B]
@@ -192,15 +193,57 @@ def guide_step(
     return out
 
 
+_SINE_BASES: dict[tuple[int, int, str, torch.dtype], torch.Tensor] = {}
+
+
+def _sine_projector(horizon: int, modes: int, device, dtype) -> torch.Tensor:
+    """``P = S S^T [T-2, T-2]``: orthogonal projection of the interior waypoints onto the
+    lowest ``modes`` sine modes ``sin(pi k j / (T-1))`` (DST-I; every mode is 0 at both
+    ends)."""
+    key = (horizon, modes, str(device), dtype)
+    if key not in _SINE_BASES:
+        j = torch.arange(1, horizon - 1, dtype=torch.float64)
+        k = torch.arange(1, modes + 1, dtype=torch.float64)
+        basis = torch.sin(math.pi * j[:, None] * k[None, :] / (horizon - 1))
+        basis = basis * math.sqrt(2.0 / (horizon - 1))  # orthonormal columns
+        _SINE_BASES[key] = (basis @ basis.T).to(device, dtype)
+    return _SINE_BASES[key]
+
+
+def smoothing_projection(q: torch.Tensor, modes: int) -> torch.Tensor:
+    """Low-pass copy of ``q [B, T, 6]`` (rad): the deviation of each trajectory from the
+    joint line between its own first and last waypoints keeps only its lowest ``modes``
+    sine modes. Both ends are kept exactly; ``modes >= T - 2`` (or 0) returns ``q``
+    unchanged. Removes the high-frequency residue of few-step sampling, which dominates
+    jerk (mode k adds jerk ~ (k pi / ((T-1) dt))^3 times its amplitude)."""
+    if q.ndim != 3 or q.shape[-1] != 6:
+        raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
+    T = q.shape[1]
+    if modes <= 0 or modes >= T - 2:
+        return q
+    line = straight_line(q[:, 0], q[:, -1], T)
+    dev = q[:, 1:-1] - line[:, 1:-1]  # [B, T-2, 6]
+    proj = _sine_projector(T, modes, q.device, q.dtype)
+    out = q.clone()
+    out[:, 1:-1] = line[:, 1:-1] + torch.einsum("ij,bjd->bid", proj, dev)
+    return out
+
+
 class TrajectorySpace:
     """The network space of ``B = S * n`` candidates: conversion to rad, the imposed ends
     (waypoint 0 = q_start; the last = q_goal when ``inpaint_goal``) and the joint-limit
     projection, for a repeated condition ``rep`` and horizon ``T``."""
 
     def __init__(
-        self, normalizer: FeatureNormalizer, rep: Condition, horizon: int, inpaint_goal: bool
+        self,
+        normalizer: FeatureNormalizer,
+        rep: Condition,
+        horizon: int,
+        inpaint_goal: bool,
+        smooth_modes: int = 0,
     ) -> None:
         self.normalizer, self.rep, self.inpaint_goal = normalizer, rep, inpaint_goal
+        self.smooth_modes = smooth_modes
         line = straight_line(rep.q_start, rep.q_goal, horizon)
         self.ref = normalizer.encode(line, rep.q_start, rep.q_goal)  # [B, T, 6]
 
@@ -216,6 +259,13 @@ class TrajectorySpace:
         if self.inpaint_goal:
             x[:, -1] = self.ref[:, -1]
         return x
+
+    def smooth(self, x: torch.Tensor) -> torch.Tensor:
+        """The smoothing projection (:func:`smoothing_projection`, ``smooth_modes`` sine
+        modes; identity when 0) in network space."""
+        if self.smooth_modes <= 0:
+            return x
+        return self.encode(smoothing_projection(self.decode(x), self.smooth_modes))
 
     def clamp(self, x: torch.Tensor) -> torch.Tensor:
         """Project onto the joint limits [-pi, pi] (in rad) and return network space."""
@@ -249,11 +299,12 @@ def _initial_noise(
     horizon: int,
     generator: torch.Generator | None,
     inpaint_goal: bool,
+    smooth_modes: int = 0,
 ) -> tuple[Condition, TrajectorySpace, torch.Tensor]:
     """Repeated condition, its trajectory space and N(0, I) noise with the ends imposed,
     ``x [S * n, T, 6]``."""
     rep = cond.repeat(n)
-    space = TrajectorySpace(normalizer, rep, horizon, inpaint_goal)
+    space = TrajectorySpace(normalizer, rep, horizon, inpaint_goal, smooth_modes)
     x = torch.randn(rep.scenes, horizon, 6, generator=generator, device=cond.q_start.device)
     return rep, space, space.impose(x)
 
@@ -290,15 +341,20 @@ def ddpm_sample(
     return_chain: bool = False,
     stats: dict[str, float] | None = None,
     inpaint_goal: bool = False,
+    smooth_modes: int = 0,
 ) -> SampleResult:
     """Guided DDPM ancestral sampling, ``K = sched.steps`` steps.
 
     Per step: eps_hat, mean mu (``meanDiffusion``), guided mean ``mu - eta_k grad C(mu)``,
     then ``q^{k-1} = mu~ + sqrt(beta_k) z`` (``reverseDiffusion``; no noise at the last step);
     q_start is re-imposed every step; the clean estimate is kept within [-pi, pi] before the
-    mean is formed, and so is the returned trajectory."""
+    mean is formed, and so is the returned trajectory. With ``smooth_modes`` the clean
+    estimate and the returned trajectory are projected onto that many sine modes
+    (:func:`smoothing_projection`)."""
     device = cond.q_start.device
-    rep, space, x = _initial_noise(cond, n, normalizer, horizon, generator, inpaint_goal)
+    rep, space, x = _initial_noise(
+        cond, n, normalizer, horizon, generator, inpaint_goal, smooth_modes
+    )
     B = rep.scenes
     chain, ks = [], []
     sched = sched.to(device)
@@ -312,15 +368,15 @@ def ddpm_sample(
         # meanDiffusion, written through the clean estimate so that it can be kept within
         # the joint limits (identical to the eps form while the clamp is inactive; at the
         # noisiest steps 1/sqrt(alpha_bar_k) makes the unclamped estimate explode)
-        x0 = space.clamp(space.impose(predict_x0(sched, x, kk, eps)))
+        x0 = space.clamp(space.smooth(space.impose(predict_x0(sched, x, kk, eps))))
         mu = posterior_mean(sched, x, kk, _eps_from_x0(sched, x, kk, x0))
-        if use_guide:
+        if use_guide and (guidance.last_steps < 0 or k < guidance.last_steps):
             mu = space.guide(mu, cost, guidance_eta(guidance, k, sched.steps), guidance, stats)
         if k > 0:
             z = torch.randn(mu.shape, generator=generator, device=device)
             mu = mu + sched.betas[k].to(mu.dtype).sqrt() * z
         else:  # the returned trajectory stays within the joint limits
-            mu = space.clamp(mu)
+            mu = space.clamp(space.smooth(space.impose(mu)))
         x = space.impose(mu)
     return _result(x, space, cond.scenes, n, chain if return_chain else None, ks)
 
@@ -340,20 +396,24 @@ def consistency_sample(
     return_chain: bool = False,
     stats: dict[str, float] | None = None,
     inpaint_goal: bool = False,
+    smooth_modes: int = 0,
 ) -> SampleResult:
     """Few-step consistency sampling (the paper's Algorithm 2), ``timesteps`` decreasing
     from the noisiest (``K - 1``) to 0.
 
     Per step m: clean estimate ``f_theta(q^{k_m}, k_m)`` (``consistencyFunction``), impose
     q_start, one guidance step on the estimate (``eta_m`` from ``guidance`` with ``k_m``),
-    impose q_start, clamp joints to [-pi, pi], and unless last re-noise to ``k_{m+1}``."""
+    impose q_start, the smoothing projection (``smooth_modes`` sine modes; none when 0),
+    clamp joints to [-pi, pi], and unless last re-noise to ``k_{m+1}``."""
     ks = list(timesteps)
     if not ks or any(a <= b for a, b in zip(ks[:-1], ks[1:])) or ks[-1] < 0:
         raise ValueError(f"timesteps must be strictly decreasing and >= 0, got {ks}")
     if ks[0] >= sched.steps:
         raise ValueError(f"timesteps must be < diffusion steps {sched.steps}, got {ks[0]}")
     device = cond.q_start.device
-    rep, space, x = _initial_noise(cond, n, normalizer, horizon, generator, inpaint_goal)
+    rep, space, x = _initial_noise(
+        cond, n, normalizer, horizon, generator, inpaint_goal, smooth_modes
+    )
     B = rep.scenes
     sched = sched.to(device)
     use_guide = cost is not None and guidance is not None and guidance.scale > 0
@@ -362,9 +422,9 @@ def consistency_sample(
     for m, k in enumerate(ks):
         kk = torch.full((B,), k, device=device, dtype=torch.long)
         x0 = space.impose(predict_x0(sched, x, kk, eps_fn(x, kk, rep)))
-        if use_guide:
+        if use_guide and (guidance.last_steps < 0 or m >= len(ks) - guidance.last_steps):
             x0 = space.guide(x0, cost, guidance_eta(guidance, k, sched.steps), guidance, stats)
-        x0 = space.impose(space.clamp(x0))
+        x0 = space.impose(space.clamp(space.smooth(space.impose(x0))))
         if return_chain:
             chain.append(space.decode(x0))
         if m < len(ks) - 1:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import sys
 import time
 from collections.abc import Mapping
 from pathlib import Path
@@ -23,7 +24,8 @@ from hatraj.config import (
     from_params,
 )
 from hatraj.data import TrajectoryDataModule
-from hatraj.ddpm import DiffusionPlanner, build_unet
+from hatraj.ddpm import CHECKPOINT_FORMAT, DiffusionPlanner, build_unet
+from hatraj.progress import LineProgress
 
 __all__ = ["VARIANTS", "fit_and_save", "fit_report", "lambda_for_variant", "train_diffusion"]
 
@@ -57,6 +59,28 @@ class _Throughput(Callback):
         self.samples += int(batch["trajectory"].shape[0])
 
 
+class _EpochLines(Callback):
+    """One progress line per epoch (at most every ``every_s``) when the output is not a
+    terminal, where Lightning's bar prints nothing readable: epoch, step, losses, ETA."""
+
+    def __init__(self, label: str, every_s: float = 30.0) -> None:
+        self.lines = LineProgress(every_s=every_s)
+        self.label = label
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        m = trainer.callback_metrics
+        losses = "  ".join(
+            f"{k} {float(v):.4g}" for k, v in sorted(m.items()) if k.endswith("loss")
+        )
+        total = trainer.max_epochs if trainer.max_epochs and trainer.max_epochs > 0 else None
+        self.lines.update(
+            self.label,
+            trainer.current_epoch + 1,
+            total,
+            f"epochs, step {trainer.global_step}" + (f", {losses}" if losses else ""),
+        )
+
+
 def fit_and_save(
     module: L.LightningModule,
     dm: L.LightningDataModule,
@@ -85,7 +109,8 @@ def fit_and_save(
         gradient_clip_val=grad_clip or None,
         log_every_n_steps=log_every_n_steps,
         logger=logger if logger is not None else False,
-        callbacks=[ckpt_cb, speed],
+        callbacks=[ckpt_cb, speed]
+        + ([] if sys.stdout.isatty() else [_EpochLines(Path(ckpt_out).stem)]),
         default_root_dir=str(work_dir),
         fast_dev_run=fast_dev_run,
         enable_model_summary=False,
@@ -128,11 +153,16 @@ def train_diffusion(
     )
     dm.setup()
     horizon = dm.horizon
+    robot = make_robot(params)
     hp = {k: params[k] for k in HPARAM_SECTIONS}
-    hp.update(horizon=horizon, lambda_jerk=lam, variant=variant)
-    module = DiffusionPlanner(
-        build_unet(model_cfg, horizon), dm.normalizer, make_robot(params).chain, hp
+    hp.update(
+        horizon=horizon,
+        lambda_jerk=lam,
+        variant=variant,
+        checkpoint_format=CHECKPOINT_FORMAT,
+        robot_digest=robot.digest,
     )
+    module = DiffusionPlanner(build_unet(model_cfg, horizon), dm.normalizer, robot.chain, hp)
     trainer, speed, wall = fit_and_save(
         module,
         dm,

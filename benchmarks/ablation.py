@@ -1,0 +1,162 @@
+"""Ablation of the learned planner's inference: the same checkpoints, test scenes and seed,
+one params change per row, each row produced by the user's ``Planner`` (through
+:func:`hatraj.evaluate.run_learned`, as the evaluate stage does).
+
+Writes ``reports/ablation.md`` (table + the params of each row + the command that reruns it)
+and ``reports/ablation.json``. Rows given on the command line as ``name=override,...``
+(``section.key=value``, YAML values; ``checkpoint=PATH`` picks the row's checkpoint,
+default ``--checkpoint``), e.g.::
+
+    python benchmarks/ablation.py --scenes 20 \\
+        --row "default=" --row "no smoothing=smoothing.modes=0" \\
+        --row "paper sampling=smoothing.modes=0,refine.enabled=false"
+
+Without ``--row`` the standard rows below are run. Run it alone: timings share the cores.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import os
+import platform
+import shlex
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import torch
+import yaml
+
+from hatraj.config import load_params
+from hatraj.evaluate import load_test_scenes, run_learned, summarize
+from hatraj.io import write_json_atomic, write_text_atomic
+from hatraj.planner import Planner
+
+PAPER_CKPT = "build/paper-faithful/models/consistency-jerk.ckpt"  # train_paper_faithful.sh
+STANDARD_ROWS = (
+    "default=",
+    "no smoothing=smoothing.modes=0",
+    "smoothing 8 modes=smoothing.modes=8",
+    "smoothing in sampler=smoothing.in_sampler=true",
+    "guidance at the last step only=consistency_guidance.last_steps=1",
+    "no guidance=consistency_guidance.scale=0",
+    "no refinement=refine.enabled=false",
+    "paper inference (no smoothing, no refinement)=smoothing.modes=0,refine.enabled=false",
+    "nojerk model=checkpoint=models/consistency-nojerk.ckpt",
+    "nojerk model, no smoothing=checkpoint=models/consistency-nojerk.ckpt,smoothing.modes=0",
+    f"paper-faithful model + paper inference=checkpoint={PAPER_CKPT},"
+    "smoothing.modes=0,refine.enabled=false",
+    f"paper-faithful model + default inference=checkpoint={PAPER_CKPT}",
+)
+COLUMNS = (
+    ("success_paper", "paper %", "{:.0f}"),
+    ("success_strict", "strict %", "{:.0f}"),
+    ("success_strict_unrefined", "strict before refine %", "{:.0f}"),
+    ("success_strict_at_1", "strict@1 %", "{:.0f}"),
+    ("joint_jerk_strict", "joint jerk (rad²/s⁶)", "{:.3g}"),
+    ("ee_jerk_strict", "EE jerk (m²/s⁶)", "{:.3g}"),
+    ("ee_path_strict", "EE path (m)", "{:.3f}"),
+    ("manipulability_strict", "manip.", "{:.4f}"),
+    ("min_clearance_strict", "min clearance (m)", "{:.3f}"),
+    ("time_ms_median", "median ms", "{:.0f}"),
+)
+
+
+def parse_row(text: str) -> tuple[str, str | None, dict[str, Any]]:
+    """``"name=checkpoint=PATH,sec.key=val,..."`` -> (name, PATH or None, {"sec.key": val})."""
+    name, _, rest = text.partition("=")
+    if not name:
+        raise SystemExit(f"--row {text!r}: expected name=section.key=value,...")
+    over: dict[str, Any] = {}
+    ckpt = None
+    for item in filter(None, rest.split(",")):
+        key, sep, val = item.partition("=")
+        if sep and key == "checkpoint":
+            ckpt = val
+            continue
+        if not sep or "." not in key:
+            raise SystemExit(f"--row {text!r}: override {item!r} must be section.key=value")
+        over[key] = yaml.safe_load(val)
+    return name, ckpt, over
+
+
+def apply_overrides(params: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    out = copy.deepcopy(params)
+    for key, val in over.items():
+        sec, k = key.split(".", 1)
+        if sec not in out or k not in out[sec]:
+            raise SystemExit(f"override {key}: no such key in params.yaml")
+        out[sec][k] = val
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    ap.add_argument("--sampler", default="consistency", choices=("consistency", "diffusion"))
+    ap.add_argument("--scenes", type=int, default=20, help="first N test scenes")
+    ap.add_argument("--test", default="data/splits/test.parquet")
+    ap.add_argument("--row", action="append", help="name=section.key=value,... (repeatable)")
+    ap.add_argument("--out", default="reports/ablation")
+    args = ap.parse_args()
+    torch.manual_seed(0)
+    base = load_params()
+    scenes = load_test_scenes(args.test, args.scenes)
+    results = []
+    for text in args.row or STANDARD_ROWS:
+        name, ckpt, over = parse_row(text)
+        ckpt = ckpt or args.checkpoint
+        params = apply_overrides(base, over)
+        planner = Planner.load(ckpt, device="cpu", params=params)
+        t0 = time.perf_counter()
+
+        def progress(n: str, i: int, total: int, t0: float = t0) -> None:
+            if i % 5 == 0 or i == total:
+                el = time.perf_counter() - t0
+                print(
+                    f"[{n}] {i}/{total} scenes, {el:.0f} s, ETA {el / i * (total - i):.0f} s",
+                    flush=True,
+                )
+
+        rows = run_learned(name, planner, args.sampler, scenes, warmup=1, progress=progress)
+        summary = summarize(rows)
+        results.append({"row": name, "checkpoint": ckpt, "overrides": over, "summary": summary})
+        print(name, {k: summary.get(k) for k, _, _ in COLUMNS}, flush=True)
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    cmd = " ".join(shlex.quote(a) for a in [sys.executable.split("/")[-1], *sys.argv])
+    lines = [
+        "# Inference ablation of the learned planner",
+        "",
+        f"Sampler `{args.sampler}`, the first {len(scenes)} test "
+        f"scenes of `{args.test}`, seed `evaluate.seed` = {base['evaluate']['seed']}, "
+        f"{base['evaluate']['n_candidates']} candidates; machine: {machine}. Quality columns"
+        " are means over strictly successful scenes (the selected trajectory). The"
+        f" paper-faithful checkpoint `{PAPER_CKPT}` is made by"
+        " `benchmarks/train_paper_faithful.sh` (same data and trainer, pose condition only,"
+        " absolute parameterization, no goal inpainting).",
+        "",
+        "Rerun: `" + cmd + "`",
+        "",
+        "| row | checkpoint | params overrides | " + " | ".join(c[1] for c in COLUMNS) + " |",
+        "|---|---|---|" + "---|" * len(COLUMNS),
+    ]
+    for r in results:
+        over = ", ".join(f"`{k}={v}`" for k, v in r["overrides"].items()) or "(params.yaml)"
+        cells = []
+        for key, _, fmt in COLUMNS:
+            v = r["summary"].get(key)
+            cells.append("–" if v is None else fmt.format(v))
+        lines.append(f"| {r['row']} | `{r['checkpoint']}` | {over} | " + " | ".join(cells) + " |")
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic("\n".join(lines) + "\n", out.with_suffix(".md"))
+    write_json_atomic(
+        {"command": cmd, "machine": machine, "rows": results}, out.with_suffix(".json")
+    )
+    print(f"wrote {out.with_suffix('.md')}")
+
+
+if __name__ == "__main__":
+    main()

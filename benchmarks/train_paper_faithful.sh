@@ -1,0 +1,22 @@
+#!/usr/bin/env bash
+# Train + distil the paper-faithful `jerk` variant (pose condition only, absolute trajectory
+# parameterization, no goal inpainting) on the default profile's splits, for the ablation
+# row "paper-faithful model + paper inference" (reports/ablation.md). Writes under
+# build/paper-faithful/ (params file, checkpoints, stage reports); MLflow runs as usual.
+set -euo pipefail
+out=${1:-build/paper-faithful}
+mkdir -p "$out/models" "$out/reports"
+python - "$out/params.yaml" <<'PY'
+import sys, yaml
+p = yaml.safe_load(open("params.yaml"))
+p["model"]["condition_q_goal"] = False
+p["diffusion"]["parameterization"] = "absolute"
+p["diffusion"]["inpaint_goal"] = False
+p["refine"]["enabled"] = False
+p["smoothing"]["modes"] = 0
+yaml.safe_dump(p, open(sys.argv[1], "w"), sort_keys=False)
+PY
+python pipeline/train.py --variant jerk --params "$out/params.yaml" \
+  --models "$out/models" --reports "$out/reports"
+python pipeline/distill.py --variant jerk --params "$out/params.yaml" \
+  --models "$out/models" --reports "$out/reports"
