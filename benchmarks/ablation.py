@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import os
 import platform
 import shlex
@@ -33,6 +34,7 @@ from hatraj.config import load_params
 from hatraj.evaluate import load_test_scenes, run_learned, summarize
 from hatraj.io import write_json_atomic, write_text_atomic
 from hatraj.planner import Planner
+from hatraj.tracking import log_metrics, stage_run
 
 PAPER_CKPT = "build/paper-faithful/models/consistency-jerk.ckpt"  # train_paper_faithful.sh
 STANDARD_ROWS = (
@@ -92,6 +94,15 @@ def apply_overrides(params: dict[str, Any], over: dict[str, Any]) -> dict[str, A
     return out
 
 
+def log_rows(results: list[dict[str, Any]], command: str) -> None:
+    """One MLflow run per row (``ablation: <row>``: its checkpoint, overrides, the command
+    and its summary metrics), comparable in the UI."""
+    for r in results:
+        params = {"checkpoint": r["checkpoint"], "command": command[:500], **r["overrides"]}
+        with stage_run(f"ablation: {r['row']}", params):
+            log_metrics({k: v for k, v in r["summary"].items() if v is not None})
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
@@ -100,7 +111,15 @@ def main() -> None:
     ap.add_argument("--test", default="data/splits/test.parquet")
     ap.add_argument("--row", action="append", help="name=section.key=value,... (repeatable)")
     ap.add_argument("--out", default="reports/ablation")
+    ap.add_argument(
+        "--log-json", default=None, help="only log the rows of this ablation JSON to MLflow"
+    )
     args = ap.parse_args()
+    if args.log_json:
+        done = json.loads(Path(args.log_json).read_text())
+        log_rows(done["rows"], done["command"])
+        print(f"logged {len(done['rows'])} rows of {args.log_json} to MLflow")
+        return
     torch.manual_seed(0)
     base = load_params()
     scenes = load_test_scenes(args.test, args.scenes)
@@ -155,7 +174,8 @@ def main() -> None:
     write_json_atomic(
         {"command": cmd, "machine": machine, "rows": results}, out.with_suffix(".json")
     )
-    print(f"wrote {out.with_suffix('.md')}")
+    log_rows(results, cmd)
+    print(f"wrote {out.with_suffix('.md')}; one MLflow run per row")
 
 
 if __name__ == "__main__":

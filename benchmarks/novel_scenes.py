@@ -38,7 +38,10 @@ def main() -> None:
         plan = [*hatraj, "plan", str(scenes), "--checkpoint", args.checkpoint]
         proc = subprocess.run([*plan, "--out", str(results)])
         rows = [json.loads(line) for line in results.read_text().splitlines() if line.strip()]
-    ms = np.array([r["inference_ms"] for r in rows], float)
+    # a scene whose goal has no valid IK solution cannot be planned by any method (the
+    # dataset drops such scenes: `ik_not_converged`, `ik_no_valid_solution`)
+    solvable = [r for r in rows if "IK found no valid goal" not in r.get("warnings", [])]
+    ms = np.array([r["inference_ms"] for r in solvable], float)
     summary = {
         "checkpoint": args.checkpoint,
         "scenes": len(rows),
@@ -46,6 +49,9 @@ def main() -> None:
         "exit_code": proc.returncode,
         "success_paper": 100.0 * float(np.mean([r["success"] for r in rows])),
         "success_strict": 100.0 * float(np.mean([r["success_strict"] for r in rows])),
+        "solvable_scenes": len(solvable),
+        "success_paper_solvable": 100.0 * float(np.mean([r["success"] for r in solvable])),
+        "success_strict_solvable": 100.0 * float(np.mean([r["success_strict"] for r in solvable])),
         "fallback_used": int(sum(bool(r["fallback_used"]) for r in rows)),
         "time_ms_median": float(np.median(ms)),
         "time_ms_p95": float(np.percentile(ms, 95)),
@@ -60,9 +66,15 @@ def main() -> None:
         "# The planner on new scenes (`hatraj scenes` + `hatraj plan`, no fallback)\n\n"
         f"{summary['scenes']} scenes drawn with seed {args.seed} (not the dataset's), "
         f"checkpoint `{args.checkpoint}`, machine {summary['machine']}.\n\n"
-        "| paper success % | strict success % | fallback used | median ms | p95 ms |\n"
-        "|---|---|---|---|---|\n"
-        f"| {summary['success_paper']:.0f} | {summary['success_strict']:.0f} | "
+        "A scene counts as solvable when the planner's IK finds a valid goal configuration "
+        "(the dataset drops the others before planning; no planner can solve them). Times over "
+        "solvable scenes.\n\n"
+        "| scenes | solvable | paper success % (all / solvable) | strict success % (all / "
+        "solvable) | fallback used | median ms | p95 ms |\n"
+        "|---|---|---|---|---|---|---|\n"
+        f"| {summary['scenes']} | {summary['solvable_scenes']} | "
+        f"{summary['success_paper']:.0f} / {summary['success_paper_solvable']:.0f} | "
+        f"{summary['success_strict']:.0f} / {summary['success_strict_solvable']:.0f} | "
         f"{summary['fallback_used']} | {summary['time_ms_median']:.0f} | "
         f"{summary['time_ms_p95']:.0f} |\n\n"
         f"Rerun: `{cmd}`\n",

@@ -220,3 +220,37 @@ def test_start_inside_the_margin_is_planned_from_and_a_colliding_start_is_named(
     with pytest.raises(SceneError, match=r"in collision \(self: upper_arm_link\|") as e:
         planner.check_scene(folded)
     assert "'folded'" in str(e.value)
+
+
+def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_path):
+    """The evaluate stage's learned rows, ``Planner.plan`` and ``hatraj plan`` are one code
+    path: the same scene, seed and checkpoint give the same selected plan."""
+    import yaml
+
+    from hatraj.evaluate import run_learned
+
+    d, p = ckpts
+    ckpt = d / "consistency-jerk.ckpt"
+    planner = Planner.load(ckpt, device="cpu", params=p)
+    scene = _scene(collision, "same")
+    row = run_learned("consistency_jerk", planner, "consistency", [scene])[0]
+    api = planner.plan(scene)
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(p))
+    (tmp_path / "scene.json").write_text(json.dumps(scene_to_dict(scene)))
+    out = tmp_path / "results.jsonl"
+    args = ["plan", str(tmp_path / "scene.json"), "--checkpoint", str(ckpt), "--device", "cpu"]
+    assert main([*args, "--params", str(params_file), "--out", str(out)]) == 0
+    cli = json.loads(out.read_text().splitlines()[0])
+    assert row["success_paper"] == api.success == cli["success"]
+    assert row["success_strict"] == api.success_strict == cli["success_strict"]
+    crit = "strict" if api.success_strict else "paper"
+    np.testing.assert_allclose(
+        [row[f"position_error_{crit}"], row[f"manipulability_{crit}"]],
+        [cli["position_error_m"], cli["manipulability"]],
+        equal_nan=True,
+    )
+    if api.trajectory is None:
+        assert cli["trajectory"] is None
+    else:
+        np.testing.assert_allclose(np.asarray(cli["trajectory"]), api.trajectory, atol=1e-12)
