@@ -70,9 +70,13 @@ def _coerce(value: Any, tp: Any, where: str) -> Any:
     if tp is float:
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise ConfigError(f"{where} must be a number (got {value!r})")
-        if not math.isfinite(float(value)):
+        try:
+            out = float(value)
+        except OverflowError:
+            out = math.inf
+        if not math.isfinite(out):
             raise ConfigError(f"{where} must be finite (got {value!r})")
-        return float(value)
+        return out
     if tp is str:
         if not isinstance(value, str):
             raise ConfigError(f"{where} must be a string (got {value!r})")

@@ -178,7 +178,7 @@ def _array(d: Mapping[str, Any], key: str, shape: tuple[int, ...], where: str) -
         raise SceneError(f"{where}: missing key '{key}'")
     try:
         a = np.asarray(d[key], dtype=float)
-    except (TypeError, ValueError) as exc:
+    except (TypeError, ValueError, OverflowError) as exc:
         raise SceneError(f"{where}: '{key}' must be numbers of shape {list(shape)}") from exc
     if a.shape != shape:
         raise SceneError(f"{where}: '{key}' must have shape {list(shape)}, got {list(a.shape)}")
@@ -221,7 +221,12 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
         p1 = _array(c, "p1", (3,), cw)
         p2 = _array(c, "p2", (3,), cw)
         r = c.get("radius")
-        if isinstance(r, bool) or not isinstance(r, int | float) or not math.isfinite(r) or r <= 0:
+        if (
+            isinstance(r, bool)
+            or not isinstance(r, int | float)
+            or not math.isfinite(float(r) if abs(r) < 1e300 else math.inf)
+            or r <= 0
+        ):
             raise SceneError(f"{cw}: 'radius' must be a finite number > 0 (m), got {r!r}")
         caps.append([*p1, *p2, float(r)])
         names.append(name)
