@@ -118,3 +118,20 @@ def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(params, collision,
     np.testing.assert_allclose(loaded[1].capsules, a[1].capsules)
     assert json.loads(out.read_text().splitlines()[0])["scene_id"] == a[0].scene_id
     assert main(["scenes", "--n", "0", "--params", str(pf), "--out", str(out)]) == 2
+
+
+def test_independent_judge_dataset_rows_are_mesh_collision_free(generated, collision):
+    """Every stored trajectory re-checked outside the project's collision code
+    (:func:`tests.judge.judge_trajectory`): the capsule model must be conservative on real
+    outputs."""
+    from tests.judge import judge_trajectory
+
+    out, _ = generated
+    checked = 0
+    for f in sorted(out.glob("shard-*.parquet")):
+        table = read_table(f)
+        for traj, row in zip(trajectories(table), table.to_pylist()):
+            self_min, env_min = judge_trajectory(collision, traj, row["capsules"])
+            assert self_min > 0 and env_min >= collision.cfg.clearance - 1e-3, row["scene_id"]
+            checked += 1
+    assert checked > 0

@@ -55,6 +55,10 @@ def test_planner_api_both_samplers_and_fallback(ckpts, collision):
     assert r.trajectory.ndim == 2 and r.trajectory.shape[1] == 6
     np.testing.assert_array_equal(r.trajectory[0], scene.q_start)
     assert collision.trajectory_reason(r.trajectory, scene.capsules) == -1
+    from tests.judge import judge_trajectory  # the planner's output, judged independently
+
+    self_min, env_min = judge_trajectory(collision, r.trajectory, scene.capsules)
+    assert self_min > 0 and env_min >= collision.cfg.clearance - 1e-3
     rd = planner.plan(scene, n_candidates=3, sampler="diffusion", seed=1)
     assert rd.sampler == "diffusion"
     batch = planner.plan_batch([scene, _scene(collision, "b")], n_candidates=3, steps=2)
