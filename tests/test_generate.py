@@ -1,6 +1,7 @@
 """The `generate` stage on a tiny config: row invariants, worker-count independence, resume."""
 
 import copy
+import dataclasses
 
 import numpy as np
 import pyarrow.parquet as pq
@@ -118,6 +119,9 @@ def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(params, collision,
     np.testing.assert_allclose(loaded[1].capsules, a[1].capsules)
     assert json.loads(out.read_text().splitlines()[0])["scene_id"] == a[0].scene_id
     assert main(["scenes", "--n", "0", "--params", str(pf), "--out", str(out)]) == 2
+    # a configuration where no start is ever valid ends with a clear error, not a hang
+    with pytest.raises(ValueError, match="max_start_tries"):
+        draw_scenes(collision, dataclasses.replace(cfg, max_start_tries=0), 2, seed=5)
 
 
 def test_independent_judge_dataset_rows_are_mesh_collision_free(generated, collision):

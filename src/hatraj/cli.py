@@ -119,7 +119,11 @@ def _scenes(args: argparse.Namespace) -> int:
     except (OSError, ConfigError) as exc:
         _err(str(exc))
         return 2
-    scenes = draw_scenes(collision, cfg, args.n, args.seed)
+    try:
+        scenes = draw_scenes(collision, cfg, args.n, args.seed)
+    except ValueError as exc:
+        _err(str(exc))
+        return 2
     text = "".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes)
     write_text_atomic(text, args.out)
     print(f"hatraj scenes: {len(scenes)} scenes (seed {args.seed}) -> {args.out}")

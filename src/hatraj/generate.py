@@ -89,10 +89,16 @@ def draw_scenes(
 ) -> list[Scene]:
     """``n`` scenes drawn as the dataset draws them (human, goal near the hand, valid start),
     from ``SeedSequence([seed, i])``: with a seed other than ``generate.seed`` they are new
-    to the model. Scenes without a valid start are skipped and redrawn."""
+    to the model. Scenes without a valid start are skipped and redrawn, at most ``10 n``
+    draws in all (then a ``ValueError`` names the params that make starts that rare)."""
     out: list[Scene] = []
     i = 0
     while len(out) < n:
+        if i >= 10 * n:
+            raise ValueError(
+                f"only {len(out)} of {n} scenes got a valid start in {i} draws: raise "
+                "scene.max_start_tries or make the human (scene.*) leave the robot more room"
+            )
         rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
         d, q = draw_scene(collision, scene_cfg, rng)
         if q is not None:

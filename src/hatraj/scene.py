@@ -221,14 +221,13 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
         p1 = _array(c, "p1", (3,), cw)
         p2 = _array(c, "p2", (3,), cw)
         r = c.get("radius")
-        if (
-            isinstance(r, bool)
-            or not isinstance(r, int | float)
-            or not math.isfinite(float(r) if abs(r) < 1e300 else math.inf)
-            or r <= 0
-        ):
+        try:
+            rf = float(r) if isinstance(r, int | float) and not isinstance(r, bool) else math.nan
+        except OverflowError:  # an integer beyond float range
+            rf = math.inf
+        if not math.isfinite(rf) or rf <= 0:
             raise SceneError(f"{cw}: 'radius' must be a finite number > 0 (m), got {r!r}")
-        caps.append([*p1, *p2, float(r)])
+        caps.append([*p1, *p2, rf])
         names.append(name)
     return Scene(
         scene_id=sid,
