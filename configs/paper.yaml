@@ -20,6 +20,8 @@ collision:
   capsule_padding: 0.0          # m on every fitted capsule (they enclose the mesh exactly)
   mesh_max_edge: 0.01           # m, triangles subdivided to this before fitting
   exact_check: true             # verdicts on the real meshes (coal), capsules as pre-filter
+  exact_band: 0.02              # m: a capsule failure less than this below the clearance
+                                #   is re-decided on the meshes (0 = capsules alone)
 
 scene:
   torso_radius: 0.15

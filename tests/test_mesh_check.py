@@ -130,3 +130,26 @@ def test_start_inside_the_margin_may_be_left_but_not_kept(collision):
     assert collision.trajectories_verdict(back, obs)[0] == REASONS.index("environment")
     touching = _obstacle_at_distance(collision, up, -0.005)
     assert collision.trajectories_verdict(leaves, touching)[0] >= 0
+
+
+def test_near_misses_are_re_decided_on_the_meshes(collision, rng):
+    """``collision.exact_band``: capsule failures just below the clearance go to the meshes.
+    The validity check then accepts (nearly) every mesh-valid configuration, never a
+    mesh-invalid one, and more than the capsules alone."""
+    import dataclasses
+
+    from hatraj.collision import CollisionModel
+
+    caps_only = CollisionModel(collision.robot, dataclasses.replace(collision.cfg, exact_band=0.0))
+    q = rng.uniform(-np.pi, np.pi, (300, 6))
+    full = np.min(np.stack(list(collision.exact.pair_distances(q).values())), axis=0)
+    mesh_ok = full >= collision.cfg.clearance
+    ok, ok_caps = collision.is_valid(q), caps_only.is_valid(q)
+    assert not (ok & ~mesh_ok).any() and not (ok_caps & ~mesh_ok).any()
+    assert (ok_caps & ~ok).sum() == 0
+    assert (ok & mesh_ok).sum() >= 0.95 * mesh_ok.sum()
+    assert ok.sum() > ok_caps.sum()
+    # a single configuration gives the same verdict as in a batch
+    m = int(np.nonzero(ok & ~ok_caps)[0][0])
+    assert collision.is_valid(q[m]) is True and caps_only.is_valid(q[m]) is False
+    assert collision.invalid_reason(q[m]) == -1

@@ -39,6 +39,7 @@ __all__ = [
 _FLOOR_EXEMPT = ("base_link", "shoulder_link")
 _LIFT_JOINT = 2  # the upper arm's joint (shoulder lift): its table distance is tabulated
 REASONS = ("joint_limits", "environment", "self", "floor")
+_PATH_CHUNK = 8  # near misses along a path re-decided on the meshes this many at a time
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -62,6 +63,7 @@ class RobotCapsules:
     coarse_radius: np.ndarray  # [L]
     coarse_pairs: np.ndarray  # [Q, 2] link index pairs checked for self-collision
     self_pair_link_pair: np.ndarray  # [P] index into coarse_pairs of each capsule pair
+    source: tuple = ()  # (robot digest, capsules_per_link, capsule_padding, mesh_max_edge)
 
     @property
     def links(self) -> tuple[str, ...]:
@@ -101,6 +103,10 @@ def _fitted_link_capsules(
         for a, b, r in fit_capsule_set(verts, tris, count, padding, max_edge):
             out.append((link, joint, a, b, r))
     return tuple(out)
+
+
+def _fit_source(robot: UR5, cfg: CollisionConfig) -> tuple:
+    return (robot.digest, cfg.capsules_per_link, cfg.capsule_padding, cfg.mesh_max_edge)
 
 
 def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
@@ -154,6 +160,7 @@ def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
         floor_end=np.asarray(floor_end, dtype=np.int64),
         self_pairs=np.asarray(pairs, dtype=np.int64).reshape(-1, 2),
         lift_floor=lift_floor_table(robot, cfg.mesh_max_edge),
+        source=_fit_source(robot, cfg),
         **_coarse(robot, names, pairs, cfg),
     )
 
@@ -297,17 +304,33 @@ def interpolate_segment(q1: np.ndarray, q2: np.ndarray, resolution: float) -> np
 class CollisionModel:
     """Distances, validity and the constraint cost ``C(q)`` for one robot capsule model."""
 
-    def __init__(self, robot: UR5, cfg: CollisionConfig) -> None:
+    def __init__(
+        self, robot: UR5, cfg: CollisionConfig, caps: RobotCapsules | None = None
+    ) -> None:
+        """``caps``: capsules fitted before (:func:`build_robot_capsules`, e.g. by a parent
+        process) for this robot and ``collision`` config; fitted here when None."""
         self.robot = robot
         self.cfg = cfg
         self.chain: KinematicChain = robot.chain
-        self.caps = build_robot_capsules(robot, cfg)
+        if caps is not None and caps.source != _fit_source(robot, cfg):
+            raise ValueError(
+                "caps were fitted for another robot or collision.capsules_per_link / "
+                "capsule_padding / mesh_max_edge; omit caps to fit them here"
+            )
+        self.caps = build_robot_capsules(robot, cfg) if caps is None else caps
         c = self.caps
         self._sp_i, self._sp_j = c.self_pairs[:, 0].copy(), c.self_pairs[:, 1].copy()
         self._r_self = c.radius[self._sp_i] + c.radius[self._sp_j]
         self._floor_p1 = c.floor_idx[c.floor_end == 0].copy()
         self._floor_p2 = c.floor_idx[c.floor_end == 1].copy()
         self._r_floor = np.concatenate([c.radius[self._floor_p1], c.radius[self._floor_p2]])
+        # entries that are exact, not a fitted capsule's bound: a failure there is certain
+        # (the tool capsule is the tool; the tabulated upper-arm height is its mesh's)
+        tool = np.array([n == "tool" for n in c.names])
+        self._exact_env = tool  # [C]
+        self._exact_floor = np.append(
+            np.concatenate([tool[self._floor_p1], tool[self._floor_p2]]), True
+        )  # [F]
 
     @property
     def lower(self) -> np.ndarray:
@@ -467,9 +490,20 @@ class CollisionModel:
         return out
 
     # ---- validity (numpy) --------------------------------------------------------------
-    def invalid_reason(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
+    def invalid_reason(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None, first_only: bool = False
+    ) -> np.ndarray:
         """Per configuration ``q [..., 6]``: index into :data:`REASONS` of the first failed
-        check, or -1 when valid. Checks joint limits, environment, self, then table."""
+        check, or -1 when valid. Checks joint limits, environment, self, then table.
+
+        The capsules decide, except where every capsule distance is at least
+        ``clearance - collision.exact_band`` and every failing one is a fitted link capsule's
+        (not the tool's, nor the tabulated upper-arm height): such a near miss may be a
+        capsule's own excess
+        over its mesh, so the meshes re-decide it (:meth:`MeshChecker.check`; only with
+        ``collision.exact_check``). A verdict is never "valid" where the meshes are within
+        the clearance (the capsules enclose them). ``first_only``: only the first failure in
+        (flattened) order must be exact, as for a path; later entries may stay conservative."""
         q = np.asarray(q, dtype=float)
         reason = np.full(q.shape[:-1], -1, dtype=np.int64)
         lim = ~np.all((q >= self.lower) & (q <= self.upper), axis=-1)
@@ -480,7 +514,57 @@ class CollisionModel:
         flr = (d.floor < tol).any(-1)
         for k, bad in reversed(list(enumerate((lim, env, slf, flr)))):
             reason = np.where(bad, k, reason)
+        if self.cfg.exact_check and self.cfg.exact_band > 0:
+            reason = self._resolve_near_misses(q, obstacles, d, reason, first_only)
         return reason
+
+    def _resolve_near_misses(
+        self,
+        q: np.ndarray,
+        obstacles: np.ndarray | None,
+        d: Distances,
+        reason: np.ndarray,
+        first_only: bool = False,
+    ) -> np.ndarray:
+        """``reason`` with the capsule failures that lie within ``collision.exact_band`` of
+        the clearance (and inside the joint limits) replaced by the meshes' verdict; with
+        ``first_only`` only those before the first certain failure, in chunks, stopping at
+        the first that the meshes confirm."""
+        lead = q.shape[:-1]
+        tol = self.cfg.clearance
+        low = np.minimum(d.self.min(-1), d.floor.min(-1))
+        exact_fail = (d.floor < tol)[..., self._exact_floor].any(-1)
+        if d.env.shape[-1]:
+            low = np.minimum(low, d.env.reshape(*lead, -1).min(-1))
+            exact_fail |= (d.env < tol)[..., self._exact_env, :].any((-1, -2))
+        near = (reason > 0) & (low >= tol - self.cfg.exact_band) & ~exact_fail
+        if not near.any():
+            return reason
+        out = reason.reshape(-1).copy()
+        nf = near.reshape(-1)
+        idx = np.nonzero(nf)[0]
+        qf = q.reshape(-1, DOF)
+        if first_only:
+            certain = np.nonzero((out >= 0) & ~nf)[0]
+            if len(certain):
+                idx = idx[idx < certain[0]]
+        if obstacles is None or np.ndim(obstacles) <= 2:
+            n = len(qf)
+            env = d.env.reshape(n, *d.env.shape[-2:])
+            slf, flr = d.self.reshape(n, -1), d.floor.reshape(n, -1)
+            chunk = _PATH_CHUNK if first_only else max(len(idx), 1)
+            for c in range(0, len(idx), chunk):
+                i = idx[c : c + chunk]
+                sub = Distances(env=env[i], self=slf[i], floor=flr[i])
+                out[i] = self.exact.check(qf[i], obstacles, capsule_distances=sub).reason
+                if first_only and (out[i] >= 0).any():
+                    break
+            return out.reshape(lead)
+        obs = np.broadcast_to(obstacles, (*lead, *np.shape(obstacles)[-2:]))
+        obs = obs.reshape(-1, *obs.shape[-2:])
+        for i in idx:  # per-configuration obstacle sets
+            out[i] = self.exact.check(qf[i][None], obs[i]).reason[0]
+        return out.reshape(lead)
 
     def is_valid(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray | bool:
         """Valid configuration(s): bool for ``q [6]``, bool array ``[...]`` for ``[..., 6]``."""
@@ -493,7 +577,7 @@ class CollisionModel:
         """First failure reason (index into REASONS) along the straight joint-space segment
         q1 -> q2, densely interpolated at ``collision.resolution``; -1 when valid."""
         qs = interpolate_segment(np.asarray(q1, float), np.asarray(q2, float), self.cfg.resolution)
-        r = self.invalid_reason(qs, obstacles)
+        r = self.invalid_reason(qs, obstacles, first_only=True)
         bad = np.nonzero(r >= 0)[0]
         return int(r[bad[0]]) if len(bad) else -1
 
@@ -509,7 +593,7 @@ class CollisionModel:
         if traj.ndim != 2 or traj.shape[1] != DOF:
             raise ValueError(f"traj must be [T, {DOF}], got {traj.shape}")
         qs = self.densify(traj[None])[0]
-        r = self.invalid_reason(qs, obstacles)
+        r = self.invalid_reason(qs, obstacles, first_only=True)
         bad = np.nonzero(r >= 0)[0]
         return int(r[bad[0]]) if len(bad) else -1
 

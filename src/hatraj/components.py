@@ -5,7 +5,7 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-from hatraj.collision import CollisionModel
+from hatraj.collision import CollisionModel, RobotCapsules
 from hatraj.config import CollisionConfig, RobotConfig, from_params
 from hatraj.robot import UR5
 
@@ -22,8 +22,13 @@ def make_robot(params: Mapping[str, Any]) -> UR5:
     return _ROBOTS[cfg]
 
 
-def make_collision_model(params: Mapping[str, Any]) -> CollisionModel:
-    """The collision model for ``params['robot']`` and ``params['collision']``."""
+def make_collision_model(
+    params: Mapping[str, Any], caps: RobotCapsules | None = None
+) -> CollisionModel:
+    """The collision model for ``params['robot']`` and ``params['collision']`` (``caps``:
+    its capsules, fitted before, e.g. in a parent process; see :class:`CollisionModel`)."""
     return CollisionModel(
-        make_robot(params), from_params(CollisionConfig, params.get("collision"), "collision")
+        make_robot(params),
+        from_params(CollisionConfig, params.get("collision"), "collision"),
+        caps,
     )

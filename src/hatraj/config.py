@@ -172,11 +172,13 @@ class CollisionConfig:
     capsule_padding: float  # m added to every fitted capsule's radius
     mesh_max_edge: float  # m, mesh triangles are subdivided to this edge length before fitting
     exact_check: bool  # verdicts (dataset, strict check, start) on the real meshes (coal)
+    exact_band: float  # m: capsule failures this close below the clearance -> mesh decides
 
     def check(self, name: str) -> None:
         _require(self.capsules_per_link >= 1, f"{name}.capsules_per_link", "must be >= 1")
         _require(self.capsule_padding >= 0, f"{name}.capsule_padding", "must be >= 0")
         _require(self.mesh_max_edge > 0, f"{name}.mesh_max_edge", "must be > 0 m")
+        _require(self.exact_band >= 0, f"{name}.exact_band", "must be >= 0 m (0 = capsules alone)")
         _require(0 < self.resolution <= 0.5, f"{name}.resolution", "must be in (0, 0.5] rad")
         _require(self.clearance >= 0, f"{name}.clearance", "must be >= 0")
         _require(self.cost_margin >= 0, f"{name}.cost_margin", "must be >= 0")

@@ -29,7 +29,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from hatraj._imports import module_closure
-from hatraj.collision import REASONS, CollisionModel
+from hatraj.collision import REASONS, CollisionModel, RobotCapsules
 from hatraj.components import make_collision_model
 from hatraj.config import GenerateConfig, IKConfig, SceneConfig, from_params
 from hatraj.dataset import rows_to_table, write_table_atomic
@@ -177,16 +177,19 @@ def generate_scene(
     return row, "ok"
 
 
-def generate_shard(params: Mapping[str, Any], shard: int, out_dir: str) -> dict[str, Any]:
+def generate_shard(
+    params: Mapping[str, Any], shard: int, out_dir: str, caps: RobotCapsules | None = None
+) -> dict[str, Any]:
     """Generate shard ``shard`` (scenes ``shard * shard_size ...``) into ``out_dir``.
 
-    Meant to run in a fresh process (OMPL seeds once per process). Returns the shard stats,
+    Meant to run in a fresh process (OMPL seeds once per process); ``caps``: the robot
+    capsules fitted once by the parent (fitted here when None). Returns the shard stats,
     also stored in the Parquet file's metadata."""
     gen = from_params(GenerateConfig, params["generate"], "generate")
     scene_cfg = from_params(SceneConfig, params["scene"], "scene")
     ik_cfg = from_params(IKConfig, params["ik"], "ik")
     seed_ompl(int(np.random.SeedSequence([gen.seed, shard]).generate_state(1)[0]))
-    collision = make_collision_model(params)
+    collision = make_collision_model(params, caps)
     t0 = time.perf_counter()
     first = shard * gen.shard_size
     n = min(gen.shard_size, gen.n_scenes - first)
@@ -221,7 +224,7 @@ def _shard_stats(path: Path) -> dict[str, Any] | None:
         return None
 
 
-def _worker(args: tuple[Mapping[str, Any], int, str]) -> dict[str, Any]:
+def _worker(args: tuple[Mapping[str, Any], int, str, RobotCapsules]) -> dict[str, Any]:
     return generate_shard(*args)
 
 
@@ -256,10 +259,11 @@ def run_generate(
     t0 = time.perf_counter()
     resumed = len(done)
     if todo:
+        caps = make_collision_model(params).caps  # fitted once, not once per shard
         ctx = mp.get_context("spawn")
         with ctx.Pool(workers, maxtasksperchild=1) as pool:
             for st in pool.imap_unordered(
-                _worker, [(dict(params), s, str(out_dir)) for s in todo]
+                _worker, [(dict(params), s, str(out_dir), caps) for s in todo]
             ):
                 done[st["shard"]] = st
                 if progress is not None:

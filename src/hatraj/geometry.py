@@ -143,14 +143,16 @@ def fit_capsule_set(
     count: int,
     padding: float = 0.0,
     max_edge: float = 0.01,
+    cuts: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8),
 ) -> list[tuple[np.ndarray, np.ndarray, float]]:
     """``count`` capsules whose union contains every triangle of a mesh.
 
     The mesh is first subdivided so that no edge exceeds ``max_edge`` (m). Greedy binary
-    splitting: start with all triangles in one group, then repeatedly split the
-    group whose enclosing capsule is largest (by volume) at the median of its triangle
-    centroids along the group's principal axis. Each group's capsule encloses every vertex
-    of every triangle assigned to it; a capsule is convex, so it contains those triangles
+    splitting: start with all triangles in one group; each group's candidate splits cut
+    its triangle centroids along each of its three principal axes at the quantiles
+    ``cuts``; the split that removes the most enclosing-capsule volume over all groups is
+    made, until there are ``count`` groups. Each group's capsule encloses every vertex of
+    every triangle assigned to it; a capsule is convex, so it contains those triangles
     whole, and the union of the capsules contains the mesh surface exactly (no sampling).
     ``vertices [V, 3]`` m, ``triangles [F, 3]`` int; returns ``[(p1 [3], p2 [3], radius)]``.
     """
@@ -163,12 +165,35 @@ def fit_capsule_set(
     centroids = verts[tris].mean(1)
 
     def fit(group: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
-        return fit_enclosing_capsule(verts[np.unique(tris[group])], padding)
+        used = np.zeros(len(verts), dtype=bool)
+        used[tris[group].ravel()] = True
+        return fit_enclosing_capsule(verts[used], padding)
 
-    c = centroids - centroids.mean(0)
-    _, _, vt = np.linalg.svd(c, full_matrices=False)
-    s = c @ vt[0]
-    edges = np.linspace(s.min(), s.max(), count + 1)
-    slab = np.clip(np.searchsorted(edges, s, side="right") - 1, 0, count - 1)
-    caps = [fit(np.nonzero(slab == i)[0]) for i in range(count) if np.any(slab == i)]
-    return caps
+    def best_split(group: np.ndarray, cap: tuple) -> tuple | None:
+        if len(group) < 2:
+            return None
+        c = centroids[group] - centroids[group].mean(0)
+        _, _, vt = np.linalg.svd(c, full_matrices=False)
+        best = None
+        for axis in vt:
+            s = c @ axis
+            for q in cuts:
+                cut = np.quantile(s, q)
+                lo, hi = group[s <= cut], group[s > cut]
+                if len(lo) == 0 or len(hi) == 0:
+                    continue
+                cl, ch = fit(lo), fit(hi)
+                gain = _capsule_volume(*cap) - _capsule_volume(*cl) - _capsule_volume(*ch)
+                if best is None or gain > best[0]:
+                    best = (gain, (lo, cl), (hi, ch))
+        return best
+
+    everything = np.arange(len(tris))
+    groups = [(everything, fit(everything))]
+    splits = [best_split(*groups[0])]
+    while len(groups) < count and any(s is not None for s in splits):
+        k = max((i for i, s in enumerate(splits) if s is not None), key=lambda i: splits[i][0])
+        _, a, b = splits[k]
+        groups[k : k + 1] = [a, b]
+        splits[k : k + 1] = [best_split(*a), best_split(*b)]
+    return [cap for _, cap in groups]

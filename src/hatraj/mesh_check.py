@@ -22,7 +22,13 @@ import dataclasses
 import coal
 import numpy as np
 
-from hatraj.collision import _FLOOR_EXEMPT, REASONS, CollisionModel, self_collision_link_pairs
+from hatraj.collision import (
+    _FLOOR_EXEMPT,
+    REASONS,
+    CollisionModel,
+    Distances,
+    self_collision_link_pairs,
+)
 from hatraj.kinematics import forward_kinematics
 from hatraj.robot import DOF
 
@@ -78,6 +84,8 @@ class MeshChecker:
         self._table = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
         self._identity = coal.Transform3s()
         self._req = coal.DistanceRequest()
+        self._obs_key: bytes | None = None
+        self._obs_geoms: list[tuple[coal.Capsule, coal.Transform3s]] = []
         self._res = coal.DistanceResult()
         # capsule -> link index, for the capsule lower bounds per link pair
         self._cap_link = np.array([index[n] for n in caps.names])
@@ -99,6 +107,14 @@ class MeshChecker:
         # link of each table distance, in Distances.floor order (the tabulated upper arm last)
         self._floor_cap_link = np.append(fl, index["upper_arm_link"])
         self._n_links = L
+
+    def _obstacles(self, obs: np.ndarray) -> list[tuple[coal.Capsule, coal.Transform3s]]:
+        """coal capsules of ``obs [N, 7]``, kept for the last obstacle set (a planner checks
+        thousands of configurations against one scene)."""
+        key = obs.tobytes()
+        if self._obs_key != key:
+            self._obs_key, self._obs_geoms = key, _obstacle_geoms(obs)
+        return self._obs_geoms
 
     # ---- pair distances on the meshes ----------------------------------------------------
     def _transforms(self, q: np.ndarray) -> list[list[coal.Transform3s]]:
@@ -127,7 +143,7 @@ class MeshChecker:
         out: dict[str, list[float]] = {}
         for tf in tfs:
             for i, (g, t) in enumerate(zip(self.geoms, tf)):
-                for k, (og, ot) in enumerate(_obstacle_geoms(obs)):
+                for k, (og, ot) in enumerate(self._obstacles(obs)):
                     out.setdefault(f"{self.links[i]}|obstacle {k}", []).append(
                         self._dist(g, t, og, ot)
                     )
@@ -141,19 +157,27 @@ class MeshChecker:
 
     # ---- verdicts ------------------------------------------------------------------------
     def check(
-        self, q: np.ndarray, obstacles: np.ndarray | None = None, clearance: float | None = None
+        self,
+        q: np.ndarray,
+        obstacles: np.ndarray | None = None,
+        clearance: float | None = None,
+        capsule_distances: Distances | None = None,
     ) -> MeshVerdict:
         """Mesh verdict for ``q [M, 6]`` at ``clearance`` (default ``collision.clearance``).
 
         Joint limits first; then each link pair whose capsule lower bound is below the
-        clearance is measured on the meshes (environment, then self, then table)."""
+        clearance is measured on the meshes (environment, then self, then table).
+        ``capsule_distances``: the capsule model's :class:`Distances` at ``q`` (each
+        ``[M, ...]``) when the caller has them already."""
         q = np.atleast_2d(np.asarray(q, float))
         if q.ndim != 2 or q.shape[1] != DOF:
             raise ValueError(f"q must be [M, {DOF}], got {q.shape}")
         tol = self.collision.cfg.clearance if clearance is None else float(clearance)
         obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
         M = len(q)
-        d = self.collision.distances(q, obs if len(obs) else None)
+        d = capsule_distances
+        if d is None:
+            d = self.collision.distances(q, obs if len(obs) else None)
         L = self._n_links
         # capsule lower bounds per (config, link, obstacle), (config, self pair), (config, link)
         env_lb = np.full((M, L, len(obs)), _BIG)
@@ -169,7 +193,7 @@ class MeshChecker:
         closest = [""] * M
         reason = np.where(lim, 0, -1)
         need = (env_lb < tol).any((1, 2)) | (self_lb < tol).any(1) | (floor_lb < tol).any(1)
-        obs_geoms = _obstacle_geoms(obs)
+        obs_geoms = self._obstacles(obs)
         rows = np.nonzero(need & ~lim)[0]
         if len(rows):
             tfs = self._transforms(q[rows])
