@@ -3,24 +3,12 @@ stages:
     cmd: python pipeline/generate.py --out data/generated --report reports/generate.json
     deps:
     - pipeline/generate.py
-    - src/hatraj/_array.py
-    - src/hatraj/_imports.py
-    - src/hatraj/collision.py
-    - src/hatraj/components.py
-    - src/hatraj/config.py
-    - src/hatraj/dataset.py
-    - src/hatraj/generate.py
-    - src/hatraj/geometry.py
-    - src/hatraj/ik.py
-    - src/hatraj/io.py
-    - src/hatraj/kinematics.py
-    - src/hatraj/mesh_check.py
-    - src/hatraj/planning.py
-    - src/hatraj/progress.py
-    - src/hatraj/robot.py
-    - src/hatraj/scene.py
-    - src/hatraj/tracking.py
-    - src/hatraj/trajectory.py
+    - src/hatraj/__init__.py
+    - src/hatraj/core
+    - src/hatraj/data
+    - src/hatraj/robot
+    - src/hatraj/tracking/__init__.py
+    - src/hatraj/tracking/runs.py
     params:
     - robot
     - collision
@@ -50,11 +38,11 @@ stages:
     cmd: python pipeline/split.py --data data/generated --out data/splits --report reports/split.json
     deps:
     - pipeline/split.py
-    - src/hatraj/config.py
-    - src/hatraj/dataset.py
-    - src/hatraj/io.py
-    - src/hatraj/split.py
-    - src/hatraj/tracking.py
+    - src/hatraj/__init__.py
+    - src/hatraj/core
+    - src/hatraj/data
+    - src/hatraj/tracking/__init__.py
+    - src/hatraj/tracking/runs.py
     - data/generated
     params:
     - split
@@ -71,26 +59,13 @@ stages:
       cmd: python pipeline/train.py --variant ${item}
       deps:
       - pipeline/train.py
-      - src/hatraj/_array.py
-      - src/hatraj/collision.py
-      - src/hatraj/components.py
-      - src/hatraj/config.py
-      - src/hatraj/data.py
-      - src/hatraj/dataset.py
-      - src/hatraj/ddpm.py
-      - src/hatraj/diffusion.py
-      - src/hatraj/geometry.py
-      - src/hatraj/io.py
-      - src/hatraj/kinematics.py
-      - src/hatraj/losses.py
-      - src/hatraj/mesh_check.py
-      - src/hatraj/models/__init__.py
-      - src/hatraj/models/unet.py
-      - src/hatraj/progress.py
-      - src/hatraj/robot.py
-      - src/hatraj/sampling.py
-      - src/hatraj/tracking.py
-      - src/hatraj/train.py
+      - src/hatraj/__init__.py
+      - src/hatraj/core
+      - src/hatraj/data
+      - src/hatraj/learning
+      - src/hatraj/robot
+      - src/hatraj/tracking/__init__.py
+      - src/hatraj/tracking/runs.py
       - data/splits
       params:
       - model
@@ -112,28 +87,13 @@ stages:
       cmd: python pipeline/distill.py --variant ${item}
       deps:
       - pipeline/distill.py
-      - src/hatraj/_array.py
-      - src/hatraj/collision.py
-      - src/hatraj/components.py
-      - src/hatraj/config.py
-      - src/hatraj/consistency.py
-      - src/hatraj/data.py
-      - src/hatraj/dataset.py
-      - src/hatraj/ddpm.py
-      - src/hatraj/diffusion.py
-      - src/hatraj/distill.py
-      - src/hatraj/geometry.py
-      - src/hatraj/io.py
-      - src/hatraj/kinematics.py
-      - src/hatraj/losses.py
-      - src/hatraj/mesh_check.py
-      - src/hatraj/models/__init__.py
-      - src/hatraj/models/unet.py
-      - src/hatraj/progress.py
-      - src/hatraj/robot.py
-      - src/hatraj/sampling.py
-      - src/hatraj/tracking.py
-      - src/hatraj/train.py
+      - src/hatraj/__init__.py
+      - src/hatraj/core
+      - src/hatraj/data
+      - src/hatraj/learning
+      - src/hatraj/robot
+      - src/hatraj/tracking/__init__.py
+      - src/hatraj/tracking/runs.py
       - models/diffusion-${item}.ckpt
       - data/splits
       params:
@@ -148,39 +108,17 @@ stages:
     cmd: python pipeline/evaluate.py
     deps:
     - pipeline/evaluate.py
-    - src/hatraj/_array.py
-    - src/hatraj/baselines.py
-    - src/hatraj/collision.py
-    - src/hatraj/components.py
-    - src/hatraj/config.py
-    - src/hatraj/consistency.py
-    - src/hatraj/data.py
-    - src/hatraj/dataset.py
-    - src/hatraj/ddpm.py
-    - src/hatraj/diffusion.py
-    - src/hatraj/evaluate.py
-    - src/hatraj/figures.py
-    - src/hatraj/geometry.py
-    - src/hatraj/ik.py
-    - src/hatraj/io.py
-    - src/hatraj/kinematics.py
-    - src/hatraj/losses.py
-    - src/hatraj/mesh_check.py
-    - src/hatraj/metrics.py
-    - src/hatraj/mlflow_model.py
-    - src/hatraj/models/__init__.py
-    - src/hatraj/models/unet.py
-    - src/hatraj/planner.py
-    - src/hatraj/planning.py
-    - src/hatraj/progress.py
-    - src/hatraj/refinement.py
-    - src/hatraj/report.py
-    - src/hatraj/robot.py
-    - src/hatraj/sampling.py
-    - src/hatraj/scene.py
-    - src/hatraj/selection.py
-    - src/hatraj/tracking.py
-    - src/hatraj/trajectory.py
+    - src/hatraj/__init__.py
+    - src/hatraj/core
+    - src/hatraj/data
+    - src/hatraj/evaluation
+    - src/hatraj/learning
+    - src/hatraj/planner
+    - src/hatraj/robot
+    - src/hatraj/sampling
+    - src/hatraj/tracking/__init__.py
+    - src/hatraj/tracking/pyfunc.py
+    - src/hatraj/tracking/runs.py
     - data/splits/test.parquet
     - models/diffusion-jerk.ckpt
     - models/diffusion-nojerk.ckpt

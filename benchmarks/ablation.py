@@ -1,6 +1,6 @@
 """Ablation of the learned planner's inference: the same checkpoints, test scenes and seed,
 one params change per row, each row produced by the user's ``Planner`` (through
-:func:`hatraj.evaluate.run_learned`, as the evaluate stage does).
+:func:`hatraj.evaluation.evaluate.run_learned`, as the evaluate stage does).
 
 Writes ``reports/ablation.md`` (table + the params of each row + the command that reruns it)
 and ``reports/ablation.json``. Rows given on the command line as ``name=override,...``
@@ -30,11 +30,11 @@ from typing import Any
 import torch
 import yaml
 
-from hatraj.config import load_params
-from hatraj.evaluate import load_test_scenes, run_learned, summarize
-from hatraj.io import write_json_atomic, write_text_atomic
-from hatraj.planner import Planner
-from hatraj.tracking import log_metrics, stage_run
+from hatraj.core.config import load_params
+from hatraj.core.io import write_json_atomic, write_text_atomic
+from hatraj.evaluation.evaluate import load_test_scenes, run_learned, summarize
+from hatraj.planner.planner import Planner
+from hatraj.tracking.runs import log_metrics, stage_run
 
 PAPER_CKPT = "build/paper-faithful/models/consistency-jerk.ckpt"  # train_paper_faithful.sh
 STANDARD_ROWS = (

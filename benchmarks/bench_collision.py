@@ -12,12 +12,12 @@ import time
 import numpy as np
 import torch
 
-from hatraj.collision import interpolate_segment
-from hatraj.components import make_collision_model
-from hatraj.config import IKConfig, SceneConfig, from_params, load_params
-from hatraj.ik import solve_ik
-from hatraj.kinematics import forward_kinematics
-from hatraj.scene import sample_human
+from hatraj.core.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.data.scene import sample_human
+from hatraj.robot.collision import interpolate_segment
+from hatraj.robot.factory import make_collision_model
+from hatraj.robot.ik import solve_ik
+from hatraj.robot.kinematics import forward_kinematics
 
 
 def timeit(fn, n: int) -> float:

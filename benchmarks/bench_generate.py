@@ -13,8 +13,8 @@ import platform
 import tempfile
 import time
 
-from hatraj.config import load_params
-from hatraj.generate import run_generate
+from hatraj.core.config import load_params
+from hatraj.data.generate import run_generate
 
 
 def main() -> None:

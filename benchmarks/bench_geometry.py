@@ -18,10 +18,10 @@ from pathlib import Path
 
 import numpy as np
 
-from hatraj.components import make_collision_model
-from hatraj.config import SceneConfig, from_params, load_params
-from hatraj.dataset import read_table, trajectories
-from hatraj.scene import sample_human
+from hatraj.core.config import SceneConfig, from_params, load_params
+from hatraj.data.dataset import read_table, trajectories
+from hatraj.data.scene import sample_human
+from hatraj.robot.factory import make_collision_model
 
 
 def main() -> None:

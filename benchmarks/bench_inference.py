@@ -16,14 +16,14 @@ import time
 import numpy as np
 import torch
 
-from hatraj.components import make_collision_model
-from hatraj.config import ModelConfig, SceneConfig, from_params, load_params
-from hatraj.consistency import ConsistencyDistiller, consistency_distillation_loss
-from hatraj.data import FeatureNormalizer, collate_scenes
-from hatraj.ddpm import DiffusionPlanner, build_unet
-from hatraj.planner import Planner
-from hatraj.scene import Scene, sample_human
-from hatraj.train import HPARAM_SECTIONS
+from hatraj.core.config import ModelConfig, SceneConfig, from_params, load_params
+from hatraj.data.scene import Scene, sample_human
+from hatraj.learning.consistency import ConsistencyModel, consistency_distillation_loss
+from hatraj.learning.datamodule import FeatureNormalizer, collate_scenes
+from hatraj.learning.ddpm import DiffusionModel, build_unet
+from hatraj.learning.train import HPARAM_SECTIONS
+from hatraj.planner.planner import Planner
+from hatraj.robot.factory import make_collision_model
 
 
 def _sync(dev: torch.device) -> None:
@@ -62,8 +62,8 @@ def main() -> None:
     net = build_unet(from_params(ModelConfig, params["model"], "model"), T)
     norm = FeatureNormalizer()
     norm.joint_std.fill_(1.5)
-    diff = DiffusionPlanner(net, norm, collision.chain, hp).to(dev)
-    cm = ConsistencyDistiller(net, norm, collision.chain, hp).to(dev)
+    diff = DiffusionModel(net, norm, collision.chain, hp).to(dev)
+    cm = ConsistencyModel(net, norm, collision.chain, hp).to(dev)
     planner = Planner(cm, diff, collision, params)
     rng = np.random.default_rng(0)
     scfg = from_params(SceneConfig, params["scene"], "scene")

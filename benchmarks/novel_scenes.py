@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hatraj.io import write_json_atomic, write_text_atomic
+from hatraj.core.io import write_json_atomic, write_text_atomic
 
 
 def main() -> None:

@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hatraj.config import load_params
-from hatraj.distill import distill_consistency
-from hatraj.tracking import finish_model_stage, log_sections, mlflow_logger
+from hatraj.core.config import load_params
+from hatraj.learning.distill import distill_consistency
+from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 
 
 def main() -> None:

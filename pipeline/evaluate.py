@@ -12,23 +12,24 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from hatraj.components import make_collision_model
-from hatraj.config import load_params
-from hatraj.dataset import read_table, trajectories
-from hatraj.evaluate import METHOD_LABELS, evaluation_context, run_evaluate
-from hatraj.figures import (
+from hatraj.core.config import load_params
+from hatraj.core.io import write_json_atomic
+from hatraj.core.progress import StageProgress
+from hatraj.data.dataset import read_table, trajectories
+from hatraj.data.scene import scene_to_dict
+from hatraj.evaluation.evaluate import METHOD_LABELS, evaluation_context, run_evaluate
+from hatraj.evaluation.figures import (
     chain_figure,
     comparison_figure,
     noise_injection_figure,
     save_figure,
     scene_figure,
 )
-from hatraj.io import write_json_atomic
-from hatraj.mlflow_model import log_planner_model
-from hatraj.progress import StageProgress
-from hatraj.report import flat_metrics, markdown_tables, table_columns
-from hatraj.sampling import Condition, constraint_cost
-from hatraj.scene import scene_to_dict
+from hatraj.evaluation.report import flat_metrics, markdown_tables, table_columns
+from hatraj.learning.condition import Condition
+from hatraj.robot.factory import make_collision_model
+from hatraj.sampling import constraint_cost, sample
+from hatraj.tracking.pyfunc import log_planner_model
 
 SECTIONS = (
     "evaluate",
@@ -59,12 +60,13 @@ def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
     ):
         m = run.models[name]
         c = cond.to(m.device)
-        res = m.sample(
+        res = sample(
+            m,
             c,
             1,
-            constraint_cost(collision, c),
-            guide,
-            torch.Generator(device=m.device).manual_seed(0),
+            cost=constraint_cost(collision, c),
+            guidance=guide,
+            generator=torch.Generator(device=m.device).manual_seed(0),
             return_chain=True,
         )
         chain = res.x0_chain[:, 0, 0].double().cpu().numpy()
@@ -111,7 +113,7 @@ def main() -> None:
 
     import mlflow
 
-    from hatraj.tracking import log_metrics, stage_run
+    from hatraj.tracking.runs import log_metrics, stage_run
 
     with stage_run("evaluate", {k: params[k] for k in SECTIONS}):
         log_metrics({k: v for k, v in metrics.items() if v is not None})

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 import time
 
-from hatraj.config import load_params
-from hatraj.generate import SECTIONS, run_generate
-from hatraj.io import write_json_atomic
-from hatraj.progress import StageProgress
-from hatraj.tracking import log_metrics, stage_run
+from hatraj.core.config import load_params
+from hatraj.core.io import write_json_atomic
+from hatraj.core.progress import StageProgress
+from hatraj.data.generate import SECTIONS, run_generate
+from hatraj.tracking.runs import log_metrics, stage_run
 
 
 def main() -> None:

@@ -5,11 +5,11 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hatraj.config import SplitConfig, from_params, load_params
-from hatraj.dataset import write_table_atomic
-from hatraj.io import write_json_atomic
-from hatraj.split import split_dataset
-from hatraj.tracking import log_metrics, stage_run
+from hatraj.core.config import SplitConfig, from_params, load_params
+from hatraj.core.io import write_json_atomic
+from hatraj.data.dataset import write_table_atomic
+from hatraj.data.split import split_dataset
+from hatraj.tracking.runs import log_metrics, stage_run
 
 
 def main() -> None:

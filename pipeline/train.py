@@ -6,9 +6,9 @@ import argparse
 import hashlib
 from pathlib import Path
 
-from hatraj.config import load_params
-from hatraj.tracking import finish_model_stage, log_sections, mlflow_logger
-from hatraj.train import HPARAM_SECTIONS, train_diffusion
+from hatraj.core.config import load_params
+from hatraj.learning.train import HPARAM_SECTIONS, train_diffusion
+from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 
 
 def _sha(path: Path) -> str:

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hatraj.components import make_collision_model
-from hatraj.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.core.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.robot.factory import make_collision_model
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -74,8 +74,8 @@ def rng() -> np.random.Generator:
 
 def synthetic_rows(n: int, horizon: int, seed: int = 0) -> list[dict]:
     """Dataset rows with straight joint-space trajectories and human capsules (fast)."""
-    from hatraj.config import SceneConfig
-    from hatraj.scene import goal_pose9, sample_human
+    from hatraj.core.config import SceneConfig
+    from hatraj.data.scene import goal_pose9, sample_human
 
     rng = np.random.default_rng(seed)
     cfg = from_params(SceneConfig, load_params(ROOT / "params.yaml")["scene"], "scene")
@@ -112,7 +112,7 @@ def synthetic_rows(n: int, horizon: int, seed: int = 0) -> list[dict]:
 @pytest.fixture(scope="session")
 def tiny_splits(tmp_path_factory):
     """data/splits-like folder: 24 train, 8 val, 4 test synthetic rows, horizon 16."""
-    from hatraj.dataset import rows_to_table, write_table_atomic
+    from hatraj.data.dataset import rows_to_table, write_table_atomic
 
     out = tmp_path_factory.mktemp("splits")
     rows = synthetic_rows(36, 16)

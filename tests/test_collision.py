@@ -2,9 +2,9 @@ import numpy as np
 import pytest
 import torch
 
-from hatraj.collision import REASONS, interpolate_segment
-from hatraj.geometry import point_capsule_distance
-from hatraj.kinematics import forward_kinematics
+from hatraj.robot.collision import REASONS, interpolate_segment
+from hatraj.robot.geometry import point_capsule_distance
+from hatraj.robot.kinematics import forward_kinematics
 
 
 def _surface_points(verts, tris, rng, n):
@@ -127,8 +127,8 @@ def _dense_cost(collision, q, obstacles, mask):
     """Reference C(q): every capsule pair measured (no broad phase); the environment pairs
     by plain loops, each the larger of the fine and the link's coarse capsule distance
     (both lower bounds of the mesh distance)."""
-    from hatraj.geometry import capsule_distance
-    from hatraj.kinematics import forward_kinematics as fk_torch
+    from hatraj.robot.geometry import capsule_distance
+    from hatraj.robot.kinematics import forward_kinematics as fk_torch
 
     mg = collision.cfg.cost_margin
     c = collision.caps

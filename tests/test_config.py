@@ -2,7 +2,7 @@ import dataclasses
 
 import pytest
 
-from hatraj.config import (
+from hatraj.core.config import (
     CollisionConfig,
     ConfigError,
     IKConfig,
@@ -76,7 +76,7 @@ def test_paper_profile_has_the_same_keys_and_loads():
         500,
     )
     assert paper["generate"]["rrt_fraction"] == 0.2
-    from hatraj.config import GenerateConfig, SplitConfig
+    from hatraj.core.config import GenerateConfig, SplitConfig
 
     for cls, name in [(GenerateConfig, "generate"), (SplitConfig, "split")]:
         from_params(cls, paper[name], name)

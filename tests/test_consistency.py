@@ -4,13 +4,14 @@ import math
 import pytest
 import torch
 
-from hatraj.config import ModelConfig, from_params
-from hatraj.consistency import ConsistencyDistiller, consistency_distillation_loss, ema_update
-from hatraj.data import TrajectoryDataModule, collate_scenes
-from hatraj.ddpm import DiffusionPlanner, build_unet
-from hatraj.distill import distill_consistency
-from hatraj.sampling import Condition, consistency_sample, ddim_sample, smoothing_projection
-from hatraj.train import HPARAM_SECTIONS, train_diffusion
+from hatraj.core.config import ModelConfig, from_params
+from hatraj.learning.condition import Condition
+from hatraj.learning.consistency import ConsistencyModel, consistency_distillation_loss, ema_update
+from hatraj.learning.datamodule import TrajectoryDataModule, collate_scenes
+from hatraj.learning.ddpm import DiffusionModel, build_unet
+from hatraj.learning.distill import distill_consistency
+from hatraj.learning.train import HPARAM_SECTIONS, train_diffusion
+from hatraj.sampling import consistency_sample, ddim_sample, sample, smoothing_projection
 
 STEPS = (19, 13, 6, 0)  # Algorithm 2's four timesteps for the tiny K = 20 schedule
 
@@ -31,7 +32,7 @@ def _hp(p, dm, lam=1e-6):
 def _teacher(p, dm, robot, steps=0):
     torch.manual_seed(0)
     net = build_unet(from_params(ModelConfig, p["model"], "model"), dm.horizon)
-    t = DiffusionPlanner(net, dm.normalizer, robot.chain, _hp(p, dm, 0.0))
+    t = DiffusionModel(net, dm.normalizer, robot.chain, _hp(p, dm, 0.0))
     if steps:
         opt = torch.optim.Adam(t.net.parameters(), lr=2e-3)
         batch = collate_scenes([dm.train_ds[i] for i in range(len(dm.train_ds))])
@@ -45,7 +46,7 @@ def _teacher(p, dm, robot, steps=0):
 
 def test_only_the_student_gets_gradients(tiny_train_params, dm, robot):
     t = _teacher(tiny_train_params, dm, robot)
-    m = ConsistencyDistiller(t.net, dm.normalizer, robot.chain, _hp(tiny_train_params, dm))
+    m = ConsistencyModel(t.net, dm.normalizer, robot.chain, _hp(tiny_train_params, dm))
     batch = collate_scenes([dm.train_ds[i] for i in range(8)])
     loss, info = consistency_distillation_loss(m, batch)
     loss.backward()
@@ -70,9 +71,8 @@ def test_ema_target_moves_toward_the_student_by_the_decay():
 def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
     t = _teacher(tiny_train_params, dm, robot)
     cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
-    res = consistency_sample(
-        t.predict_eps, t.normalizer, t.sched, cond, 5, 16, STEPS, return_chain=True
-    )
+    kw = {"eps_fn": t.predict_eps, "normalizer": t.normalizer, "schedule": t.sched}
+    res = consistency_sample(**kw, cond=cond, n=5, horizon=16, timesteps=STEPS, return_chain=True)
     assert res.trajectories.shape == (2, 5, 16, 6) and res.x0_chain.shape == (4, 2, 5, 16, 6)
     torch.testing.assert_close(res.trajectories[:, :, 0], cond.q_start[:, None].expand(2, 5, 6))
     # the in-sampler smoothing projection: with a network whose clean estimate is a fixed
@@ -86,7 +86,14 @@ def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
 
     def draw(modes):
         out = consistency_sample(
-            oracle, t.normalizer, t.sched, cond, 5, 16, STEPS, smooth_modes=modes
+            eps_fn=oracle,
+            normalizer=t.normalizer,
+            schedule=t.sched,
+            cond=cond,
+            n=5,
+            horizon=16,
+            timesteps=STEPS,
+            smooth_modes=modes,
         )
         return out.trajectories.reshape(10, 16, 6)
 
@@ -95,7 +102,7 @@ def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
     torch.testing.assert_close(smoothing_projection(sm, 3), sm, rtol=0, atol=1e-5)
     assert (smoothing_projection(rough, 3) - rough).abs().max() > 1e-2
     # guidance.last_steps: the cost is evaluated only at the sampler's last M steps
-    from hatraj.config import GuidanceConfig
+    from hatraj.core.config import GuidanceConfig
 
     calls = []
 
@@ -106,12 +113,14 @@ def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
     for last, want in ((-1, 4), (1, 1), (2, 2)):
         calls.clear()
         g = GuidanceConfig(scale=0.1, power=0.0, max_grad_norm=1.0, last_steps=last)
-        consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 2, 16, STEPS, cost, g)
+        consistency_sample(
+            **kw, cond=cond, n=2, horizon=16, timesteps=STEPS, cost=cost, guidance=g
+        )
         assert len(calls) == want
     with pytest.raises(ValueError, match="decreasing"):
-        consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 1, 16, (0, 5))
+        consistency_sample(**kw, cond=cond, n=1, horizon=16, timesteps=(0, 5))
     with pytest.raises(ValueError, match="diffusion steps"):
-        consistency_sample(t.predict_eps, t.normalizer, t.sched, cond, 1, 16, (199, 0))
+        consistency_sample(**kw, cond=cond, n=1, horizon=16, timesteps=(199, 0))
 
 
 def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
@@ -120,9 +129,7 @@ def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
     p = copy.deepcopy(tiny_train_params)
     p["distill"].update(interval=2, ema_decay=0.9)
     teacher = _teacher(p, dm, robot, steps=300)
-    m = ConsistencyDistiller(
-        copy.deepcopy(teacher.net), dm.normalizer, robot.chain, _hp(p, dm, 0.0)
-    )
+    m = ConsistencyModel(copy.deepcopy(teacher.net), dm.normalizer, robot.chain, _hp(p, dm, 0.0))
     opt = torch.optim.Adam(m.student.parameters(), lr=1e-3)
     batch = collate_scenes([dm.train_ds[i] for i in range(len(dm.train_ds))])
     torch.manual_seed(1)
@@ -136,30 +143,24 @@ def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
     n = 32
     # the teacher's full deterministic (DDIM) path from the same initial noise: what the
     # consistency function is distilled to reach in few steps
-    ref = ddim_sample(
-        teacher.predict_eps,
-        teacher.normalizer,
-        teacher.sched,
-        cond,
-        n,
-        16,
-        torch.Generator().manual_seed(5),
-        inpaint_goal=teacher.inpaint_goal,
-    ).trajectories
+    kw = {
+        "eps_fn": teacher.predict_eps,
+        "normalizer": teacher.normalizer,
+        "schedule": teacher.sched,
+        "cond": cond,
+        "n": n,
+        "horizon": 16,
+        "inpaint_goal": teacher.inpaint_goal,
+    }
+    ref = ddim_sample(**kw, generator=torch.Generator().manual_seed(5)).trajectories
     for steps in ((19,), STEPS):
         jumps = consistency_sample(
-            teacher.predict_eps,
-            teacher.normalizer,
-            teacher.sched,
-            cond,
-            n,
-            16,
-            steps,
+            **kw,
+            timesteps=steps,
             generator=torch.Generator().manual_seed(5),
-            inpaint_goal=teacher.inpaint_goal,
         ).trajectories
-        student = m.sample(
-            cond, n, generator=torch.Generator().manual_seed(5), timesteps=steps
+        student = sample(
+            m, cond, n, generator=torch.Generator().manual_seed(5), timesteps=steps
         ).trajectories
         assert (student - ref).pow(2).mean() < (jumps - ref).pow(2).mean(), steps
 
@@ -174,9 +175,9 @@ def test_distill_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, t
         p, "jerk", teacher, tiny_splits, out, tmp_path / "w2", fast_dev_run=True
     )
     assert out.is_file() and rep["lambda_jerk"] == p["jerk"]["lambda_jerk"]
-    m = ConsistencyDistiller.from_checkpoint(out)
+    m = ConsistencyModel.from_checkpoint(out)
     assert m.horizon == 16 and m.cfg.sample_timesteps == tuple(p["distill"]["sample_timesteps"])
     d = TrajectoryDataModule(tiny_splits, 8, 0, 0)
     d.setup()
-    res = m.sample(Condition.from_batch(collate_scenes([d.val_ds[0]])), 3, timesteps=STEPS)
+    res = sample(m, Condition.from_batch(collate_scenes([d.val_ds[0]])), 3, timesteps=STEPS)
     assert res.trajectories.shape == (1, 3, 16, 6)

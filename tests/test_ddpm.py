@@ -3,18 +3,19 @@ import copy
 import pytest
 import torch
 
-from hatraj.config import GuidanceConfig, ModelConfig, from_params
-from hatraj.data import TrajectoryDataModule, collate_scenes
-from hatraj.ddpm import DiffusionPlanner, build_unet
-from hatraj.sampling import Condition, constraint_cost
-from hatraj.train import HPARAM_SECTIONS, lambda_for_variant, train_diffusion
+from hatraj.core.config import GuidanceConfig, ModelConfig, from_params
+from hatraj.learning.condition import Condition
+from hatraj.learning.datamodule import TrajectoryDataModule, collate_scenes
+from hatraj.learning.ddpm import DiffusionModel, build_unet
+from hatraj.learning.train import HPARAM_SECTIONS, lambda_for_variant, train_diffusion
+from hatraj.sampling import constraint_cost, sample
 
 
 def _module(p, dm, robot, lam):
     hp = {k: p[k] for k in HPARAM_SECTIONS}
     hp.update(horizon=dm.horizon, lambda_jerk=lam, variant="test")
     net = build_unet(from_params(ModelConfig, p["model"], "model"), dm.horizon)
-    return DiffusionPlanner(net, dm.normalizer, robot.chain, hp)
+    return DiffusionModel(net, dm.normalizer, robot.chain, hp)
 
 
 @pytest.fixture(scope="module")
@@ -59,9 +60,15 @@ def test_guided_sampling_lowers_constraint_cost(tiny_train_params, dm, robot, co
     cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
     cost = constraint_cost(collision, cond.repeat(6))
     guide = GuidanceConfig(scale=2.0, power=0.0, max_grad_norm=5.0, last_steps=-1)
-    free = module.sample(cond, 6, generator=torch.Generator().manual_seed(3))
-    guided = module.sample(
-        cond, 6, cost, guide, torch.Generator().manual_seed(3), return_chain=True
+    free = sample(module, cond, 6, generator=torch.Generator().manual_seed(3))
+    guided = sample(
+        module,
+        cond,
+        6,
+        cost=cost,
+        guidance=guide,
+        generator=torch.Generator().manual_seed(3),
+        return_chain=True,
     )
     assert free.trajectories.shape == (2, 6, 16, 6)
     c_free = cost(free.trajectories.reshape(12, 16, 6)).mean()
@@ -78,7 +85,7 @@ def test_train_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp
     rep = train_diffusion(p, "jerk", tiny_splits, ckpt, tmp_path / "work", fast_dev_run=True)
     assert ckpt.is_file() and rep["lambda_jerk"] == p["jerk"]["lambda_jerk"]
     assert rep["train_samples"] == 24 and rep["train_samples_per_s"] > 0
-    model = DiffusionPlanner.from_checkpoint(ckpt)
+    model = DiffusionModel.from_checkpoint(ckpt)
     assert model.lambda_jerk == p["jerk"]["lambda_jerk"] and model.horizon == 16
     assert torch.any(model.normalizer.joint_std != 1)  # fitted stats travel in the checkpoint
     assert lambda_for_variant(p, "nojerk") == 0.0

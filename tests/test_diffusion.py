@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from hatraj.diffusion import add_noise, make_schedule, posterior_mean, predict_x0, renoise
+from hatraj.learning.diffusion import add_noise, make_schedule, posterior_mean, predict_x0, renoise
 
 
 @pytest.mark.parametrize("kind", ["cosine", "linear"])

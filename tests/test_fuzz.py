@@ -9,8 +9,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from hatraj.config import ConfigError, SceneConfig, from_params
-from hatraj.scene import JOINT_LIMITS, Scene, SceneError, load_scenes, scene_from_dict
+from hatraj.core.config import ConfigError, SceneConfig, from_params
+from hatraj.data.scene import JOINT_LIMITS, Scene, SceneError, load_scenes, scene_from_dict
 
 GOOD = {
     "scene_id": "s",

@@ -7,9 +7,9 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from hatraj.dataset import SCHEMA, read_table, trajectories
-from hatraj.generate import run_generate, shard_path
-from hatraj.kinematics import forward_kinematics, rotation_angle
+from hatraj.data.dataset import SCHEMA, read_table, trajectories
+from hatraj.data.generate import run_generate, shard_path
+from hatraj.robot.kinematics import forward_kinematics, rotation_angle
 
 
 @pytest.fixture(scope="module")
@@ -98,9 +98,9 @@ def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(params, collision,
     import yaml
 
     from hatraj.cli import main
-    from hatraj.config import SceneConfig, from_params
-    from hatraj.generate import draw_scenes
-    from hatraj.scene import load_scenes
+    from hatraj.core.config import SceneConfig, from_params
+    from hatraj.data.generate import draw_scenes
+    from hatraj.data.scene import load_scenes
 
     cfg = from_params(SceneConfig, params["scene"], "scene")
     a = draw_scenes(collision, cfg, 3, seed=5)

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 import torch
 
-from hatraj.geometry import (
+from hatraj.robot.geometry import (
     capsule_distance,
     fit_enclosing_capsule,
     point_capsule_distance,

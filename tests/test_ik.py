@@ -2,8 +2,8 @@ import dataclasses
 
 import numpy as np
 
-from hatraj.ik import solve_ik
-from hatraj.kinematics import ee_jacobian, forward_kinematics, manipulability, rotation_angle
+from hatraj.robot.ik import solve_ik
+from hatraj.robot.kinematics import ee_jacobian, forward_kinematics, manipulability, rotation_angle
 
 
 def test_ik_solves_99_percent_of_fk_goals(collision, ik_cfg, rng):

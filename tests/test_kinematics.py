@@ -3,7 +3,7 @@ import pinocchio as pin
 import pytest
 import torch
 
-from hatraj.kinematics import (
+from hatraj.robot.kinematics import (
     ee_jacobian,
     forward_kinematics,
     log3,

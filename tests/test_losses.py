@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 import torch
 
-from hatraj.config import JerkConfig, from_params
-from hatraj.losses import diffusion_mse_loss, jerk_loss, jerk_weights, third_difference
+from hatraj.core.config import JerkConfig, from_params
+from hatraj.learning.losses import diffusion_mse_loss, jerk_loss, jerk_weights, third_difference
 
 
 @pytest.fixture(scope="module")

@@ -4,8 +4,8 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from hatraj.collision import REASONS
-from hatraj.kinematics import forward_kinematics
+from hatraj.robot.collision import REASONS
+from hatraj.robot.kinematics import forward_kinematics
 
 
 def _fast_link_distances(collision, mesh, q, obstacles=None):
@@ -138,7 +138,7 @@ def test_near_misses_are_re_decided_on_the_meshes(collision, rng):
     mesh-invalid one, and more than the capsules alone."""
     import dataclasses
 
-    from hatraj.collision import CollisionModel
+    from hatraj.robot.collision import CollisionModel
 
     caps_only = CollisionModel(collision.robot, dataclasses.replace(collision.cfg, exact_band=0.0))
     q = rng.uniform(-np.pi, np.pi, (300, 6))

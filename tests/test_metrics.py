@@ -3,9 +3,7 @@ import math
 import numpy as np
 import pytest
 
-from hatraj.evaluate import relative_claims, summarize
-from hatraj.kinematics import forward_kinematics
-from hatraj.metrics import (
+from hatraj.data.metrics import (
     ee_jerk_ms,
     ee_path_length,
     final_pose_errors,
@@ -13,8 +11,10 @@ from hatraj.metrics import (
     mean_squared_jerk,
     select_best,
 )
-from hatraj.scene import Scene
-from hatraj.selection import check_and_select
+from hatraj.data.scene import Scene
+from hatraj.evaluation.evaluate import relative_claims, summarize
+from hatraj.planner.selection import check_and_select
+from hatraj.robot.kinematics import forward_kinematics
 
 
 def test_jerk_metrics_on_known_trajectories(robot):
@@ -63,7 +63,7 @@ def _scene(collision):
 
 
 def test_check_and_select_and_failed_scene_summary(collision, params):
-    from hatraj.config import EvaluateConfig, from_params
+    from hatraj.core.config import EvaluateConfig, from_params
 
     cfg = from_params(EvaluateConfig, params["evaluate"], "evaluate")
     scene, q0, q1 = _scene(collision)

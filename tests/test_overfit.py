@@ -7,13 +7,14 @@ import numpy as np
 import pytest
 import torch
 
-from hatraj.consistency import ConsistencyDistiller
-from hatraj.data import TrajectoryDataModule, collate_scenes
-from hatraj.ddpm import DiffusionPlanner
-from hatraj.distill import distill_consistency
-from hatraj.kinematics import forward_kinematics
-from hatraj.sampling import Condition
-from hatraj.train import train_diffusion
+from hatraj.learning.condition import Condition
+from hatraj.learning.consistency import ConsistencyModel
+from hatraj.learning.datamodule import TrajectoryDataModule, collate_scenes
+from hatraj.learning.ddpm import DiffusionModel
+from hatraj.learning.distill import distill_consistency
+from hatraj.learning.train import train_diffusion
+from hatraj.robot.kinematics import forward_kinematics
+from hatraj.sampling import sample
 from tests.conftest import synthetic_rows
 
 
@@ -21,7 +22,7 @@ def _curved_splits(tmp, horizon=16, n=8):
     """8 training scenes whose trajectories bend away from the joint line by a
     scene-dependent amount (the residual the network must learn), repeated 256x (few epochs:
     Lightning's per-epoch validation and checkpointing would dominate)."""
-    from hatraj.dataset import rows_to_table, write_table_atomic
+    from hatraj.data.dataset import rows_to_table, write_table_atomic
 
     rows = synthetic_rows(n, horizon, seed=3)
     s = np.linspace(0, 1, horizon)[:, None]
@@ -49,14 +50,14 @@ def test_teacher_and_student_reproduce_their_training_trajectories(params, tmp_p
         sample_timesteps=[199, 132, 66, 0],
     )
     train_diffusion(p, "nojerk", splits, tmp_path / "d.ckpt", tmp_path / "w1")
-    teacher = DiffusionPlanner.from_checkpoint(tmp_path / "d.ckpt")
+    teacher = DiffusionModel.from_checkpoint(tmp_path / "d.ckpt")
     dm = TrajectoryDataModule(splits, 8, 0, 0, residual=True)
     dm.setup()
     batch = collate_scenes([dm.val_ds[i] for i in range(8)])
     cond = Condition.from_batch(batch)
     ref = batch["trajectory"]
     g = torch.Generator().manual_seed(0)
-    q = teacher.sample(cond, 4, generator=g).trajectories  # [8, 4, T, 6], unguided
+    q = sample(teacher, cond, 4, generator=g).trajectories  # [8, 4, T, 6], unguided
     err = (q - ref[:, None]).pow(2).mean((-1, -2)).sqrt()
     assert float(err.median()) < 0.05, err
     chain = teacher.chain
@@ -66,8 +67,8 @@ def test_teacher_and_student_reproduce_their_training_trajectories(params, tmp_p
     distill_consistency(
         p, "nojerk", tmp_path / "d.ckpt", splits, tmp_path / "c.ckpt", tmp_path / "w2"
     )
-    student = ConsistencyDistiller.from_checkpoint(tmp_path / "c.ckpt")
-    qs = student.sample(cond, 4, generator=torch.Generator().manual_seed(0)).trajectories
+    student = ConsistencyModel.from_checkpoint(tmp_path / "c.ckpt")
+    qs = sample(student, cond, 4, generator=torch.Generator().manual_seed(0)).trajectories
     ee_s = forward_kinematics(chain, qs.double().numpy()).ee_pos
     dev = np.linalg.norm(ee_s - ee_ref, axis=-1).max(-1)  # worst waypoint per sample
     assert np.median(dev) < 0.03, dev

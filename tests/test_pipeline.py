@@ -9,7 +9,7 @@ import sys
 import pytest
 import yaml
 
-from hatraj.dataset import read_table
+from hatraj.data.dataset import read_table
 
 from .conftest import ROOT
 

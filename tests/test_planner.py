@@ -5,11 +5,11 @@ import numpy as np
 import pytest
 
 from hatraj.cli import main
-from hatraj.distill import distill_consistency
-from hatraj.kinematics import forward_kinematics
-from hatraj.planner import Planner
-from hatraj.scene import Scene, SceneError, scene_to_dict
-from hatraj.train import train_diffusion
+from hatraj.data.scene import Scene, SceneError, scene_to_dict
+from hatraj.learning.distill import distill_consistency
+from hatraj.learning.train import train_diffusion
+from hatraj.planner.planner import Planner
+from hatraj.robot.kinematics import forward_kinematics
 
 UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
 
@@ -168,7 +168,7 @@ def test_mlflow_pyfunc_planner_round_trip(ckpts, collision, tmp_path, monkeypatc
     import pandas as pd
     import yaml
 
-    from hatraj.mlflow_model import log_planner_model
+    from hatraj.tracking.pyfunc import log_planner_model
 
     d, p = ckpts
     params_file = tmp_path / "params.yaml"
@@ -231,7 +231,7 @@ def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_
     path: the same scene, seed and checkpoint give the same selected plan."""
     import yaml
 
-    from hatraj.evaluate import run_learned
+    from hatraj.evaluation.evaluate import run_learned
 
     d, p = ckpts
     ckpt = d / "consistency-jerk.ckpt"

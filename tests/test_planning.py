@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from hatraj import planning
-from hatraj.kinematics import forward_kinematics
-from hatraj.planning import plan_path, seed_ompl
+from hatraj.data import ompl_planning as planning
+from hatraj.data.ompl_planning import plan_path, seed_ompl
+from hatraj.robot.kinematics import forward_kinematics
 
 
 def _seed() -> int:

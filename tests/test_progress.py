@@ -1,6 +1,6 @@
 import io
 
-from hatraj.progress import LineProgress, StageProgress, eta_line
+from hatraj.core.progress import LineProgress, StageProgress, eta_line
 
 
 def test_eta_line_states_progress_and_eta():

@@ -4,13 +4,14 @@ import numpy as np
 import pytest
 import torch
 
-from hatraj.config import RefineConfig, from_params
-from hatraj.data import straight_line
-from hatraj.kinematics import forward_kinematics
-from hatraj.metrics import joint_jerk_ms
-from hatraj.refinement import refine_trajectories, second_difference_cost
-from hatraj.sampling import Condition, constraint_cost
-from hatraj.scene import Scene
+from hatraj.core.config import RefineConfig, from_params
+from hatraj.data.metrics import joint_jerk_ms
+from hatraj.data.scene import Scene
+from hatraj.learning.condition import Condition
+from hatraj.learning.datamodule import straight_line
+from hatraj.planner.refinement import refine_trajectories, second_difference_cost
+from hatraj.robot.kinematics import forward_kinematics
+from hatraj.sampling import constraint_cost
 
 
 def _cfg(params, **kw):

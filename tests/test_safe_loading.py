@@ -5,9 +5,9 @@ import pickle
 import pytest
 import torch
 
-from hatraj.consistency import ConsistencyDistiller
-from hatraj.ddpm import DiffusionPlanner
-from hatraj.planner import Planner
+from hatraj.learning.consistency import ConsistencyModel
+from hatraj.learning.ddpm import DiffusionModel
+from hatraj.planner.planner import Planner
 
 
 class _Payload:
@@ -26,8 +26,8 @@ def test_malicious_checkpoint_is_refused_and_runs_nothing(tmp_path, params):
         torch.load(bad, weights_only=True)
     for load in (
         lambda: Planner.load(bad, device="cpu", params=params),
-        lambda: DiffusionPlanner.from_checkpoint(bad),
-        lambda: ConsistencyDistiller.from_checkpoint(bad),
+        lambda: DiffusionModel.from_checkpoint(bad),
+        lambda: ConsistencyModel.from_checkpoint(bad),
     ):
         with pytest.raises(ValueError, match="not a safe hatraj checkpoint"):
             load()
@@ -37,9 +37,9 @@ def test_malicious_checkpoint_is_refused_and_runs_nothing(tmp_path, params):
 def test_checkpoint_for_another_format_or_robot_is_refused(
     tiny_train_params, tiny_splits, tmp_path
 ):
-    from hatraj.components import make_robot
-    from hatraj.ddpm import CHECKPOINT_FORMAT
-    from hatraj.train import train_diffusion
+    from hatraj.learning.ddpm import CHECKPOINT_FORMAT
+    from hatraj.learning.train import train_diffusion
+    from hatraj.robot.factory import make_robot
 
     good = tmp_path / "diffusion-jerk.ckpt"
     train_diffusion(
@@ -49,7 +49,7 @@ def test_checkpoint_for_another_format_or_robot_is_refused(
     hp = ckpt["hyper_parameters"]
     assert hp["checkpoint_format"] == CHECKPOINT_FORMAT
     assert hp["robot_digest"] == make_robot(tiny_train_params).digest
-    DiffusionPlanner.from_checkpoint(good)  # fits
+    DiffusionModel.from_checkpoint(good)  # fits
     for key, value, message in (
         ("checkpoint_format", CHECKPOINT_FORMAT + 1, "checkpoint format"),
         ("robot_digest", "0" * 16, "another robot model"),
@@ -57,6 +57,6 @@ def test_checkpoint_for_another_format_or_robot_is_refused(
         bad = tmp_path / f"bad-{key}.ckpt"
         torch.save(dict(ckpt, hyper_parameters=dict(hp, **{key: value})), bad)
         with pytest.raises(ValueError, match=message):
-            DiffusionPlanner.from_checkpoint(bad)
+            DiffusionModel.from_checkpoint(bad)
         with pytest.raises(ValueError, match=message):
             Planner.load(bad, device="cpu", params=tiny_train_params)

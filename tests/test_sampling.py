@@ -3,8 +3,8 @@ import math
 import pytest
 import torch
 
-from hatraj.data import straight_line
-from hatraj.metrics import joint_jerk_ms
+from hatraj.data.metrics import joint_jerk_ms
+from hatraj.learning.datamodule import straight_line
 from hatraj.sampling import smoothing_projection
 
 

@@ -3,7 +3,7 @@ import json
 import numpy as np
 import pytest
 
-from hatraj.scene import (
+from hatraj.data.scene import (
     SceneError,
     goal_pose9,
     load_scenes,

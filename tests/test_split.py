@@ -1,9 +1,9 @@
 import numpy as np
 import pytest
 
-from hatraj.config import SplitConfig
-from hatraj.dataset import rows_to_table, write_table_atomic
-from hatraj.split import SplitError, split_dataset
+from hatraj.core.config import SplitConfig
+from hatraj.data.dataset import rows_to_table, write_table_atomic
+from hatraj.data.split import SplitError, split_dataset
 
 
 def _row(i):

@@ -1,7 +1,7 @@
 import numpy as np
 import pytest
 
-from hatraj.trajectory import path_length, resample_keep_vertices, resample_uniform
+from hatraj.data.trajectory import path_length, resample_keep_vertices, resample_uniform
 
 
 def test_resample_uniform_keeps_exact_ends_and_uniform_spacing():

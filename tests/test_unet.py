@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from hatraj.models.unet import ObstacleEncoder, TemporalUNet
+from hatraj.learning.unet import ObstacleEncoder, TemporalUNet
 
 
 def _net():

@@ -20,8 +20,8 @@ def _err(msg: str) -> None:
 
 
 def _plan(args: argparse.Namespace) -> int:
-    from hatraj.planner import Planner
-    from hatraj.scene import SceneError, load_scenes
+    from hatraj.data.scene import SceneError, load_scenes
+    from hatraj.planner.planner import Planner
 
     problems = 0
     try:
@@ -73,10 +73,10 @@ def _plan(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hatraj.components import make_collision_model
-    from hatraj.config import load_params
-    from hatraj.figures import save_figure, scene_figure
-    from hatraj.scene import SceneError, load_scenes
+    from hatraj.core.config import load_params
+    from hatraj.data.scene import SceneError, load_scenes
+    from hatraj.evaluation.figures import save_figure, scene_figure
+    from hatraj.robot.factory import make_collision_model
 
     try:
         items = load_scenes(args.scene)
@@ -103,11 +103,11 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _scenes(args: argparse.Namespace) -> int:
-    from hatraj.components import make_collision_model
-    from hatraj.config import ConfigError, SceneConfig, from_params, load_params
-    from hatraj.generate import draw_scenes
-    from hatraj.io import write_text_atomic
-    from hatraj.scene import scene_to_dict
+    from hatraj.core.config import ConfigError, SceneConfig, from_params, load_params
+    from hatraj.core.io import write_text_atomic
+    from hatraj.data.generate import draw_scenes
+    from hatraj.data.scene import scene_to_dict
+    from hatraj.robot.factory import make_collision_model
 
     if args.n < 1:
         _err("--n must be >= 1")

@@ -1,0 +1,149 @@
+"""OMPL behind one function: plan a joint-space path with RRT, RRT* or RRTConnect.
+
+Edges are validated by :class:`DenseMotionValidator`, an ``ob.MotionValidator`` that checks
+the straight joint-space segment with the project's collision model at
+``collision.resolution`` rad per joint (the same dense check the dataset and the evaluation
+use), instead of OMPL's extent-fraction resolution. Budgets are iteration counts (a
+``PlannerTerminationCondition`` that counts its calls), never wall time, so a seeded run is
+reproducible. OMPL's global seed must be set once per process, before any space or planner
+exists: :func:`seed_ompl`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+from ompl import base as ob
+from ompl import geometric as og
+from ompl import util as ou
+
+from hatraj.robot.collision import CollisionModel
+from hatraj.robot.ur5 import DOF
+
+__all__ = ["PLANNERS", "DenseMotionValidator", "PlanOutcome", "plan_path", "seed_ompl"]
+
+PLANNERS = {"rrt": og.RRT, "rrtstar": og.RRTstar, "rrtconnect": og.RRTConnect}
+_SEEDED: list[int] = []
+
+
+def seed_ompl(seed: int) -> None:
+    """Seed OMPL's global RNG (once per process, before any OMPL object is created)."""
+    if _SEEDED and _SEEDED[0] != seed:
+        raise RuntimeError(
+            f"OMPL was already seeded with {_SEEDED[0]} in this process; OMPL cannot reseed "
+            "deterministically (plan each seeded shard in a fresh process)"
+        )
+    if not _SEEDED:
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)  # OMPL needs a positive seed
+        _SEEDED.append(seed)
+
+
+def _to_np(state) -> np.ndarray:
+    return np.array([state[i] for i in range(DOF)])
+
+
+class DenseMotionValidator(ob.MotionValidator):
+    """Straight joint-space edges checked at ``collision.resolution`` by the collision model."""
+
+    def __init__(self, si, collision: CollisionModel, obstacles: np.ndarray) -> None:
+        super().__init__(si)  # si is not stored on self (nanobind leak warnings at exit)
+        self.collision = collision
+        self.obstacles = obstacles
+
+    def checkMotion(self, s1, s2, *last_valid) -> bool:
+        return self.collision.is_segment_valid(_to_np(s1), _to_np(s2), self.obstacles)
+
+
+@dataclasses.dataclass
+class PlanOutcome:
+    """``path [K, 6]`` (rad) from start to goal, or None with ``reason`` set."""
+
+    path: np.ndarray | None
+    reason: str  # "ok", "start_invalid", "goal_invalid", "no_solution"
+    plan_time_s: float
+    iterations: int
+
+
+def _fill(space, q: np.ndarray):
+    s = space.allocState()
+    for i in range(DOF):
+        s[i] = float(q[i])
+    return s
+
+
+def plan_path(
+    collision: CollisionModel,
+    obstacles: np.ndarray,
+    q_start: np.ndarray,
+    q_goal: np.ndarray,
+    planner: str,
+    max_iterations: int,
+    range_: float,
+    goal_bias: float,
+    shortcut: bool,
+    smooth_bspline: bool,
+    stop_at_first: bool,
+) -> PlanOutcome:
+    """Plan from ``q_start [6]`` to ``q_goal [6]`` among ``obstacles [N, 7]``.
+
+    ``planner``: "rrt", "rrtstar" or "rrtconnect"; ``max_iterations``: planner-loop budget;
+    ``range_``: extension length (rad, Euclidean), 0 = OMPL's default; ``stop_at_first``:
+    return at the first exact solution (RRT* otherwise spends its whole budget improving it).
+    Optional OMPL post-processing: ``shortcut`` (PathSimplifier.reduceVertices) and
+    ``smooth_bspline``; both only accept changes their motion checks validate.
+    """
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {sorted(PLANNERS)}, got {planner!r}")
+    t0 = time.perf_counter()
+    q_start = np.asarray(q_start, dtype=float)
+    q_goal = np.asarray(q_goal, dtype=float)
+    if not collision.is_valid(q_start, obstacles):
+        return PlanOutcome(None, "start_invalid", 0.0, 0)
+    if not collision.is_valid(q_goal, obstacles):
+        return PlanOutcome(None, "goal_invalid", 0.0, 0)
+
+    space = ob.RealVectorStateSpace(DOF)
+    bounds = ob.RealVectorBounds(DOF)
+    for i in range(DOF):
+        bounds.setLow(i, float(collision.lower[i]))
+        bounds.setHigh(i, float(collision.upper[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    si.setStateValidityChecker(lambda s: bool(collision.is_valid(_to_np(s), obstacles)))
+    validator = DenseMotionValidator(si, collision, obstacles)
+    si.setMotionValidator(validator)
+    si.setup()
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(_fill(space, q_start), _fill(space, q_goal))
+    pl = PLANNERS[planner](si)
+    if range_ > 0:
+        pl.setRange(range_)
+    if hasattr(pl, "setGoalBias"):
+        pl.setGoalBias(goal_bias)
+    pl.setProblemDefinition(pdef)
+    pl.setup()
+    count = [0]
+
+    def done() -> bool:
+        count[0] += 1
+        if stop_at_first and pdef.hasExactSolution():
+            return True
+        return count[0] > max_iterations
+
+    pl.solve(ob.PlannerTerminationCondition(done))
+    if not pdef.hasExactSolution():
+        return PlanOutcome(None, "no_solution", time.perf_counter() - t0, count[0])
+    path = pdef.getSolutionPath()
+    if shortcut or smooth_bspline:
+        simplifier = og.PathSimplifier(si)
+        if shortcut:
+            simplifier.reduceVertices(path)
+        if smooth_bspline:
+            simplifier.smoothBSpline(path)
+    states = np.array([_to_np(s) for s in path.getStates()])
+    # OMPL keeps the start and goal states; make them bit-exact
+    states[0], states[-1] = q_start, q_goal
+    return PlanOutcome(states, "ok", time.perf_counter() - t0, count[0])

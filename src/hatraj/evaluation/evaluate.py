@@ -1,0 +1,384 @@
+"""The paper's evaluation (section IV) with strict validity, baselines and relative claims.
+
+For every test scene each method produces candidates ``[n, T, 6]``:
+
+- paper success: final EE within ``evaluate.position_tol`` / ``orientation_tol_deg``;
+- strict validity: paper success AND waypoint 0 == q_start AND joints within [-pi, pi] AND
+  every densely interpolated segment valid (:mod:`hatraj.robot.collision`, the project's one
+  check);
+- selection: the passing candidate with the highest final manipulability, for each criterion.
+
+Per-scene time covers sampling (guidance included), the checks and the selection, after
+warm-up, GPU synchronised; model loading is excluded. Baselines include their IK time.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+
+from hatraj.core.config import (
+    EvaluateConfig,
+    GenerateConfig,
+    GuidanceConfig,
+    IKConfig,
+    JerkConfig,
+    RefineConfig,
+    from_params,
+)
+from hatraj.data.dataset import read_table
+from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
+from hatraj.data.scene import Scene
+from hatraj.planner.baselines import baseline_planner
+from hatraj.planner.planner import Planner, PlanResult
+from hatraj.planner.selection import Selection, check_and_select
+from hatraj.robot.collision import CollisionModel
+
+__all__ = [
+    "METHOD_LABELS",
+    "EvaluationRun",
+    "load_test_scenes",
+    "relative_claims",
+    "run_baseline",
+    "run_evaluate",
+    "run_learned",
+    "summarize",
+]
+
+METHOD_LABELS = {
+    "diffusion_jerk": "Diffusion w/ jerk",
+    "diffusion_nojerk": "Diffusion w/o jerk",
+    "consistency_jerk": "Consistency w/ jerk",
+    "consistency_nojerk": "Consistency w/o jerk",
+    "ik_line": "IK + joint line",
+    "ik_line_refined": "IK + joint line + refinement",
+    "rrtconnect": "RRTConnect + shortcut",
+    "rrtstar": "RRT* (generation budget)",
+}
+
+
+def load_test_scenes(path: str | Path, limit: int = -1) -> list[Scene]:
+    """Scenes of a split file (first ``limit`` rows; -1 = all)."""
+    table = read_table(path)
+    rows = table.to_pylist()
+    if limit >= 0:
+        rows = rows[:limit]
+    return [
+        Scene(
+            scene_id=r["scene_id"],
+            q_start=np.asarray(r["q_start"], float),
+            goal_position=np.asarray(r["goal_position"], float),
+            goal_rotation=np.asarray(r["goal_rotation"], float).reshape(3, 3),
+            capsules=np.asarray(r["capsules"], float).reshape(-1, 7),
+            capsule_names=list(r["capsule_names"]),
+        )
+        for r in rows
+    ]
+
+
+def _describe(
+    collision: CollisionModel, scene: Scene, q: np.ndarray, dt: float
+) -> dict[str, float]:
+    chain = collision.chain
+    dense = collision.densify(q[None])[0]
+    return {
+        "manipulability": float(final_manipulability(chain, q[None])[0]),
+        "joint_jerk": float(joint_jerk_ms(q[None], dt)[0]),
+        "ee_jerk": float(ee_jerk_ms(chain, q[None], dt)[0]),
+        "ee_path": float(ee_path_length(chain, q[None])[0]),
+        "min_clearance": float(collision.clearance(dense, scene.capsules).min()),
+    }
+
+
+def _row(
+    name: str,
+    scene: Scene,
+    collision: CollisionModel,
+    chk: Selection,
+    cands: np.ndarray,
+    elapsed_s: float,
+    dt: float,
+) -> dict[str, Any]:
+    """One result row of ``scene`` for ``name`` from fully checked candidates."""
+    row: dict[str, Any] = {
+        "method": name,
+        "scene_id": scene.scene_id,
+        "time_ms": 1e3 * elapsed_s,
+        "n_candidates": chk.n,
+        "n_pass_paper": int(chk.paper.sum()),
+        "n_pass_strict": int(chk.strict.sum()),
+        "success_paper": chk.best_paper >= 0,
+        "success_strict": chk.best_strict >= 0,
+        "raw_position_error_median": float(np.median(chk.pos_err)) if chk.n else float("nan"),
+        "raw_orientation_error_deg_median": float(np.degrees(np.median(chk.ang_err)))
+        if chk.n
+        else float("nan"),
+    }
+    for crit in ("paper", "strict"):
+        b = getattr(chk, f"best_{crit}")
+        desc = _describe(collision, scene, cands[b], dt) if b >= 0 else {}
+        for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
+            row[f"{k}_{crit}"] = desc.get(k, float("nan"))
+        row[f"position_error_{crit}"] = float(chk.pos_err[b]) if b >= 0 else float("nan")
+        row[f"orientation_error_deg_{crit}"] = (
+            math.degrees(float(chk.ang_err[b])) if b >= 0 else float("nan")
+        )
+    return row
+
+
+def _success_at(chk: Selection, counts: tuple[int, ...]) -> dict[str, bool]:
+    """Strict success with only the first ``c`` candidates, for each ``c`` of ``counts``."""
+    return {f"success_strict_at_{c}": bool(chk.strict[:c].any()) for c in counts}
+
+
+def run_learned(
+    name: str,
+    planner: Planner,
+    sampler: str,
+    scenes: list[Scene],
+    warmup: int = 0,
+    sync: Callable[[], None] | None = None,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Rows of a learned method, produced by the user's :class:`Planner` itself.
+
+    One ``Planner.plan`` call per scene with ``full_check``: the time per scene is the
+    call's own total (IK, sampling with guidance, refinement and the early-exit selection
+    a user call performs, GPU synchronised), without the exhaustive checks that give the
+    pass rates and the before-refinement success."""
+    for s in scenes[: min(warmup, len(scenes))]:
+        planner.plan(s, sampler=sampler)
+    rows = []
+    for i, s in enumerate(scenes):
+        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True)
+        if sync is not None:
+            sync()
+        elapsed = 1e-3 * res.timing_ms["total"]
+        if res.selection is None:  # IK found no goal: nothing was sampled
+            chk = check_and_select(
+                planner.collision,
+                s.q_start,
+                s.goal_position,
+                s.goal_rotation,
+                s.capsules,
+                np.zeros((0, planner.gen_cfg.horizon, 6)),
+                planner.eval_cfg,
+                planner.dt,
+            )
+            row = _row(name, s, planner.collision, chk, np.zeros((0,)), elapsed, planner.dt)
+        else:
+            cands = _selected_candidates(res)
+            row = _row(name, s, planner.collision, res.selection, cands, elapsed, planner.dt)
+            row.update(_success_at(res.selection, (1, 10, 50, 150)))
+            if res.selection_unrefined is not None:
+                row["success_strict_unrefined"] = res.selection_unrefined.best_strict >= 0
+        row.update({f"timing_{k}_ms": v for k, v in res.timing_ms.items()})
+        rows.append(row)
+        if progress is not None:
+            progress(name, i + 1, len(scenes))
+    return rows
+
+
+def _selected_candidates(res: PlanResult) -> np.ndarray:
+    """Candidates array indexable by the selection's indices (only the selected one is
+    read: the others are placeholders of the right shape)."""
+    chk = res.selection
+    T = res.trajectory.shape[0] if res.trajectory is not None else 1
+    out = np.zeros((chk.n, T, 6))
+    for b in (chk.best_paper, chk.best_strict):
+        if b >= 0 and res.trajectory is not None:
+            out[b] = res.trajectory
+    return out
+
+
+def run_baseline(
+    name: str,
+    plan: Callable[[Scene], np.ndarray],
+    scenes: list[Scene],
+    collision: CollisionModel,
+    cfg: EvaluateConfig,
+    dt: float,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> list[dict[str, Any]]:
+    """Plan, check and select on every scene with a baseline; one row per scene."""
+    rows = []
+    for i, s in enumerate(scenes):
+        t0 = time.perf_counter()
+        cands = plan(s)
+        chk = check_and_select(
+            collision, s.q_start, s.goal_position, s.goal_rotation, s.capsules, cands, cfg, dt
+        )
+        elapsed = time.perf_counter() - t0
+        full = check_and_select(
+            collision,
+            s.q_start,
+            s.goal_position,
+            s.goal_rotation,
+            s.capsules,
+            cands,
+            cfg,
+            dt,
+            full=True,
+        )
+        assert full.best_strict == chk.best_strict
+        rows.append(_row(name, s, collision, full, cands, elapsed, dt))
+        if progress is not None:
+            progress(name, i + 1, len(scenes))
+    return rows
+
+
+def _mean(values: list[float]) -> float | None:
+    v = [x for x in values if x == x]  # drop NaN (failed scenes)
+    return float(np.mean(v)) if v else None
+
+
+def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
+    """Aggregate one method's per-scene rows (failed scenes excluded from quality means)."""
+    if not rows:
+        return {"scenes": 0}
+    t = np.array([r["time_ms"] for r in rows])
+    n = np.array([max(r["n_candidates"], 1) for r in rows])
+    out: dict[str, Any] = {
+        "scenes": len(rows),
+        "time_ms_mean": float(t.mean()),
+        "time_ms_median": float(np.median(t)),
+        "time_ms_p95": float(np.percentile(t, 95)),
+        "success_paper": 100.0 * float(np.mean([r["success_paper"] for r in rows])),
+        "success_strict": 100.0 * float(np.mean([r["success_strict"] for r in rows])),
+        "pass_rate_paper": 100.0 * float(np.mean([r["n_pass_paper"] for r in rows] / n)),
+        "pass_rate_strict": 100.0 * float(np.mean([r["n_pass_strict"] for r in rows] / n)),
+    }
+    for crit in ("paper", "strict"):
+        for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
+            out[f"{k}_{crit}"] = _mean([r[f"{k}_{crit}"] for r in rows])
+    for k in ("raw_position_error_median", "raw_orientation_error_deg_median"):
+        vals = [r[k] for r in rows if k in r and r[k] == r[k]]
+        out[k] = float(np.median(vals)) if vals else None
+    extra = [k for k in rows[0] if k.startswith("success_strict_") or k.startswith("timing_")]
+    for k in extra:
+        vals = [float(r[k]) for r in rows if k in r]
+        scale = 100.0 if k.startswith("success") else 1.0
+        out[k] = scale * float(np.mean(vals)) if vals else None
+    return out
+
+
+def _pct(a: float | None, b: float | None) -> float | None:
+    """100 * (a / b - 1), or None when undefined."""
+    if a is None or b is None or b == 0:
+        return None
+    return 100.0 * (a / b - 1.0)
+
+
+def relative_claims(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, float | None]:
+    """The paper's relative numbers, recomputed from this run (strict selection)."""
+    g = {m: summary.get(m, {}) for m in METHOD_LABELS}
+
+    def val(m: str, k: str) -> float | None:
+        return g[m].get(k)
+
+    out: dict[str, float | None] = {}
+    for crit in ("strict", "paper"):
+        for kind in ("joint_jerk", "ee_jerk"):
+            k = f"{kind}_{crit}"
+            red = _pct(val("diffusion_jerk", k), val("diffusion_nojerk", k))
+            out[f"diffusion_{kind}_reduction_pct_{crit}"] = None if red is None else -red
+            red = _pct(val("consistency_jerk", k), val("consistency_nojerk", k))
+            out[f"consistency_{kind}_reduction_pct_{crit}"] = None if red is None else -red
+            for v in ("jerk", "nojerk"):
+                out[f"consistency_{v}_vs_teacher_{kind}_change_pct_{crit}"] = _pct(
+                    val(f"consistency_{v}", k), val(f"diffusion_{v}", k)
+                )
+    for v in ("jerk", "nojerk"):
+        red = _pct(val(f"consistency_{v}", "time_ms_mean"), val(f"diffusion_{v}", "time_ms_mean"))
+        out[f"inference_time_reduction_pct_{v}"] = None if red is None else -red
+    return out
+
+
+def evaluation_context(params: Mapping[str, Any]) -> dict[str, Any]:
+    """Typed configs the evaluation needs, from params."""
+    return {
+        "cfg": from_params(EvaluateConfig, params.get("evaluate"), "evaluate"),
+        "jerk": from_params(JerkConfig, params.get("jerk"), "jerk"),
+        "guidance": from_params(GuidanceConfig, params.get("guidance"), "guidance"),
+        "cm_guidance": from_params(
+            GuidanceConfig, params.get("consistency_guidance"), "consistency_guidance"
+        ),
+        "ik": from_params(IKConfig, params.get("ik"), "ik"),
+        "refine": from_params(RefineConfig, params.get("refine"), "refine"),
+        "generate": from_params(GenerateConfig, params.get("generate"), "generate"),
+    }
+
+
+def _device(cfg: EvaluateConfig) -> torch.device:
+    if cfg.device == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if cfg.device == "cuda" and not torch.cuda.is_available():
+        raise RuntimeError("params.yaml: evaluate.device = cuda but no CUDA device is available")
+    return torch.device(cfg.device)
+
+
+@dataclasses.dataclass
+class EvaluationRun:
+    """Everything the evaluate stage writes: per-method summaries, relative claims, per-scene
+    rows, and the models and scenes (for figures)."""
+
+    summary: dict[str, dict[str, Any]]
+    claims: dict[str, float | None]
+    rows: list[dict[str, Any]]
+    models: dict[str, Any]
+    scenes: list[Scene]
+    device: str
+
+
+def run_evaluate(
+    params: Mapping[str, Any],
+    collision: CollisionModel,
+    test_path: str | Path,
+    models_dir: str | Path,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> EvaluationRun:
+    """Evaluate the four learned models and the baselines on the test split."""
+    from hatraj.data.ompl_planning import seed_ompl
+
+    ctx = evaluation_context(params)
+    cfg: EvaluateConfig = ctx["cfg"]
+    dt = ctx["jerk"].dt
+    device = _device(cfg)
+    sync = torch.cuda.synchronize if device.type == "cuda" else None
+    scenes = load_test_scenes(test_path, cfg.test_scenes)
+    n_diff = len(scenes) if cfg.diffusion_scenes < 0 else min(cfg.diffusion_scenes, len(scenes))
+    models_dir = Path(models_dir)
+    models: dict[str, Any] = {}
+    rows: list[dict[str, Any]] = []
+    for v in ("jerk", "nojerk"):
+        planner = Planner.load(models_dir / f"consistency-{v}.ckpt", str(device), params)
+        models[f"consistency_{v}"] = planner.consistency
+        models[f"diffusion_{v}"] = planner.diffusion
+        for kind, subset in (("consistency", scenes), ("diffusion", scenes[:n_diff])):
+            if subset:
+                rows += run_learned(
+                    f"{kind}_{v}", planner, kind, subset, cfg.warmup, sync, progress
+                )
+    if cfg.baselines:
+        seed_ompl(cfg.seed)
+    for b in cfg.baselines:
+        plan = baseline_planner(
+            b,
+            collision,
+            ctx["ik"],
+            ctx["generate"],
+            cfg.rrtconnect_iterations,
+            cfg.seed,
+            ctx["refine"],
+        )
+        rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress)
+    summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}
+    summary = {m: s for m, s in summary.items() if s.get("scenes", 0) > 0}
+    return EvaluationRun(summary, relative_claims(summary), rows, models, scenes, str(device))

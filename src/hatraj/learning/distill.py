@@ -1,0 +1,67 @@
+"""Distill one diffusion variant into a consistency model (``distill@{jerk,nojerk}``)."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+
+from hatraj.core.config import DistillConfig, from_params
+from hatraj.learning.consistency import ConsistencyModel
+from hatraj.learning.datamodule import TrajectoryDataModule
+from hatraj.learning.ddpm import DiffusionModel
+from hatraj.learning.train import fit_and_save, fit_report, lambda_for_variant
+
+__all__ = ["distill_consistency"]
+
+
+def distill_consistency(
+    params: Mapping[str, Any],
+    variant: str,
+    teacher_ckpt: str | Path,
+    split_dir: str | Path,
+    ckpt_out: str | Path,
+    work_dir: str | Path,
+    logger: Any = None,
+    fast_dev_run: bool = False,
+) -> dict[str, Any]:
+    """Student and EMA target initialised from the ``variant`` teacher; the jerk term uses
+    the variant's lambda (``jerk``: ``jerk.lambda_jerk``, ``nojerk``: 0). The teacher's
+    model, schedule, robot and normalizer are kept; ``distill`` and ``jerk`` come from
+    ``params``."""
+    cfg = from_params(DistillConfig, params.get("distill"), "distill")
+    lam = lambda_for_variant(params, variant)
+    teacher = DiffusionModel.from_checkpoint(teacher_ckpt)
+    L.seed_everything(cfg.seed, workers=True)
+    dm = TrajectoryDataModule(split_dir, cfg.batch_size, cfg.num_workers, cfg.seed)
+    dm.setup()
+    if dm.horizon != teacher.horizon:
+        raise ValueError(
+            f"{split_dir}: horizon {dm.horizon} differs from the teacher's {teacher.horizon}"
+        )
+    hp = dict(teacher.hparams)
+    hp.update(
+        distill=dict(params["distill"]),
+        jerk=dict(params["jerk"]),
+        lambda_jerk=lam,
+        variant=variant,
+        teacher=str(teacher_ckpt),
+    )
+    module = ConsistencyModel(teacher.net, teacher.normalizer, teacher.chain, hp)
+    trainer, speed, wall = fit_and_save(
+        module,
+        dm,
+        cfg.accelerator,
+        cfg.precision,
+        cfg.max_epochs,
+        cfg.max_steps,
+        cfg.grad_clip,
+        cfg.log_every_n_steps,
+        ckpt_out,
+        work_dir,
+        logger,
+        fast_dev_run,
+    )
+    return fit_report(trainer, speed, wall, dm, module.student, variant, lam)

@@ -1,0 +1,206 @@
+"""Train one diffusion variant (``jerk``: lambda_jerk from params, ``nojerk``: 0)."""
+
+from __future__ import annotations
+
+import os
+import shutil
+import sys
+import time
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import lightning as L
+import torch
+from lightning.pytorch.callbacks import Callback, ModelCheckpoint
+
+from hatraj.core.config import (
+    ConfigError,
+    DiffusionConfig,
+    JerkConfig,
+    ModelConfig,
+    TrainConfig,
+    from_params,
+)
+from hatraj.core.progress import LineProgress
+from hatraj.learning.datamodule import TrajectoryDataModule
+from hatraj.learning.ddpm import CHECKPOINT_FORMAT, DiffusionModel, build_unet
+from hatraj.robot.factory import make_robot
+
+__all__ = ["VARIANTS", "fit_and_save", "fit_report", "lambda_for_variant", "train_diffusion"]
+
+VARIANTS = ("jerk", "nojerk")
+HPARAM_SECTIONS = ("model", "diffusion", "jerk", "train", "robot", "collision")
+
+
+def lambda_for_variant(params: Mapping[str, Any], variant: str) -> float:
+    """``jerk`` -> ``jerk.lambda_jerk``; ``nojerk`` -> 0 (same everything else)."""
+    if variant not in VARIANTS:
+        raise ConfigError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    jerk = from_params(JerkConfig, params.get("jerk"), "jerk")
+    return jerk.lambda_jerk if variant == "jerk" else 0.0
+
+
+class _Throughput(Callback):
+    """Training samples per second over the fit (excluding validation)."""
+
+    def __init__(self) -> None:
+        self.samples = 0
+        self.seconds = 0.0
+        self._t = 0.0
+
+    def on_train_batch_start(self, trainer, pl_module, batch, batch_idx) -> None:
+        self._t = time.perf_counter()
+
+    def on_train_batch_end(self, trainer, pl_module, outputs, batch, batch_idx) -> None:
+        if torch.cuda.is_available():
+            torch.cuda.synchronize()
+        self.seconds += time.perf_counter() - self._t
+        self.samples += int(batch["trajectory"].shape[0])
+
+
+class _EpochLines(Callback):
+    """One progress line per epoch (at most every ``every_s``) when the output is not a
+    terminal, where Lightning's bar prints nothing readable: epoch, step, losses, ETA."""
+
+    def __init__(self, label: str, every_s: float = 30.0) -> None:
+        self.lines = LineProgress(every_s=every_s)
+        self.label = label
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        m = trainer.callback_metrics
+        losses = "  ".join(
+            f"{k} {float(v):.4g}" for k, v in sorted(m.items()) if k.endswith("loss")
+        )
+        total = trainer.max_epochs if trainer.max_epochs and trainer.max_epochs > 0 else None
+        self.lines.update(
+            self.label,
+            trainer.current_epoch + 1,
+            total,
+            f"epochs, step {trainer.global_step}" + (f", {losses}" if losses else ""),
+        )
+
+
+def fit_and_save(
+    module: L.LightningModule,
+    dm: L.LightningDataModule,
+    accelerator: str,
+    precision: str,
+    max_epochs: int,
+    max_steps: int,
+    grad_clip: float,
+    log_every_n_steps: int,
+    ckpt_out: str | Path,
+    work_dir: str | Path,
+    logger: Any,
+    fast_dev_run: bool,
+) -> tuple[L.Trainer, _Throughput, float]:
+    """Fit with a Lightning Trainer (progress bar, ``ModelCheckpoint(dirpath=...)``) and
+    write the final checkpoint to ``ckpt_out`` via a temp file and rename."""
+    work_dir = Path(work_dir)
+    ckpt_cb = ModelCheckpoint(dirpath=work_dir / "checkpoints", filename="last", save_last=False)
+    speed = _Throughput()
+    trainer = L.Trainer(
+        accelerator=accelerator,
+        devices=1,
+        precision=precision,
+        max_epochs=max_epochs,
+        max_steps=max_steps,
+        gradient_clip_val=grad_clip or None,
+        log_every_n_steps=log_every_n_steps,
+        logger=logger if logger is not None else False,
+        callbacks=[ckpt_cb, speed]
+        + ([] if sys.stdout.isatty() else [_EpochLines(Path(ckpt_out).stem)]),
+        default_root_dir=str(work_dir),
+        fast_dev_run=fast_dev_run,
+        enable_model_summary=False,
+    )
+    t0 = time.perf_counter()
+    trainer.fit(module, datamodule=dm)
+    wall = time.perf_counter() - t0
+    ckpt_out = Path(ckpt_out)
+    ckpt_out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp-{os.getpid()}")
+    trainer.save_checkpoint(tmp)
+    os.replace(tmp, ckpt_out)
+    shutil.rmtree(work_dir / "checkpoints", ignore_errors=True)
+    return trainer, speed, wall
+
+
+def train_diffusion(
+    params: Mapping[str, Any],
+    variant: str,
+    split_dir: str | Path,
+    ckpt_out: str | Path,
+    work_dir: str | Path,
+    logger: Any = None,
+    fast_dev_run: bool = False,
+) -> dict[str, Any]:
+    """Fit the ``variant`` diffusion model on ``split_dir``; write the final checkpoint to
+    ``ckpt_out`` (atomically) and return the report (final losses, throughput)."""
+    cfg = from_params(TrainConfig, params.get("train"), "train")
+    model_cfg = from_params(ModelConfig, params.get("model"), "model")
+    lam = lambda_for_variant(params, variant)
+    L.seed_everything(cfg.seed, workers=True)
+    diff_cfg = from_params(DiffusionConfig, params.get("diffusion"), "diffusion")
+    dm = TrajectoryDataModule(
+        split_dir,
+        cfg.batch_size,
+        cfg.num_workers,
+        cfg.seed,
+        residual=diff_cfg.parameterization == "residual",
+        norm_eps=diff_cfg.norm_eps,
+    )
+    dm.setup()
+    horizon = dm.horizon
+    robot = make_robot(params)
+    hp = {k: params[k] for k in HPARAM_SECTIONS}
+    hp.update(
+        horizon=horizon,
+        lambda_jerk=lam,
+        variant=variant,
+        checkpoint_format=CHECKPOINT_FORMAT,
+        robot_digest=robot.digest,
+    )
+    module = DiffusionModel(build_unet(model_cfg, horizon), dm.normalizer, robot.chain, hp)
+    trainer, speed, wall = fit_and_save(
+        module,
+        dm,
+        cfg.accelerator,
+        cfg.precision,
+        cfg.max_epochs,
+        cfg.max_steps,
+        cfg.grad_clip,
+        cfg.log_every_n_steps,
+        ckpt_out,
+        work_dir,
+        logger,
+        fast_dev_run,
+    )
+    return fit_report(trainer, speed, wall, dm, module.net, variant, lam)
+
+
+def fit_report(
+    trainer: L.Trainer,
+    speed: _Throughput,
+    wall: float,
+    dm: TrajectoryDataModule,
+    net: torch.nn.Module,
+    variant: str,
+    lam: float,
+) -> dict[str, Any]:
+    """The stage report: sizes, steps, throughput and the final logged metrics."""
+    metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    return {
+        "variant": variant,
+        "lambda_jerk": lam,
+        "epochs": int(trainer.current_epoch),
+        "steps": int(trainer.global_step),
+        "train_samples": len(dm.train_ds),
+        "val_samples": len(dm.val_ds),
+        "parameters": sum(p.numel() for p in net.parameters()),
+        "wall_s": wall,
+        "train_samples_per_s": speed.samples / speed.seconds if speed.seconds else 0.0,
+        "device": str(next(net.parameters()).device),
+        **metrics,
+    }

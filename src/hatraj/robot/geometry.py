@@ -1,0 +1,199 @@
+"""Segment and capsule distances, batched, in numpy or torch (differentiable, NaN-free).
+
+A capsule is the set of points within ``radius`` of the segment ``[p1, p2]``; as a feature it
+is the paper's 7-vector ``[p1 (3), p2 (3), radius]`` (``obstacles`` equation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from hatraj.core.arrays import Array, xp
+
+__all__ = [
+    "capsule_distance",
+    "fit_capsule_set",
+    "fit_enclosing_capsule",
+    "point_capsule_distance",
+    "segment_distance",
+    "subdivide_triangles",
+]
+
+_EPS = 1e-12
+
+
+def _dot(a: Array, b: Array) -> Array:
+    return (a * b).sum(-1)
+
+
+def segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Array:
+    """Distance between segments ``[p1, q1]``, ``[p2, q2]`` (``[..., 3]``, broadcast) -> ``[...]``.
+
+    Closest points by clamped parameters (Ericson, Real-Time Collision Detection, 5.1.9), with
+    safe denominators so parallel and zero-length segments give finite values and gradients.
+    """
+    m = xp(p1)
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e = _dot(d1, d1), _dot(d2, d2)
+    b, c, f = _dot(d1, d2), _dot(d1, r), _dot(d2, r)
+    one = m.ones_like(a)
+    a_ok, e_ok = a > _EPS, e > _EPS
+    a_s, e_s = m.where(a_ok, a, one), m.where(e_ok, e, one)
+    denom = a * e - b * b
+    den_ok = denom > 1e-9 * a_s * e_s
+    den_s = m.where(den_ok, denom, one)
+    s = m.where(den_ok, m.clip((b * f - c * e) / den_s, 0.0, 1.0), 0.0 * a)
+    t = (b * s + f) / e_s
+    s = m.where(
+        t < 0.0,
+        m.clip(-c / a_s, 0.0, 1.0),
+        m.where(t > 1.0, m.clip((b - c) / a_s, 0.0, 1.0), s),
+    )
+    t = m.clip(t, 0.0, 1.0)
+    # degenerate segments (points)
+    s = m.where(a_ok, s, 0.0 * a)
+    t = m.where(e_ok, m.where(a_ok, t, m.clip(f / e_s, 0.0, 1.0)), 0.0 * e)
+    s = m.where(a_ok & ~e_ok, m.clip(-c / a_s, 0.0, 1.0), s)
+    diff = (p1 + d1 * s[..., None]) - (p2 + d2 * t[..., None])
+    return m.sqrt(m.clip(_dot(diff, diff), 1e-18, None))
+
+
+def capsule_distance(p1: Array, q1: Array, r1: Array, p2: Array, q2: Array, r2: Array) -> Array:
+    """Signed distance (m) between capsules; negative means penetration depth."""
+    return segment_distance(p1, q1, p2, q2) - r1 - r2
+
+
+def point_capsule_distance(x: Array, p: Array, q: Array, r: Array) -> Array:
+    """Signed distance from points ``x [..., 3]`` to capsules (broadcast)."""
+    m = xp(x)
+    d = q - p
+    dd = _dot(d, d)
+    t = m.clip(_dot(x - p, d) / m.where(dd > _EPS, dd, m.ones_like(dd)), 0.0, 1.0)
+    diff = x - (p + d * t[..., None])
+    return m.sqrt(m.clip(_dot(diff, diff), 1e-18, None)) - r
+
+
+def fit_enclosing_capsule(points: np.ndarray, padding: float = 0.0) -> tuple[np.ndarray, ...]:
+    """A capsule ``(p1 [3], p2 [3], radius)`` containing every point of ``points [V, 3]``.
+
+    Each of the three principal directions of the points is tried as the axis (through the
+    centre of the cross-section's bounding box); the radius is the largest distance to that
+    axis plus ``padding``, the endpoints the tightest that keep each point inside the end
+    caps; the thinnest capsule is returned (the shortest among equally thin ones).
+    """
+    pts = np.asarray(points, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 3 or len(pts) < 2:
+        raise ValueError(f"points must be [V >= 2, 3], got {pts.shape}")
+    mean = pts.mean(0)
+    _, _, vt = np.linalg.svd(pts - mean, full_matrices=False)
+    best, best_vol = None, (np.inf, np.inf)
+    for a in range(len(vt)):
+        axis = vt[a]
+        u, v = vt[(a + 1) % 3], vt[(a + 2) % 3]
+        pu, pv = (pts - mean) @ u, (pts - mean) @ v
+        centre = mean + u * 0.5 * (pu.max() + pu.min()) + v * 0.5 * (pv.max() + pv.min())
+        rel = pts - centre
+        s = rel @ axis
+        perp2 = np.maximum((rel * rel).sum(1) - s * s, 0.0)
+        radius = float(np.sqrt(perp2.max())) + padding
+        half = np.sqrt(np.maximum(radius * radius - perp2, 0.0))
+        lo = float(np.min(s + half))  # start of the segment: every point has s >= lo - half
+        hi = float(np.max(s - half))
+        if lo > hi:
+            lo = hi = 0.5 * (lo + hi)
+        cap = (centre + lo * axis, centre + hi * axis, radius)
+        score = (round(radius, 4), hi - lo)
+        if best is None or score < best_vol:
+            best, best_vol = cap, score
+    return best
+
+
+def _capsule_volume(p1: np.ndarray, p2: np.ndarray, r: float) -> float:
+    return float(np.pi * r * r * (np.linalg.norm(p2 - p1) + 4.0 * r / 3.0))
+
+
+def subdivide_triangles(
+    vertices: np.ndarray, triangles: np.ndarray, max_edge: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split triangles at edge midpoints (1 -> 4) until no edge is longer than ``max_edge``
+    (m). The small triangles cover the original surface exactly. Returns ``(vertices [V', 3],
+    triangles [F', 3])``."""
+    verts = np.asarray(vertices, dtype=float)
+    tris = np.asarray(triangles, dtype=np.int64)
+    if max_edge <= 0:
+        raise ValueError(f"max_edge must be > 0, got {max_edge}")
+    done, todo = [], verts[tris]  # [F, 3, 3] corner coordinates
+    while len(todo):
+        e = np.linalg.norm(todo - np.roll(todo, -1, axis=1), axis=-1).max(-1)
+        done.append(todo[e <= max_edge])
+        big = todo[e > max_edge]
+        a, b, c = big[:, 0], big[:, 1], big[:, 2]
+        ab, bc, ca = (a + b) / 2, (b + c) / 2, (c + a) / 2
+        todo = np.concatenate(
+            [np.stack(t, axis=1) for t in ((a, ab, ca), (ab, b, bc), (ca, bc, c), (ab, bc, ca))]
+        )
+    corners = np.concatenate(done).reshape(-1, 3)
+    uniq, inv = np.unique(np.round(corners, 12), axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1, 3)
+
+
+def fit_capsule_set(
+    vertices: np.ndarray,
+    triangles: np.ndarray,
+    count: int,
+    padding: float = 0.0,
+    max_edge: float = 0.01,
+    cuts: tuple[float, ...] = (0.2, 0.35, 0.5, 0.65, 0.8),
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """``count`` capsules whose union contains every triangle of a mesh.
+
+    The mesh is first subdivided so that no edge exceeds ``max_edge`` (m). Greedy binary
+    splitting: start with all triangles in one group; each group's candidate splits cut
+    its triangle centroids along each of its three principal axes at the quantiles
+    ``cuts``; the split that removes the most enclosing-capsule volume over all groups is
+    made, until there are ``count`` groups. Each group's capsule encloses every vertex of
+    every triangle assigned to it; a capsule is convex, so it contains those triangles
+    whole, and the union of the capsules contains the mesh surface exactly (no sampling).
+    ``vertices [V, 3]`` m, ``triangles [F, 3]`` int; returns ``[(p1 [3], p2 [3], radius)]``.
+    """
+    if count < 1:
+        raise ValueError(f"count must be >= 1, got {count}")
+    tris = np.asarray(triangles, dtype=np.int64)
+    if tris.ndim != 2 or tris.shape[1] != 3 or len(tris) == 0:
+        raise ValueError(f"triangles must be [F >= 1, 3], got {tris.shape}")
+    verts, tris = subdivide_triangles(vertices, tris, max_edge)
+    centroids = verts[tris].mean(1)
+
+    def fit(group: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+        used = np.zeros(len(verts), dtype=bool)
+        used[tris[group].ravel()] = True
+        return fit_enclosing_capsule(verts[used], padding)
+
+    def best_split(group: np.ndarray, cap: tuple) -> tuple | None:
+        if len(group) < 2:
+            return None
+        c = centroids[group] - centroids[group].mean(0)
+        _, _, vt = np.linalg.svd(c, full_matrices=False)
+        best = None
+        for axis in vt:
+            s = c @ axis
+            for q in cuts:
+                cut = np.quantile(s, q)
+                lo, hi = group[s <= cut], group[s > cut]
+                if len(lo) == 0 or len(hi) == 0:
+                    continue
+                cl, ch = fit(lo), fit(hi)
+                gain = _capsule_volume(*cap) - _capsule_volume(*cl) - _capsule_volume(*ch)
+                if best is None or gain > best[0]:
+                    best = (gain, (lo, cl), (hi, ch))
+        return best
+
+    everything = np.arange(len(tris))
+    groups = [(everything, fit(everything))]
+    splits = [best_split(*groups[0])]
+    while len(groups) < count and any(s is not None for s in splits):
+        k = max((i for i, s in enumerate(splits) if s is not None), key=lambda i: splits[i][0])
+        _, a, b = splits[k]
+        groups[k : k + 1] = [a, b]
+        splits[k : k + 1] = [best_split(*a), best_split(*b)]
+    return [cap for _, cap in groups]

@@ -1,0 +1,269 @@
+"""Exact validity on the UR5's real collision meshes (coal), with the capsules as pre-filter.
+
+The fast capsule model (:mod:`hatraj.robot.collision`) encloses every mesh triangle, so a capsule
+distance is a lower bound of the mesh distance of the same link pair. A verdict here is the
+mesh verdict: a (configuration, pair) whose capsule distance already meets the clearance is
+accepted without coal; only the remaining pairs are measured on the meshes with
+``coal.distance`` (BVH of each link's collision STL from ``example-robot-data``; the F/T
+sensor + plate as a coal capsule; obstacles as coal capsules; the table as the half-space
+z <= 0). Pairs: robot links vs every obstacle, the self-collision link pairs of
+:func:`hatraj.robot.collision.self_collision_link_pairs`, every link but the base and shoulder vs
+the table.
+
+Where it is used: dataset re-validation (``generate``), the strict check of planner and
+evaluation candidates, and start validation. OMPL validity, IK filtering and guidance use
+the capsules alone (conservative: what they accept, the meshes accept).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import coal
+import numpy as np
+
+from hatraj.robot.collision import (
+    _FLOOR_EXEMPT,
+    REASONS,
+    CollisionModel,
+    Distances,
+    self_collision_link_pairs,
+)
+from hatraj.robot.kinematics import forward_kinematics
+from hatraj.robot.ur5 import DOF
+
+__all__ = ["MeshChecker", "MeshVerdict"]
+
+_BIG = 1e3
+
+
+@dataclasses.dataclass
+class MeshVerdict:
+    """Per configuration of ``q [M, 6]``: ``distance [M]`` the smallest signed distance (m)
+    over the pairs that the capsules could not clear (``+inf``-like ``1e3`` when all were
+    cleared by the capsules), ``reason [M]`` the index into :data:`REASONS` of the first
+    failed check at ``clearance`` (-1 = valid), and ``closest [M]`` the pair name of that
+    smallest distance (``""`` if none)."""
+
+    distance: np.ndarray
+    reason: np.ndarray
+    closest: list[str]
+
+
+class MeshChecker:
+    """Exact mesh distances and validity for one :class:`CollisionModel`'s robot."""
+
+    def __init__(self, collision: CollisionModel) -> None:
+        self.collision = collision
+        robot = collision.robot
+        self.links: list[str] = []
+        self.joints: list[int] = []
+        self.geoms: list[coal.CollisionGeometry] = []
+        self.local: list[tuple[np.ndarray, np.ndarray]] = []  # (R, p) in the joint frame
+        for go in robot.collision_model.geometryObjects:
+            if not hasattr(go.geometry, "vertices"):
+                continue  # primitive placeholders (the URDF's ee_link box), as link_meshes
+            if not np.allclose(go.meshScale, 1.0):
+                raise ValueError(f"{go.name}: scaled collision meshes are not supported")
+            self.links.append(robot.model.frames[go.parentFrame].name)
+            self.joints.append(int(go.parentJoint))
+            self.geoms.append(go.geometry)
+            self.local.append((go.placement.rotation.copy(), go.placement.translation.copy()))
+        # F/T sensor + plate: coal capsules lie along their local z, centred at the origin
+        caps = collision.caps
+        t = caps.names.index("tool")
+        a, b = caps.p1[t], caps.p2[t]
+        axis = (b - a) / max(np.linalg.norm(b - a), 1e-12)
+        self.links.append("tool")
+        self.joints.append(int(caps.joint[t]))
+        self.geoms.append(coal.Capsule(float(caps.radius[t]), float(np.linalg.norm(b - a))))
+        self.local.append((_rotation_to(axis), 0.5 * (a + b)))
+        index = {n: i for i, n in enumerate(self.links)}
+        self.self_pairs = [(index[a], index[b]) for a, b in self_collision_link_pairs(robot)]
+        self.floor_links = [i for i, n in enumerate(self.links) if n not in _FLOOR_EXEMPT]
+        self._table = coal.Halfspace(np.array([0.0, 0.0, 1.0]), 0.0)
+        self._identity = coal.Transform3s()
+        self._req = coal.DistanceRequest()
+        self._obs_key: bytes | None = None
+        self._obs_geoms: list[tuple[coal.Capsule, coal.Transform3s]] = []
+        self._res = coal.DistanceResult()
+        # capsule -> link index, for the capsule lower bounds per link pair
+        self._cap_link = np.array([index[n] for n in caps.names])
+        L = len(self.links)
+        sp = caps.self_pairs
+        la, lb = self._cap_link[sp[:, 0]], self._cap_link[sp[:, 1]]
+        self._self_pair_id = np.array(
+            [self.self_pairs.index((min(a, b), max(a, b))) for a, b in zip(la, lb)]
+        )
+        if any(a > b for a, b in self.self_pairs):
+            raise AssertionError("self pairs must be ordered")
+        fl = self._cap_link[
+            caps.floor_idx[
+                np.concatenate(
+                    [np.nonzero(caps.floor_end == 0)[0], np.nonzero(caps.floor_end == 1)[0]]
+                )
+            ]
+        ]
+        # link of each table distance, in Distances.floor order (the tabulated upper arm last)
+        self._floor_cap_link = np.append(fl, index["upper_arm_link"])
+        self._n_links = L
+
+    def _obstacles(self, obs: np.ndarray) -> list[tuple[coal.Capsule, coal.Transform3s]]:
+        """coal capsules of ``obs [N, 7]``, kept for the last obstacle set (a planner checks
+        thousands of configurations against one scene)."""
+        key = obs.tobytes()
+        if self._obs_key != key:
+            self._obs_key, self._obs_geoms = key, _obstacle_geoms(obs)
+        return self._obs_geoms
+
+    # ---- pair distances on the meshes ----------------------------------------------------
+    def _transforms(self, q: np.ndarray) -> list[list[coal.Transform3s]]:
+        fk = forward_kinematics(self.collision.chain, q)
+        out = []
+        for m in range(len(q)):
+            row = []
+            for j, (R, p) in zip(self.joints, self.local):
+                Rj, oj = fk.joint_rot[m, j], fk.joint_pos[m, j]
+                row.append(coal.Transform3s(Rj @ R, Rj @ p + oj))
+            out.append(row)
+        return out
+
+    def _dist(self, g1, t1, g2, t2) -> float:
+        self._res.clear()
+        return float(coal.distance(g1, t1, g2, t2, self._req, self._res))
+
+    def pair_distances(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> dict[str, np.ndarray]:
+        """Every checked pair's mesh distance at ``q [M, 6]`` (no pre-filter; for tests and
+        reports): ``{"link|obstacle k" | "link|link" | "link|table": [M]}`` in m."""
+        q = np.atleast_2d(np.asarray(q, float))
+        obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
+        tfs = self._transforms(q)
+        out: dict[str, list[float]] = {}
+        for tf in tfs:
+            for i, (g, t) in enumerate(zip(self.geoms, tf)):
+                for k, (og, ot) in enumerate(self._obstacles(obs)):
+                    out.setdefault(f"{self.links[i]}|obstacle {k}", []).append(
+                        self._dist(g, t, og, ot)
+                    )
+            for a, b in self.self_pairs:
+                d = self._dist(self.geoms[a], tf[a], self.geoms[b], tf[b])
+                out.setdefault(f"{self.links[a]}|{self.links[b]}", []).append(d)
+            for i in self.floor_links:
+                d = self._dist(self.geoms[i], tf[i], self._table, self._identity)
+                out.setdefault(f"{self.links[i]}|table", []).append(d)
+        return {k: np.asarray(v) for k, v in out.items()}
+
+    # ---- verdicts ------------------------------------------------------------------------
+    def check(
+        self,
+        q: np.ndarray,
+        obstacles: np.ndarray | None = None,
+        clearance: float | None = None,
+        capsule_distances: Distances | None = None,
+    ) -> MeshVerdict:
+        """Mesh verdict for ``q [M, 6]`` at ``clearance`` (default ``collision.clearance``).
+
+        Joint limits first; then each link pair whose capsule lower bound is below the
+        clearance is measured on the meshes (environment, then self, then table).
+        ``capsule_distances``: the capsule model's :class:`Distances` at ``q`` (each
+        ``[M, ...]``) when the caller has them already."""
+        q = np.atleast_2d(np.asarray(q, float))
+        if q.ndim != 2 or q.shape[1] != DOF:
+            raise ValueError(f"q must be [M, {DOF}], got {q.shape}")
+        tol = self.collision.cfg.clearance if clearance is None else float(clearance)
+        obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
+        M = len(q)
+        d = capsule_distances
+        if d is None:
+            d = self.collision.distances(q, obs if len(obs) else None)
+        L = self._n_links
+        # capsule lower bounds per (config, link, obstacle), (config, self pair), (config, link)
+        env_lb = np.full((M, L, len(obs)), _BIG)
+        if len(obs):
+            np.minimum.at(env_lb, (slice(None), self._cap_link), d.env)
+        self_lb = np.full((M, len(self.self_pairs)), _BIG)
+        np.minimum.at(self_lb, (slice(None), self._self_pair_id), d.self)
+        floor_lb = np.full((M, L), _BIG)
+        np.minimum.at(floor_lb, (slice(None), self._floor_cap_link), d.floor)
+
+        lim = ~np.all((q >= self.collision.lower) & (q <= self.collision.upper), axis=-1)
+        distance = np.full(M, _BIG)
+        closest = [""] * M
+        reason = np.where(lim, 0, -1)
+        need = (env_lb < tol).any((1, 2)) | (self_lb < tol).any(1) | (floor_lb < tol).any(1)
+        obs_geoms = self._obstacles(obs)
+        rows = np.nonzero(need & ~lim)[0]
+        if len(rows):
+            tfs = self._transforms(q[rows])
+        for r, m in enumerate(rows):
+            tf = tfs[r]
+            checks = []
+            for i, k in zip(*np.nonzero(env_lb[m] < tol)):
+                og, ot = obs_geoms[k]
+                checks.append((1, f"{self.links[i]}|obstacle {k}", self.geoms[i], tf[i], og, ot))
+            for p in np.nonzero(self_lb[m] < tol)[0]:
+                a, b = self.self_pairs[p]
+                name = f"{self.links[a]}|{self.links[b]}"
+                checks.append((2, name, self.geoms[a], tf[a], self.geoms[b], tf[b]))
+            for i in np.nonzero(floor_lb[m] < tol)[0]:
+                checks.append(
+                    (
+                        3,
+                        f"{self.links[i]}|table",
+                        self.geoms[i],
+                        tf[i],
+                        self._table,
+                        self._identity,
+                    )
+                )
+            for why, name, g1, t1, g2, t2 in checks:
+                dist = self._dist(g1, t1, g2, t2)
+                if dist < distance[m]:
+                    distance[m], closest[m] = dist, name
+                if dist < tol and reason[m] < 0:
+                    reason[m] = why
+        return MeshVerdict(distance=distance, reason=reason, closest=closest)
+
+    def invalid_reason(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
+        """Like :meth:`CollisionModel.invalid_reason`, on the meshes: ``[M]`` index into
+        :data:`REASONS` or -1."""
+        return self.check(q, obstacles).reason
+
+    def trajectory_reason(self, traj: np.ndarray, obstacles: np.ndarray | None = None) -> int:
+        """First failure (index into :data:`REASONS`) over the densely interpolated
+        ``traj [T, 6]``, on the meshes; -1 when valid."""
+        dense = self.collision.densify(np.asarray(traj, float)[None])[0]
+        r = self.check(dense, obstacles).reason
+        bad = np.nonzero(r >= 0)[0]
+        return int(r[bad[0]]) if len(bad) else -1
+
+
+def describe(verdict: MeshVerdict, m: int = 0) -> str:
+    """Human-readable reason of configuration ``m`` of a verdict."""
+    r = int(verdict.reason[m])
+    if r < 0:
+        return "valid"
+    if r == 0:
+        return "joint limits"
+    return f"{REASONS[r]}: {verdict.closest[m]} at {1e3 * verdict.distance[m]:.1f} mm"
+
+
+def _obstacle_geoms(obs: np.ndarray) -> list[tuple[coal.Capsule, coal.Transform3s]]:
+    out = []
+    for c in obs:
+        a, b, r = c[:3], c[3:6], float(c[6])
+        length = float(np.linalg.norm(b - a))
+        axis = (b - a) / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+        out.append((coal.Capsule(r, length), coal.Transform3s(_rotation_to(axis), 0.5 * (a + b))))
+    return out
+
+
+def _rotation_to(z: np.ndarray) -> np.ndarray:
+    """A rotation whose third column is the unit vector ``z``."""
+    z = z / np.linalg.norm(z)
+    helper = np.array([1.0, 0.0, 0.0]) if abs(z[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    x = np.cross(helper, z)
+    x /= np.linalg.norm(x)
+    return np.stack([x, np.cross(z, x), z], axis=1)
