@@ -2,22 +2,16 @@
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 from hatraj.core.config import load_params
 from hatraj.learning.distill import distill_consistency
+from hatraj.learning.train import stage_parser
 from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--variant", required=True, choices=["jerk", "nojerk"])
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--splits", default="data/splits")
-    ap.add_argument("--models", default="models")
-    ap.add_argument("--reports", default="reports")
-    args = ap.parse_args()
+    args = stage_parser(__doc__).parse_args()
     params = load_params(args.params)
     logger = mlflow_logger("distill", args.variant)
     log_sections(logger, params, ("distill", "jerk"))

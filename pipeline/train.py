@@ -2,12 +2,11 @@
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 from pathlib import Path
 
 from hatraj.core.config import load_params
-from hatraj.learning.train import HPARAM_SECTIONS, train_diffusion
+from hatraj.learning.train import HPARAM_SECTIONS, stage_parser, train_diffusion
 from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 
 
@@ -16,13 +15,7 @@ def _sha(path: Path) -> str:
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--variant", required=True, choices=["jerk", "nojerk"])
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("--splits", default="data/splits")
-    ap.add_argument("--models", default="models")
-    ap.add_argument("--reports", default="reports")
-    args = ap.parse_args()
+    args = stage_parser(__doc__).parse_args()
     params = load_params(args.params)
     logger = mlflow_logger("train", args.variant)
     log_sections(logger, params, HPARAM_SECTIONS)

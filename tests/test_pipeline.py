@@ -10,8 +10,7 @@ import pytest
 import yaml
 
 from hatraj.data.dataset import read_table
-
-from .conftest import ROOT
+from tests.conftest import ROOT
 
 
 @pytest.mark.slow

@@ -50,18 +50,5 @@ def distill_consistency(
         teacher=str(teacher_ckpt),
     )
     module = ConsistencyModel(teacher.net, teacher.normalizer, teacher.chain, hp)
-    trainer, speed, wall = fit_and_save(
-        module,
-        dm,
-        cfg.accelerator,
-        cfg.precision,
-        cfg.max_epochs,
-        cfg.max_steps,
-        cfg.grad_clip,
-        cfg.log_every_n_steps,
-        ckpt_out,
-        work_dir,
-        logger,
-        fast_dev_run,
-    )
+    trainer, speed, wall = fit_and_save(module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run)
     return fit_report(trainer, speed, wall, dm, module.student, variant, lam)

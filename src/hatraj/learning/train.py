@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import os
 import shutil
 import sys
@@ -17,6 +18,7 @@ from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 from hatraj.core.config import (
     ConfigError,
     DiffusionConfig,
+    DistillConfig,
     JerkConfig,
     ModelConfig,
     TrainConfig,
@@ -84,30 +86,26 @@ class _EpochLines(Callback):
 def fit_and_save(
     module: L.LightningModule,
     dm: L.LightningDataModule,
-    accelerator: str,
-    precision: str,
-    max_epochs: int,
-    max_steps: int,
-    grad_clip: float,
-    log_every_n_steps: int,
+    cfg: TrainConfig | DistillConfig,
     ckpt_out: str | Path,
     work_dir: str | Path,
-    logger: Any,
-    fast_dev_run: bool,
+    logger: Any = None,
+    fast_dev_run: bool = False,
 ) -> tuple[L.Trainer, _Throughput, float]:
-    """Fit with a Lightning Trainer (progress bar, ``ModelCheckpoint(dirpath=...)``) and
-    write the final checkpoint to ``ckpt_out`` via a temp file and rename."""
+    """Fit with a Lightning Trainer set by ``cfg`` (the ``train:`` or ``distill:`` section;
+    progress bar, ``ModelCheckpoint(dirpath=...)``) and write the final checkpoint to
+    ``ckpt_out`` via a temp file and rename."""
     work_dir = Path(work_dir)
     ckpt_cb = ModelCheckpoint(dirpath=work_dir / "checkpoints", filename="last", save_last=False)
     speed = _Throughput()
     trainer = L.Trainer(
-        accelerator=accelerator,
+        accelerator=cfg.accelerator,
         devices=1,
-        precision=precision,
-        max_epochs=max_epochs,
-        max_steps=max_steps,
-        gradient_clip_val=grad_clip or None,
-        log_every_n_steps=log_every_n_steps,
+        precision=cfg.precision,
+        max_epochs=cfg.max_epochs,
+        max_steps=cfg.max_steps,
+        gradient_clip_val=cfg.grad_clip or None,
+        log_every_n_steps=cfg.log_every_n_steps,
         logger=logger if logger is not None else False,
         callbacks=[ckpt_cb, speed]
         + ([] if sys.stdout.isatty() else [_EpochLines(Path(ckpt_out).stem)]),
@@ -163,21 +161,20 @@ def train_diffusion(
         robot_digest=robot.digest,
     )
     module = DiffusionModel(build_unet(model_cfg, horizon), dm.normalizer, robot.chain, hp)
-    trainer, speed, wall = fit_and_save(
-        module,
-        dm,
-        cfg.accelerator,
-        cfg.precision,
-        cfg.max_epochs,
-        cfg.max_steps,
-        cfg.grad_clip,
-        cfg.log_every_n_steps,
-        ckpt_out,
-        work_dir,
-        logger,
-        fast_dev_run,
-    )
+    trainer, speed, wall = fit_and_save(module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run)
     return fit_report(trainer, speed, wall, dm, module.net, variant, lam)
+
+
+def stage_parser(description: str | None) -> argparse.ArgumentParser:
+    """Arguments of the ``train@`` / ``distill@`` stage scripts: ``--variant``, ``--params``,
+    ``--splits``, ``--models``, ``--reports``."""
+    ap = argparse.ArgumentParser(description=description)
+    ap.add_argument("--variant", required=True, choices=["jerk", "nojerk"])
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--splits", default="data/splits")
+    ap.add_argument("--models", default="models")
+    ap.add_argument("--reports", default="reports")
+    return ap
 
 
 def fit_report(

@@ -295,29 +295,14 @@ class Planner:
             stats: dict[str, float] = {}
             in_loop = self.smooth_cfg.modes if self.smooth_cfg.in_sampler else 0
             t1 = time.perf_counter()
+            opts = {"cost": cost, "generator": gen, "stats": stats, "smooth_modes": in_loop}
             if sampler == "consistency":
+                steps_ = self._timesteps(steps)
                 res = sample(
-                    self.consistency,
-                    cond,
-                    n,
-                    cost=cost,
-                    guidance=self.cm_guidance,
-                    generator=gen,
-                    timesteps=self._timesteps(steps),
-                    stats=stats,
-                    smooth_modes=in_loop,
+                    self.consistency, cond, n, guidance=self.cm_guidance, timesteps=steps_, **opts
                 )
             else:
-                res = sample(
-                    self.diffusion,
-                    cond,
-                    n,
-                    cost=cost,
-                    guidance=self.guidance,
-                    generator=gen,
-                    stats=stats,
-                    smooth_modes=in_loop,
-                )
+                res = sample(self.diffusion, cond, n, guidance=self.guidance, **opts)
             q = res.trajectories.reshape(len(sub) * n, *res.trajectories.shape[2:])
             q = smoothing_projection(q, self.smooth_cfg.modes)
             t_sample = time.perf_counter() - t1

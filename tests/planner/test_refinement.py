@@ -23,7 +23,7 @@ def _cfg(params, **kw):
 def _blocked_line(collision):
     """A straight joint line whose middle configuration pokes 5 mm into a small obstacle
     just beyond the tool."""
-    from tests.test_mesh_check import _obstacle_at_distance
+    from tests.robot.test_mesh_check import _obstacle_at_distance
 
     up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
     a, b = up.copy(), up.copy()

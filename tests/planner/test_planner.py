@@ -195,7 +195,7 @@ def test_mlflow_pyfunc_planner_round_trip(ckpts, collision, tmp_path, monkeypatc
 
 
 def test_start_inside_the_margin_is_planned_from_and_a_colliding_start_is_named(ckpts, collision):
-    from tests.test_mesh_check import _obstacle_at_distance
+    from tests.robot.test_mesh_check import _obstacle_at_distance
 
     d, p = ckpts
     planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)

@@ -65,7 +65,7 @@ def _keys(d, prefix=""):
 
 
 def test_paper_profile_has_the_same_keys_and_loads():
-    from .conftest import ROOT
+    from tests.conftest import ROOT
 
     small = load_params(ROOT / "params.yaml")
     paper = load_params(ROOT / "configs/paper.yaml")
