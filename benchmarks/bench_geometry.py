@@ -11,6 +11,7 @@ computation, and the time of the exact check of one selected trajectory (target 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 import platform
 import time
@@ -21,6 +22,7 @@ import numpy as np
 from hatraj.core.config import SceneConfig, from_params, load_params
 from hatraj.data.dataset import read_table, trajectories
 from hatraj.data.scene import sample_human
+from hatraj.robot.collision import CollisionModel
 from hatraj.robot.factory import make_collision_model
 
 
@@ -32,6 +34,7 @@ def main() -> None:
     args = ap.parse_args()
     params = load_params(args.params)
     cm = make_collision_model(params)
+    caps_only = CollisionModel(cm.robot, dataclasses.replace(cm.cfg, exact_band=0.0), cm.caps)
     mesh = cm.exact
     tol = cm.cfg.clearance
     print(
@@ -44,14 +47,18 @@ def main() -> None:
         q = rng.uniform(-np.pi, np.pi, (args.configs, 6))
         full = np.min(np.stack(list(mesh.pair_distances(q, o).values())), axis=0)
         mesh_ok = full >= tol
-        fast_ok = cm.is_valid(q, o)
         v = mesh.check(q, o)
-        print(
-            f"{label:13s}: mesh-valid {mesh_ok.mean():6.1%}, capsules accept "
-            f"{fast_ok.mean():6.1%} = {(fast_ok & mesh_ok).sum() / max(mesh_ok.sum(), 1):6.1%} "
-            f"of mesh-valid (target >= 95 %), false valid {(fast_ok & ~mesh_ok).sum()}, "
-            f"exact check agrees {np.mean((v.reason < 0) == mesh_ok):6.1%}"
-        )
+        for name, model in (("capsules alone", caps_only), ("validity check", cm)):
+            ok = model.is_valid(q, o)
+            print(
+                f"{label:13s}: mesh-valid {mesh_ok.mean():6.1%}, {name} accepts "
+                f"{ok.mean():6.1%} = {(ok & mesh_ok).sum() / max(mesh_ok.sum(), 1):6.1%} "
+                f"of mesh-valid (target >= 95 %), false valid {(ok & ~mesh_ok).sum()}"
+            )
+        print(f"{label:13s}: exact check agrees {np.mean((v.reason < 0) == mesh_ok):6.1%}")
+    t = time.perf_counter()
+    caps_only.is_valid(q, obs)
+    t_caps = (time.perf_counter() - t) / len(q)
     t = time.perf_counter()
     cm.is_valid(q, obs)
     t_fast = (time.perf_counter() - t) / len(q)
@@ -59,7 +66,8 @@ def main() -> None:
     mesh.check(q, obs)
     t_exact = (time.perf_counter() - t) / len(q)
     print(
-        f"per configuration (batch {len(q)}): capsules {t_fast * 1e6:.1f} us, "
+        f"per configuration (batch {len(q)}): capsules alone {t_caps * 1e6:.1f} us, "
+        f"validity check (capsules + near-miss meshes) {t_fast * 1e6:.1f} us, "
         f"exact (capsule pre-filter + coal) {t_exact * 1e6:.1f} us"
     )
     split = Path(args.dataset)
@@ -87,9 +95,14 @@ def main() -> None:
             fails = sum(
                 int((cm.exact.check(tr2[i], c2[i]).reason >= 0).any()) for i in range(len(tr2))
             )
+            acc = [
+                float(np.mean([m.is_valid(tr2[i], c2[i]).all() for i in range(len(tr2))]))
+                for m in (caps_only, cm)
+            ]
             print(
                 f"{name}: {len(tr2)} rows, {len(qs)} waypoints; rows with a mesh-invalid "
-                f"waypoint: {fails} (target 0)"
+                f"waypoint: {fails} (target 0); rows whose every waypoint is accepted by the "
+                f"capsules alone {acc[0]:.1%}, by the validity check {acc[1]:.1%}"
             )
             del cs
 

@@ -41,7 +41,7 @@ from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint
 from hatraj.planner.baselines import baseline_planner
 from hatraj.planner.refinement import refine_trajectories
-from hatraj.planner.selection import Selection, check_and_select
+from hatraj.planner.selection import Selection, check_and_select, min_clearance
 from hatraj.robot.collision import REASONS, CollisionModel
 from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import solve_ik
@@ -434,7 +434,7 @@ class Planner:
         clearance = float("nan")
         if traj is not None:
             dense = self.collision.densify(traj[None])[0]
-            clearance = float(self.collision.clearance(dense, scene.capsules).min())
+            clearance = float(min_clearance(self.collision, dense, scene.capsules).min())
         timing = dict(timing)
         timing["checks"] = 1e3 * (t1 - t0) + timing.pop("first_checks", 0.0)
         timing["checks_full"] = 1e3 * t_full

@@ -23,7 +23,7 @@ from hatraj.core.config import EvaluateConfig
 from hatraj.data.metrics import final_manipulability, final_pose_errors, joint_jerk_ms
 from hatraj.robot.collision import CollisionModel
 
-__all__ = ["Selection", "check_and_select", "selection_order"]
+__all__ = ["Selection", "check_and_select", "min_clearance", "selection_order"]
 
 
 @dataclasses.dataclass
@@ -97,3 +97,22 @@ def check_and_select(
     best_paper = next((int(i) for i in order if paper[i]), -1)
     best_strict = next((int(i) for i in order if strict[i]), -1)
     return Selection(paper, strict, checked, best_paper, best_strict, pe, ae, manip, jerk)
+
+
+def min_clearance(
+    collision: CollisionModel,
+    q: np.ndarray,
+    obstacles: np.ndarray | None = None,
+    below: float | None = None,
+) -> np.ndarray:
+    """Smallest distance (m) over every checked pair at ``q [M, 6]`` (inside the joint
+    limits), as reported for a selected trajectory: the meshes' exact value wherever it is
+    below ``below`` (default ``collision.cost_margin``), else a lower bound of at least
+    ``below`` (the capsules'). The capsules alone under-report it near the clearance, where
+    the meshes decide validity."""
+    q = np.atleast_2d(np.asarray(q, float))
+    cfg = collision.cfg
+    below = max(cfg.cost_margin, cfg.clearance) if below is None else float(below)
+    obs = None if obstacles is None else np.asarray(obstacles, float)
+    exact = collision.exact.check(q, obs, clearance=below).distance
+    return np.where(exact < below, exact, np.maximum(collision.clearance(q, obs), below))
