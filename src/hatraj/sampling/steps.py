@@ -10,6 +10,8 @@ come in as hooks (:class:`~hatraj.sampling.guidance.Guide`,
 
 from __future__ import annotations
 
+import abc
+
 import torch
 
 from hatraj.learning.diffusion import NoiseSchedule, posterior_mean, predict_x0, renoise
@@ -31,13 +33,14 @@ def _full(x: torch.Tensor, k: int) -> torch.Tensor:
     return torch.full((x.shape[0],), k, device=x.device, dtype=torch.long)
 
 
-class SamplerStep:
-    """Base: ``timesteps`` and ``schedule``; subclasses define :meth:`__call__`."""
+class SamplerStep(abc.ABC):
+    """Base: ``timesteps`` and ``schedule``; each method defines :meth:`__call__`."""
 
     def __init__(self, schedule: NoiseSchedule, timesteps: list[int]) -> None:
         self.schedule = schedule
         self.timesteps = list(timesteps)
 
+    @abc.abstractmethod
     def __call__(
         self,
         m: int,
@@ -47,7 +50,8 @@ class SamplerStep:
         guide: Guide,
         generator: torch.Generator | None,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        raise NotImplementedError
+        """Loop step ``m`` (timestep ``timesteps[m]``): ``(x_next, x0_hat)``, each
+        ``[B, T, 6]`` in network space."""
 
 
 class DDPMStep(SamplerStep):
