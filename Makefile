@@ -3,16 +3,32 @@ VENV ?= .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.hatraj-installed
 TORCH_CPU := torch==2.13.0
+LOCK := requirements.lock
 
-.PHONY: install repro test lint ui bench clean
+.PHONY: install repro test lint ui bench clean lock
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml $(LOCK)
 	test -x $(PY) || python3 -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	@# keep an existing torch (e.g. a CUDA build); otherwise take the CPU wheel
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q $(TORCH_CPU)
-	$(PY) -m pip install -q -e ".[dev]"
+	@# every other package at the version of the lock (pip constraints: exact pins)
+	$(PY) -m pip install -q -c $(LOCK) -e ".[dev]"
 	touch $(STAMP)
+
+# Refresh the lock: resolve pyproject.toml (with the dev extra) in a fresh venv, pin all.
+lock:
+	rm -rf build/lock-venv
+	python3 -m venv build/lock-venv
+	build/lock-venv/bin/python -m pip install -q --upgrade pip
+	build/lock-venv/bin/python -m pip install -q $(TORCH_CPU)
+	build/lock-venv/bin/python -m pip install -q -e ".[dev]"
+	{ echo "# pip constraints for 'make install', written by 'make lock' (do not edit):"; \
+	  echo "# every package pyproject.toml resolves to, torch excepted (the Makefile pins it)"; \
+	  build/lock-venv/bin/python -m pip freeze --exclude-editable \
+	    | grep -v -i -E '^(torch|hatraj)=='; } > $(LOCK).tmp
+	mv $(LOCK).tmp $(LOCK)
+	rm -rf build/lock-venv
 
 install: $(STAMP)
 

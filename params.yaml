@@ -144,7 +144,8 @@ consistency_guidance:
   scale: 0.5                    # eta on the clean estimate at each few-step timestep
   power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
   max_grad_norm: 1.0
-  last_steps: -1                # guide only the last this many sampler steps; -1 = all (paper)
+  last_steps: 1                 # guide only the last this many sampler steps; -1 = all (paper).
+                                #   1: half the planner time, same success (reports/ablation.md)
 
 smoothing:                      # low-pass projection of every sampled candidate
   modes: 4                      # sine modes kept of its deviation from its end-to-end joint line;

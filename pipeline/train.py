@@ -6,7 +6,13 @@ import hashlib
 from pathlib import Path
 
 from hatraj.core.config import load_params
-from hatraj.learning.train import HPARAM_SECTIONS, stage_parser, train_diffusion
+from hatraj.learning.train import (
+    HPARAM_SECTIONS,
+    resume_point,
+    stage_parser,
+    train_diffusion,
+    train_fingerprint,
+)
 from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 
 
@@ -17,14 +23,15 @@ def _sha(path: Path) -> str:
 def main() -> None:
     args = stage_parser(__doc__).parse_args()
     params = load_params(args.params)
-    logger = mlflow_logger("train", args.variant)
-    log_sections(logger, params, HPARAM_SECTIONS)
     splits = Path(args.splits)
+    work = Path("build") / f"train-{args.variant}"
+    _, run_id = resume_point(work, train_fingerprint(params, args.variant, splits))
+    logger = mlflow_logger("train", args.variant, run_id=run_id)  # a killed run's, if any
+    log_sections(logger, params, HPARAM_SECTIONS)
     logger.log_hyperparams(
         {f"data.{n}_sha256": _sha(splits / f"{n}.parquet") for n in ("train", "val")}
     )
     ckpt = Path(args.models) / f"diffusion-{args.variant}.ckpt"
-    work = Path("build") / f"train-{args.variant}"
     report = train_diffusion(params, args.variant, splits, ckpt, work, logger)
     finish_model_stage(logger, "train", args.variant, report, ckpt, Path(args.reports))
 

@@ -129,3 +129,27 @@ def tiny_train_params(params):
     p["diffusion"].update(steps=20, beta_start=1e-3, beta_end=0.3)
     p["train"].update(batch_size=8, max_epochs=1, accelerator="cpu")
     return p
+
+
+@pytest.fixture(scope="session")
+def ckpts(tiny_train_params, tiny_splits, tmp_path_factory):
+    """A tiny diffusion + consistency checkpoint pair (one fast-dev-run batch each)."""
+    from hatraj.learning.distill import distill_consistency
+    from hatraj.learning.train import train_diffusion
+
+    p = copy.deepcopy(tiny_train_params)
+    p["distill"].update(
+        batch_size=8, max_epochs=1, accelerator="cpu", sample_timesteps=[19, 13, 6, 0]
+    )
+    d = tmp_path_factory.mktemp("models")
+    train_diffusion(p, "jerk", tiny_splits, d / "diffusion-jerk.ckpt", d / "w1", fast_dev_run=True)
+    distill_consistency(
+        p,
+        "jerk",
+        d / "diffusion-jerk.ckpt",
+        tiny_splits,
+        d / "consistency-jerk.ckpt",
+        d / "w2",
+        fast_dev_run=True,
+    )
+    return d, p

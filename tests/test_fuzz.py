@@ -4,14 +4,16 @@ error naming the field — never another exception."""
 
 import json
 import math
+from pathlib import Path
 
 import numpy as np
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from hatraj.core.config import ConfigError, SceneConfig, from_params
+from hatraj.core.config import ConfigError, SceneConfig, from_params, load_params
 from hatraj.data.scene import JOINT_LIMITS, Scene, SceneError, load_scenes, scene_from_dict
 
+ROOT = Path(__file__).resolve().parents[1]
 GOOD = {
     "scene_id": "s",
     "q_start": [0.0, -1.57, 0.0, -1.57, 0.0, 0.0],
@@ -109,3 +111,140 @@ def test_params_values_give_a_config_or_an_error_naming_the_key(key, value, para
         flat = v if isinstance(v, tuple) else (v,)
         flat = [x for item in flat for x in (item if isinstance(item, tuple) else (item,))]
         assert all(math.isfinite(x) for x in flat if isinstance(x, float))
+
+
+SECTION_CONFIGS = {
+    "robot": "RobotConfig",
+    "collision": "CollisionConfig",
+    "scene": "SceneConfig",
+    "ik": "IKConfig",
+    "generate": "GenerateConfig",
+    "split": "SplitConfig",
+    "jerk": "JerkConfig",
+    "model": "ModelConfig",
+    "diffusion": "DiffusionConfig",
+    "guidance": "GuidanceConfig",
+    "consistency_guidance": "GuidanceConfig",
+    "train": "TrainConfig",
+    "distill": "DistillConfig",
+    "evaluate": "EvaluateConfig",
+    "smoothing": "SmoothingConfig",
+    "refine": "RefineConfig",
+}
+REAL = load_params(ROOT / "params.yaml")
+SECTION_KEYS = [(s, k) for s in SECTION_CONFIGS for k in REAL[s]]
+
+
+def test_every_params_section_has_a_typed_config():
+    assert set(SECTION_CONFIGS) == set(REAL)
+
+
+@settings(max_examples=400, deadline=None)
+@given(sk=st.sampled_from(SECTION_KEYS), value=values)
+def test_any_params_value_gives_a_config_or_an_error_naming_section_and_key(sk, value):
+    import hatraj.core.config as config
+
+    section, key = sk
+    cls = getattr(config, SECTION_CONFIGS[section])
+    try:
+        from_params(cls, dict(REAL[section], **{key: value}), section)
+    except ConfigError as exc:
+        assert f"{section}.{key}" in str(exc) or section in str(exc)
+
+
+PLANNER_KEYS = [
+    (s, k)
+    for s in ("guidance", "consistency_guidance", "evaluate", "smoothing", "refine", "ik")
+    for k in REAL[s]
+    if not (s == "evaluate" and k in ("baselines", "figures", "device", "warmup"))
+]
+
+
+@settings(
+    max_examples=40,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(sk=st.sampled_from(PLANNER_KEYS), value=values, key=keys, svalue=values)
+def test_cli_plan_exits_0_or_2_naming_the_field_never_a_traceback(
+    sk, value, key, svalue, ckpts, tmp_path_factory, capsys
+):
+    """``hatraj plan`` on a fuzzed params value and a fuzzed scene next to a good one."""
+    import yaml
+
+    from hatraj.cli import main
+
+    d, p = ckpts
+    section, pkey = sk
+    params = json.loads(json.dumps(p))
+    params[section][pkey] = value
+    work = tmp_path_factory.mktemp("cli")
+    try:
+        (work / "params.yaml").write_text(yaml.safe_dump(params))
+    except yaml.YAMLError:
+        return
+    bad = json.loads(json.dumps(GOOD))
+    bad[key] = svalue
+    bad["scene_id"] = "bad"
+    scenes = json.dumps(dict(GOOD, scene_id="good")) + "\n" + json.dumps(bad) + "\n"
+    (work / "scenes.jsonl").write_text(scenes)
+    argv = ["plan", "--checkpoint", str(d / "consistency-jerk.ckpt"), "--device", "cpu"]
+    argv += ["--params", str(work / "params.yaml"), str(work / "scenes.jsonl")]
+    argv += ["--out", str(work / "out.jsonl"), "--candidates", "4"]
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code in (0, 2) and "Traceback" not in err
+    out = (work / "out.jsonl").read_text().splitlines() if (work / "out.jsonl").exists() else []
+    if code == 0:  # the fuzzed scene happened to be valid: both planned
+        assert [json.loads(line)["scene_id"] for line in out] == ["good", "bad"]
+    elif "params.yaml" in err:  # the params value was refused, naming it; nothing planned
+        assert err.startswith("hatraj: error:") and f"{section}.{pkey}" in err
+    else:  # the good scene planned, the bad one named
+        assert err.startswith("hatraj: error:") and "'bad'" in err, err
+        assert [json.loads(line)["scene_id"] for line in out] == ["good"]
+
+
+@settings(
+    max_examples=15,
+    deadline=None,
+    suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+)
+@given(
+    dq_start=st.lists(st.floats(-0.6, 0.6), min_size=6, max_size=6),
+    dq_goal=st.lists(st.floats(-1.0, 1.0), min_size=6, max_size=6),
+    torso=st.tuples(st.floats(0.45, 0.9), st.floats(-0.5, 0.5), st.floats(0.08, 0.2)),
+    seed=st.integers(0, 2**16),
+)
+def test_a_strict_success_always_passes_the_planners_own_strict_check(
+    dq_start, dq_goal, torso, seed, ckpts, collision
+):
+    """Whatever the scene, a result marked ``success_strict`` starts at q_start, ends within
+    the tolerances and passes the strict verdict (sampled or fallback trajectory)."""
+    from hatraj.planner.planner import Planner
+    from hatraj.robot.kinematics import forward_kinematics
+
+    d, p = ckpts
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    fk = forward_kinematics(collision.chain, up + np.asarray(dq_goal))
+    x, y, r = torso
+    caps = np.array([[x, y, 0.0, x, y, 0.5, r]])
+    scene = Scene("fuzz", up + np.asarray(dq_start), fk.ee_pos, fk.ee_rot, caps, ["torso"])
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    try:
+        planner.check_scene(scene)
+    except SceneError:
+        event("start refused")
+        return  # the start collides: refused before planning (tested elsewhere)
+    res = planner.plan(scene, n_candidates=4, seed=seed, fallback="rrtconnect")
+    event(f"success_strict={res.success_strict}")
+    if not res.success_strict:
+        return
+    q = res.trajectory
+    np.testing.assert_array_equal(q[0], scene.q_start)
+    assert (np.abs(q) <= np.pi).all()
+    assert collision.trajectory_reason(q, scene.capsules) == -1
+    end = forward_kinematics(collision.chain, q[-1])
+    assert np.linalg.norm(end.ee_pos - scene.goal_position) < p["evaluate"]["position_tol"]
+    cos = (np.trace(end.ee_rot.T @ scene.goal_rotation) - 1) / 2
+    angle = math.degrees(math.acos(min(1.0, max(-1.0, cos))))
+    assert angle < p["evaluate"]["orientation_tol_deg"]

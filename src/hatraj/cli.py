@@ -20,6 +20,7 @@ def _err(msg: str) -> None:
 
 
 def _plan(args: argparse.Namespace) -> int:
+    from hatraj.core.config import ConfigError
     from hatraj.data.scene import SceneError, load_scenes
     from hatraj.planner.planner import Planner
 
@@ -31,7 +32,10 @@ def _plan(args: argparse.Namespace) -> int:
         return 2
     try:
         planner = Planner.load(args.checkpoint, device=args.device, params=args.params)
-    except Exception as exc:  # unknown checkpoint, bad params: one clear line
+    except ConfigError as exc:  # a params value: the message names section.key
+        _err(f"{args.params}: {exc}")
+        return 2
+    except Exception as exc:  # unknown or unsafe checkpoint: one clear line
         _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
         return 2
     scenes = []

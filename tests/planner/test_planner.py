@@ -1,4 +1,3 @@
-import copy
 import json
 
 import numpy as np
@@ -6,32 +5,10 @@ import pytest
 
 from hatraj.cli import main
 from hatraj.data.scene import Scene, SceneError, scene_to_dict
-from hatraj.learning.distill import distill_consistency
-from hatraj.learning.train import train_diffusion
 from hatraj.planner.planner import Planner
 from hatraj.robot.kinematics import forward_kinematics
 
 UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
-
-
-@pytest.fixture(scope="module")
-def ckpts(tiny_train_params, tiny_splits, tmp_path_factory):
-    p = copy.deepcopy(tiny_train_params)
-    p["distill"].update(
-        batch_size=8, max_epochs=1, accelerator="cpu", sample_timesteps=[19, 13, 6, 0]
-    )
-    d = tmp_path_factory.mktemp("models")
-    train_diffusion(p, "jerk", tiny_splits, d / "diffusion-jerk.ckpt", d / "w1", fast_dev_run=True)
-    distill_consistency(
-        p,
-        "jerk",
-        d / "diffusion-jerk.ckpt",
-        tiny_splits,
-        d / "consistency-jerk.ckpt",
-        d / "w2",
-        fast_dev_run=True,
-    )
-    return d, p
 
 
 def _scene(collision, sid="demo"):

@@ -15,11 +15,12 @@ import numpy as np
 import pyarrow as pa
 import torch
 from torch import nn
-from torch.utils.data import DataLoader, Dataset
+from torch.utils.data import DataLoader, Dataset, Sampler
 
 from hatraj.data.dataset import read_table, trajectories
 
 __all__ = [
+    "EpochShuffle",
     "FeatureNormalizer",
     "TrajectoryDataModule",
     "TrajectoryDataset",
@@ -143,6 +144,27 @@ class FeatureNormalizer(nn.Module):
         return ((c - self.capsule_mean) / self.capsule_std) * mask[..., None]
 
 
+class EpochShuffle(Sampler[int]):
+    """A random permutation of ``range(n)`` that depends only on ``(seed, epoch)``: Lightning
+    calls :meth:`set_epoch` before every epoch, so a run resumed at epoch e sees the same
+    order as an uninterrupted one (a generator carried across epochs would restart)."""
+
+    def __init__(self, n: int, seed: int) -> None:
+        self.n = int(n)
+        self.seed = int(seed)
+        self.epoch = 0
+
+    def set_epoch(self, epoch: int) -> None:
+        self.epoch = int(epoch)
+
+    def __len__(self) -> int:
+        return self.n
+
+    def __iter__(self):
+        g = torch.Generator().manual_seed(self.seed * 100_003 + self.epoch)
+        return iter(torch.randperm(self.n, generator=g).tolist())
+
+
 class TrajectoryDataModule(L.LightningDataModule):
     """``data/splits/{train,val}.parquet`` as loaders; ``normalizer`` fitted on train."""
 
@@ -180,11 +202,11 @@ class TrajectoryDataModule(L.LightningDataModule):
         return int(self.train_ds.traj.shape[1])
 
     def train_dataloader(self) -> DataLoader:
-        g = torch.Generator().manual_seed(self.seed)
+        g = torch.Generator().manual_seed(self.seed)  # worker seeds only
         return DataLoader(
             self.train_ds,
             self.batch_size,
-            shuffle=True,
+            sampler=EpochShuffle(len(self.train_ds), self.seed),
             generator=g,
             collate_fn=collate_scenes,
             num_workers=self.num_workers,

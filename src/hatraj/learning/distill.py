@@ -12,9 +12,22 @@ from hatraj.core.config import DistillConfig, from_params
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.datamodule import TrajectoryDataModule
 from hatraj.learning.ddpm import DiffusionModel
-from hatraj.learning.train import fit_and_save, fit_report, lambda_for_variant
+from hatraj.learning.train import fingerprint, fit_and_save, fit_report, lambda_for_variant
 
-__all__ = ["distill_consistency"]
+__all__ = ["distill_consistency", "distill_fingerprint"]
+
+
+def distill_fingerprint(
+    params: Mapping[str, Any], variant: str, teacher_ckpt: str | Path, split_dir: str | Path
+) -> str:
+    """The fingerprint of a ``distill@variant`` run: its params sections, teacher, splits."""
+    config = {
+        "stage": "distill",
+        "variant": variant,
+        **{k: params[k] for k in ("distill", "jerk")},
+    }
+    files = [Path(teacher_ckpt)] + [Path(split_dir) / f"{n}.parquet" for n in ("train", "val")]
+    return fingerprint(config, files)
 
 
 def distill_consistency(
@@ -50,5 +63,8 @@ def distill_consistency(
         teacher=str(teacher_ckpt),
     )
     module = ConsistencyModel(teacher.net, teacher.normalizer, teacher.chain, hp)
-    trainer, speed, wall = fit_and_save(module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run)
+    fp = distill_fingerprint(params, variant, teacher_ckpt, split_dir)
+    trainer, speed, wall = fit_and_save(
+        module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run, fp
+    )
     return fit_report(trainer, speed, wall, dm, module.student, variant, lam)

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import os
 import shutil
 import sys
@@ -26,10 +28,24 @@ from hatraj.core.config import (
 )
 from hatraj.core.progress import LineProgress
 from hatraj.learning.datamodule import TrajectoryDataModule
-from hatraj.learning.ddpm import CHECKPOINT_FORMAT, DiffusionModel, build_unet
+from hatraj.learning.ddpm import (
+    CHECKPOINT_FORMAT,
+    DiffusionModel,
+    build_unet,
+    safe_load_checkpoint,
+)
 from hatraj.robot.factory import make_robot
 
-__all__ = ["VARIANTS", "fit_and_save", "fit_report", "lambda_for_variant", "train_diffusion"]
+__all__ = [
+    "VARIANTS",
+    "fingerprint",
+    "fit_and_save",
+    "fit_report",
+    "lambda_for_variant",
+    "resume_point",
+    "train_diffusion",
+    "train_fingerprint",
+]
 
 VARIANTS = ("jerk", "nojerk")
 HPARAM_SECTIONS = ("model", "diffusion", "jerk", "train", "robot", "collision")
@@ -83,6 +99,60 @@ class _EpochLines(Callback):
         )
 
 
+class _RngState(Callback):
+    """Carries the global torch RNG (timesteps, noise of every training step) through a
+    checkpoint, restored when the first epoch after a resume starts (after Lightning's
+    sanity validation, which draws from it too), so that a resumed run continues the same
+    random stream as an uninterrupted one."""
+
+    def __init__(self) -> None:
+        self._pending: torch.Tensor | None = None
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"torch": torch.get_rng_state()}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self._pending = state_dict["torch"]
+
+    def on_train_epoch_start(self, trainer, pl_module) -> None:
+        if self._pending is not None:
+            torch.set_rng_state(self._pending)
+            self._pending = None
+
+
+def _file_digest(path: Path) -> str:
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def fingerprint(config: Mapping[str, Any], files: list[str | Path]) -> str:
+    """What a run depends on: its config (JSON) and the content of its input ``files``. A
+    checkpoint left by a killed run is resumed only by a run with the same fingerprint."""
+    h = hashlib.sha256(json.dumps(config, sort_keys=True, default=str).encode())
+    for f in files:
+        h.update(_file_digest(Path(f)).encode())
+    return h.hexdigest()[:32]
+
+
+def resume_point(work_dir: str | Path, fp: str) -> tuple[Path | None, str | None]:
+    """``(last checkpoint, MLflow run id)`` a killed run with fingerprint ``fp`` left in
+    ``work_dir`` (both None when there is none, or it belongs to another
+    config or data, or it is not a loadable safe checkpoint)."""
+    work_dir = Path(work_dir)
+    last, fp_file = work_dir / "checkpoints" / "last.ckpt", work_dir / "fingerprint.txt"
+    if not (last.is_file() and fp_file.is_file()) or fp_file.read_text().strip() != fp:
+        return None, None
+    try:
+        safe_load_checkpoint(last)
+    except (OSError, ValueError):
+        return None, None
+    run_file = work_dir / "mlflow_run_id.txt"
+    return last, (run_file.read_text().strip() or None) if run_file.is_file() else None
+
+
 def fit_and_save(
     module: L.LightningModule,
     dm: L.LightningDataModule,
@@ -91,12 +161,29 @@ def fit_and_save(
     work_dir: str | Path,
     logger: Any = None,
     fast_dev_run: bool = False,
+    fp: str | None = None,
 ) -> tuple[L.Trainer, _Throughput, float]:
     """Fit with a Lightning Trainer set by ``cfg`` (the ``train:`` or ``distill:`` section;
-    progress bar, ``ModelCheckpoint(dirpath=...)``) and write the final checkpoint to
-    ``ckpt_out`` via a temp file and rename."""
+    progress bar) and write the final checkpoint to ``ckpt_out`` via a temp file and rename.
+
+    Every epoch ends with ``work_dir/checkpoints/last.ckpt`` (written atomically, with the
+    RNG state and the run's fingerprint ``fp``); a run with the same ``fp`` started after a
+    kill resumes from it (``ckpt_path``, loaded with ``weights_only=True``) and reaches the
+    same weights as an uninterrupted run. The directory is removed after a finished fit."""
     work_dir = Path(work_dir)
-    ckpt_cb = ModelCheckpoint(dirpath=work_dir / "checkpoints", filename="last", save_last=False)
+    ckdir = work_dir / "checkpoints"
+    resume, _ = resume_point(work_dir, fp) if fp else (None, None)
+    if resume is None:
+        shutil.rmtree(ckdir, ignore_errors=True)
+    ckdir.mkdir(parents=True, exist_ok=True)
+    if fp:
+        (work_dir / "fingerprint.txt").write_text(fp + "\n")
+    run_id = getattr(logger, "run_id", None)
+    if run_id:
+        (work_dir / "mlflow_run_id.txt").write_text(str(run_id) + "\n")
+    ckpt_cb = ModelCheckpoint(
+        dirpath=ckdir, filename="last", every_n_epochs=1, enable_version_counter=False
+    )
     speed = _Throughput()
     trainer = L.Trainer(
         accelerator=cfg.accelerator,
@@ -107,22 +194,36 @@ def fit_and_save(
         gradient_clip_val=cfg.grad_clip or None,
         log_every_n_steps=cfg.log_every_n_steps,
         logger=logger if logger is not None else False,
-        callbacks=[ckpt_cb, speed]
+        callbacks=[ckpt_cb, speed, _RngState()]
         + ([] if sys.stdout.isatty() else [_EpochLines(Path(ckpt_out).stem)]),
         default_root_dir=str(work_dir),
         fast_dev_run=fast_dev_run,
         enable_model_summary=False,
     )
+    if resume is not None:
+        done = safe_load_checkpoint(resume)["epoch"]
+        print(f"{Path(ckpt_out).stem}: resuming after epoch {done + 1} from {resume}", flush=True)
     t0 = time.perf_counter()
-    trainer.fit(module, datamodule=dm)
+    trainer.fit(
+        module,
+        datamodule=dm,
+        ckpt_path=None if resume is None else str(resume),
+        weights_only=True,
+    )
     wall = time.perf_counter() - t0
     ckpt_out = Path(ckpt_out)
     ckpt_out.parent.mkdir(parents=True, exist_ok=True)
     tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp-{os.getpid()}")
-    trainer.save_checkpoint(tmp)
+    trainer.save_checkpoint(tmp, weights_only=False)  # the format safe_load_checkpoint reads
     os.replace(tmp, ckpt_out)
-    shutil.rmtree(work_dir / "checkpoints", ignore_errors=True)
+    shutil.rmtree(ckdir, ignore_errors=True)
     return trainer, speed, wall
+
+
+def train_fingerprint(params: Mapping[str, Any], variant: str, split_dir: str | Path) -> str:
+    """The :func:`fingerprint` of a ``train@variant`` run: its params sections and splits."""
+    config = {"stage": "train", "variant": variant, **{k: params[k] for k in HPARAM_SECTIONS}}
+    return fingerprint(config, [Path(split_dir) / f"{n}.parquet" for n in ("train", "val")])
 
 
 def train_diffusion(
@@ -161,7 +262,10 @@ def train_diffusion(
         robot_digest=robot.digest,
     )
     module = DiffusionModel(build_unet(model_cfg, horizon), dm.normalizer, robot.chain, hp)
-    trainer, speed, wall = fit_and_save(module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run)
+    fp = train_fingerprint(params, variant, split_dir)
+    trainer, speed, wall = fit_and_save(
+        module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run, fp
+    )
     return fit_report(trainer, speed, wall, dm, module.net, variant, lam)
 
 

@@ -9,6 +9,7 @@ Serving: ``mlflow models serve -m models:/hatraj-planner/latest --env-manager lo
 from __future__ import annotations
 
 import json
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -19,11 +20,14 @@ __all__ = ["PlannerModel", "log_planner_model"]
 
 
 class PlannerModel(mlflow.pyfunc.PythonModel):
-    """Loads :class:`hatraj.planner.planner.Planner` from the model's artifacts."""
+    """Loads :class:`hatraj.planner.planner.Planner` from the model's artifacts. Requests
+    are planned one at a time (a server may call ``predict`` from several threads; the
+    planner's collision caches are not shared-state safe, and planning uses every core)."""
 
     def load_context(self, context) -> None:
         from hatraj.planner.planner import Planner
 
+        self._lock = threading.Lock()
         self.planner = Planner.load(
             context.artifacts["checkpoint"], device="auto", params=context.artifacts["params"]
         )
@@ -37,8 +41,9 @@ class PlannerModel(mlflow.pyfunc.PythonModel):
         for text in model_input["scene"]:
             try:
                 scene = scene_from_dict(json.loads(text))
-                self.planner.check_scene(scene)
-                res = self.planner.plan(scene, n_candidates=self.n_candidates).to_json()
+                with self._lock:
+                    self.planner.check_scene(scene)
+                    res = self.planner.plan(scene, n_candidates=self.n_candidates).to_json()
             except (SceneError, ValueError) as exc:
                 res = {"error": str(exc)}
             out.append(json.dumps(res))

@@ -82,17 +82,23 @@ def log_metrics(metrics: Mapping[str, Any]) -> None:
     mlflow.log_metrics(flat)
 
 
-def mlflow_logger(stage: str, variant: str, root: str | Path = "."):
-    """Lightning's ``MLFlowLogger`` on the project's store, run ``<stage>-<variant>``."""
+def mlflow_logger(stage: str, variant: str, root: str | Path = ".", run_id: str | None = None):
+    """Lightning's ``MLFlowLogger`` on the project's store, run ``<stage>-<variant>``; with
+    ``run_id`` (a killed run that is being resumed) that run continues, tagged
+    ``hatraj.resumed``, instead of a second one."""
     from lightning.pytorch.loggers import MLFlowLogger
 
-    return MLFlowLogger(
+    logger = MLFlowLogger(
         experiment_name=experiment_name(),
         run_name=f"{stage}-{variant}",
         tracking_uri=tracking_uri(root),
         log_model=False,
         tags={"hatraj.stage": stage, "hatraj.variant": variant, "git_commit": git_commit(root)},
+        run_id=run_id,
     )
+    if run_id:
+        logger.experiment.set_tag(run_id, "hatraj.resumed", "true")
+    return logger
 
 
 def log_sections(logger: Any, params: Mapping[str, Any], sections: tuple[str, ...]) -> None:
