@@ -79,6 +79,11 @@ stages:
       metrics:
       - reports/train-${item}.json:
           cache: false
+      plots:
+      - reports/curves/train-${item}.csv:
+          cache: false
+          x: epoch
+          y: val_loss
   distill:
     foreach:
     - jerk
@@ -104,6 +109,11 @@ stages:
       metrics:
       - reports/distill-${item}.json:
           cache: false
+      plots:
+      - reports/curves/distill-${item}.csv:
+          cache: false
+          x: epoch
+          y: val_loss
   evaluate:
     cmd: python pipeline/evaluate.py
     deps:

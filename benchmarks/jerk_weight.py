@@ -91,7 +91,7 @@ def main() -> None:
             p = copy.deepcopy(base)
             p["jerk"]["lambda_jerk"] = lam
             if args.steps > 0:
-                p["train"].update(max_steps=args.steps, max_epochs=-1)
+                p["train"].update(max_steps=args.steps, max_epochs=100_000)  # steps decide
             print(f"[lambda {lam:g}] training the teacher", flush=True)
             train_diffusion(p, "jerk", splits, ckpt, Path(args.work) / f"train-{tag}")
         planner = Planner.load(ckpt, device="cpu", params=base)

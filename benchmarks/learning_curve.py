@@ -78,8 +78,8 @@ def subset_splits(src: Path, dst: Path, n: int) -> None:
 
 def row_params(base: dict[str, Any], steps: int, distill_steps: int) -> dict[str, Any]:
     p = copy.deepcopy(base)
-    p["train"].update(max_steps=steps, max_epochs=-1)
-    p["distill"].update(max_steps=distill_steps, max_epochs=-1)
+    p["train"].update(max_steps=steps, max_epochs=100_000)  # the steps decide
+    p["distill"].update(max_steps=distill_steps, max_epochs=100_000)
     return p
 
 

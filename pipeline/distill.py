@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.learning.distill import distill_consistency, distill_fingerprint
 from hatraj.learning.train import resume_point, stage_parser
 from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
@@ -13,6 +13,7 @@ from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 def main() -> None:
     args = stage_parser(__doc__).parse_args()
     params = load_params(args.params)
+    check_params(params)  # every section, so a bad value anywhere stops us before any work
     teacher = Path(args.models) / f"diffusion-{args.variant}.ckpt"
     ckpt = Path(args.models) / f"consistency-{args.variant}.ckpt"
     work = Path("build") / f"distill-{args.variant}"

@@ -12,7 +12,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic
 from hatraj.core.progress import StageProgress
 from hatraj.data.dataset import read_table, trajectories
@@ -88,6 +88,7 @@ def main() -> None:
     ap.add_argument("--reports", default="reports")
     args = ap.parse_args()
     params = load_params(args.params)
+    check_params(params)  # every section, so a bad value anywhere stops us before any work
     collision = make_collision_model(params)
     test_path = Path(args.splits) / "test.parquet"
     reports = Path(args.reports)

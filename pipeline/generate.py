@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic
 from hatraj.core.progress import StageProgress
 from hatraj.data.generate import SECTIONS, run_generate
@@ -19,6 +19,7 @@ def main() -> None:
     ap.add_argument("--report", default="reports/generate.json")
     args = ap.parse_args()
     params = load_params(args.params)
+    check_params(params)  # every section, so a bad value anywhere stops us before any work
     totals = {"kept": 0, "scenes": 0}
     t0 = time.perf_counter()
     with StageProgress() as bar:

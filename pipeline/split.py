@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hatraj.core.config import SplitConfig, from_params, load_params
+from hatraj.core.config import SplitConfig, check_params, from_params, load_params
 from hatraj.core.io import write_json_atomic
 from hatraj.data.dataset import write_table_atomic
 from hatraj.data.split import split_dataset
@@ -20,6 +20,7 @@ def main() -> None:
     ap.add_argument("--report", default="reports/split.json")
     args = ap.parse_args()
     params = load_params(args.params)
+    check_params(params)  # every section, so a bad value anywhere stops us before any work
     cfg = from_params(SplitConfig, params.get("split"), "split")
     tables, report = split_dataset(sorted(Path(args.data).glob("shard-*.parquet")), cfg)
     for name, table in tables.items():

@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 from pathlib import Path
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.learning.train import (
     HPARAM_SECTIONS,
     resume_point,
@@ -23,6 +23,7 @@ def _sha(path: Path) -> str:
 def main() -> None:
     args = stage_parser(__doc__).parse_args()
     params = load_params(args.params)
+    check_params(params)  # every section, so a bad value anywhere stops us before any work
     splits = Path(args.splits)
     work = Path("build") / f"train-{args.variant}"
     _, run_id = resume_point(work, train_fingerprint(params, args.variant, splits))

@@ -10,7 +10,13 @@ import numpy as np
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
-from hatraj.core.config import ConfigError, SceneConfig, from_params, load_params
+from hatraj.core.config import (
+    ConfigError,
+    SceneConfig,
+    check_params,
+    from_params,
+    load_params,
+)
 from hatraj.data.scene import JOINT_LIMITS, Scene, SceneError, load_scenes, scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -113,43 +119,21 @@ def test_params_values_give_a_config_or_an_error_naming_the_key(key, value, para
         assert all(math.isfinite(x) for x in flat if isinstance(x, float))
 
 
-SECTION_CONFIGS = {
-    "robot": "RobotConfig",
-    "collision": "CollisionConfig",
-    "scene": "SceneConfig",
-    "ik": "IKConfig",
-    "generate": "GenerateConfig",
-    "split": "SplitConfig",
-    "jerk": "JerkConfig",
-    "model": "ModelConfig",
-    "diffusion": "DiffusionConfig",
-    "guidance": "GuidanceConfig",
-    "consistency_guidance": "GuidanceConfig",
-    "train": "TrainConfig",
-    "distill": "DistillConfig",
-    "evaluate": "EvaluateConfig",
-    "smoothing": "SmoothingConfig",
-    "refine": "RefineConfig",
-}
 REAL = load_params(ROOT / "params.yaml")
-SECTION_KEYS = [(s, k) for s in SECTION_CONFIGS for k in REAL[s]]
-
-
-def test_every_params_section_has_a_typed_config():
-    assert set(SECTION_CONFIGS) == set(REAL)
+SECTION_KEYS = [(s, k) for s in REAL for k in REAL[s]]
 
 
 @settings(max_examples=400, deadline=None)
 @given(sk=st.sampled_from(SECTION_KEYS), value=values)
-def test_any_params_value_gives_a_config_or_an_error_naming_section_and_key(sk, value):
-    import hatraj.core.config as config
-
+def test_any_params_value_gives_params_or_an_error_naming_section_and_key(sk, value):
+    """The root model over the whole file: one fuzzed value anywhere."""
     section, key = sk
-    cls = getattr(config, SECTION_CONFIGS[section])
+    params = json.loads(json.dumps(REAL))
+    params[section][key] = value
     try:
-        from_params(cls, dict(REAL[section], **{key: value}), section)
+        check_params(params)
     except ConfigError as exc:
-        assert f"{section}.{key}" in str(exc) or section in str(exc)
+        assert f"{section}.{key}" in str(exc)
 
 
 PLANNER_KEYS = [

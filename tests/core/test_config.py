@@ -1,4 +1,5 @@
 import dataclasses
+from pathlib import Path
 
 import pytest
 
@@ -11,6 +12,8 @@ from hatraj.core.config import (
     from_params,
     load_params,
 )
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_every_section_of_params_yaml_loads(params):
@@ -80,3 +83,27 @@ def test_paper_profile_has_the_same_keys_and_loads():
 
     for cls, name in [(GenerateConfig, "generate"), (SplitConfig, "split")]:
         from_params(cls, paper[name], name)
+
+
+def test_the_root_model_types_every_section_and_names_what_is_wrong():
+    import copy
+
+    from hatraj.core.config import GuidanceConfig, Params, TrainConfig, check_params
+
+    real = load_params(ROOT / "params.yaml")
+    p = check_params(real)
+    assert isinstance(p, Params) and isinstance(p.train, TrainConfig)
+    assert isinstance(p.consistency_guidance, GuidanceConfig)
+    assert check_params(load_params(ROOT / "configs" / "paper.yaml")).diffusion.steps == 200
+    bad = copy.deepcopy(real)
+    bad["trainer"] = {}
+    with pytest.raises(ConfigError, match=r"unknown section.*trainer"):
+        check_params(bad)
+    bad = copy.deepcopy(real)
+    del bad["refine"]
+    with pytest.raises(ConfigError, match="'refine' is missing"):
+        check_params(bad)
+    bad = copy.deepcopy(real)
+    bad["evaluate"]["n_candidates"] = "many"
+    with pytest.raises(ConfigError, match=r"evaluate\.n_candidates"):
+        check_params(bad)

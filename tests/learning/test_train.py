@@ -39,7 +39,8 @@ RUN = textwrap.dedent(
     if os.environ.get("MLFLOW_TRACKING_URI"):
         _, run_id = resume_point(work, train_fingerprint(params, "jerk", splits))
         logger = mlflow_logger("train", "jerk", run_id=run_id)
-    train_diffusion(params, "jerk", splits, out, work, logger)
+    report = train_diffusion(params, "jerk", splits, out, work, logger)
+    Path(out).with_suffix(".curve.json").write_text(json.dumps(report["loss_curve"]))
     if logger is not None:
         logger.finalize("success")
     """
@@ -129,6 +130,9 @@ def test_sigkilled_training_resumes_to_the_same_weights_and_mlflow_run(
     for k, v in a["state_dict"].items():
         assert torch.equal(v, b["state_dict"][k]), k  # bitwise: same batches, same noise
     assert not (work / "checkpoints").exists()  # removed after the finished fit
+    curve = json.loads(out.with_suffix(".curve.json").read_text())  # kept through the kill
+    assert curve == json.loads(ref.with_suffix(".curve.json").read_text())
+    assert [r["epoch"] for r in curve] == [1, 2, 3] and all("val_loss" in r for r in curve)
 
     import mlflow
 

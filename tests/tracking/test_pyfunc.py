@@ -140,6 +140,15 @@ def test_served_planner_answers_concurrent_clients_like_the_in_process_planner(
         for t in threads:
             t.join(timeout=600)
         wall = time.perf_counter() - t0
+        # a malformed scene: a clear error in the answer, and the server stays up
+        bad = dict(scene_to_dict(scenes[0]), scene_id="bad", q_start=[0.0, 1.0])
+        body = json.dumps({"dataframe_records": [{"scene": json.dumps(bad)}]}).encode()
+        status, data, _ = _post(url, body)
+        bad_answer = json.loads(data["predictions"][0]["result"])
+        body = json.dumps(
+            {"dataframe_records": [{"scene": json.dumps(scene_to_dict(scenes[1]))}]}
+        ).encode()
+        after = _post(url, body)
     finally:
         server.terminate()
         try:
@@ -156,6 +165,9 @@ def test_served_planner_answers_concurrent_clients_like_the_in_process_planner(
         result = json.loads(row["result"])
         assert set(result) >= {"scene_id", "success_strict", "trajectory", "timing_ms"}
         assert _comparable(result) == expected[sid], sid  # same seed, same plan
+    assert status == 200 and "q_start" in bad_answer["error"]
+    assert after[0] == 200
+    assert _comparable(json.loads(after[1]["predictions"][0]["result"])) == expected["load-01"]
     lat = np.array([a[3] for a in answers])
     print(
         f"\nserved planner: {len(answers)} requests from {CLIENTS} clients in {wall:.1f} s: "

@@ -28,12 +28,14 @@ __all__ = [
     "IKConfig",
     "JerkConfig",
     "ModelConfig",
+    "Params",
     "RefineConfig",
     "RobotConfig",
     "SceneConfig",
     "SmoothingConfig",
     "SplitConfig",
     "TrainConfig",
+    "check_params",
     "from_params",
     "load_params",
 ]
@@ -550,3 +552,43 @@ class RefineConfig:
         _require(self.lr > 0, f"{name}.lr", "must be > 0")
         _require(self.smooth_weight >= 0, f"{name}.smooth_weight", "must be >= 0")
         _require(self.upsample >= 1, f"{name}.upsample", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class Params:
+    """The whole ``params.yaml``: one typed section per component (the root model). Built by
+    :func:`check_params`; every stage validates all of it first, so a bad value anywhere is
+    named before any work starts."""
+
+    robot: RobotConfig
+    collision: CollisionConfig
+    scene: SceneConfig
+    ik: IKConfig
+    generate: GenerateConfig
+    split: SplitConfig
+    jerk: JerkConfig
+    model: ModelConfig
+    diffusion: DiffusionConfig
+    guidance: GuidanceConfig
+    train: TrainConfig
+    distill: DistillConfig
+    consistency_guidance: GuidanceConfig
+    smoothing: SmoothingConfig
+    refine: RefineConfig
+    evaluate: EvaluateConfig
+
+
+def check_params(params: Mapping[str, Any]) -> Params:
+    """Validate every section of a loaded ``params.yaml`` (unknown or missing sections and
+    keys, types, ranges) into :class:`Params`; raises :class:`ConfigError` naming
+    ``section.key``."""
+    if not isinstance(params, Mapping):
+        raise ConfigError(f"params.yaml: expected a mapping of sections, got {type(params)}")
+    hints = typing.get_type_hints(Params)
+    names = [f.name for f in dataclasses.fields(Params)]
+    unknown = sorted(set(params) - set(names))
+    if unknown:
+        raise ConfigError(
+            f"params.yaml: unknown section(s) {', '.join(unknown)}; allowed: {', '.join(names)}"
+        )
+    return Params(**{n: from_params(hints[n], params.get(n), n) for n in names})

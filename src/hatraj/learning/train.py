@@ -38,6 +38,7 @@ from hatraj.robot.factory import make_robot
 
 __all__ = [
     "VARIANTS",
+    "LossCurve",
     "fingerprint",
     "fit_and_save",
     "fit_report",
@@ -90,13 +91,14 @@ class _EpochLines(Callback):
         losses = "  ".join(
             f"{k} {float(v):.4g}" for k, v in sorted(m.items()) if k.endswith("loss")
         )
+        tail = f", {losses}" if losses else ""
+        if trainer.max_steps and trainer.max_steps > 0:  # the step budget ends the fit
+            done = f"steps, epoch {trainer.current_epoch + 1}{tail}"
+            self.lines.update(self.label, trainer.global_step, trainer.max_steps, done)
+            return
         total = trainer.max_epochs if trainer.max_epochs and trainer.max_epochs > 0 else None
-        self.lines.update(
-            self.label,
-            trainer.current_epoch + 1,
-            total,
-            f"epochs, step {trainer.global_step}" + (f", {losses}" if losses else ""),
-        )
+        done = f"epochs, step {trainer.global_step}{tail}"
+        self.lines.update(self.label, trainer.current_epoch + 1, total, done)
 
 
 class _RngState(Callback):
@@ -118,6 +120,28 @@ class _RngState(Callback):
         if self._pending is not None:
             torch.set_rng_state(self._pending)
             self._pending = None
+
+
+class LossCurve(Callback):
+    """Per-epoch losses (every logged ``*loss*`` metric, ``/`` written ``_``) with epoch and
+    step: the rows of the stage's DVC plot. Kept in the checkpoint, so a resumed run's
+    curve still starts at epoch 1."""
+
+    def __init__(self) -> None:
+        self.rows: list[dict[str, float]] = []
+
+    def state_dict(self) -> dict[str, Any]:
+        return {"rows": list(self.rows)}
+
+    def load_state_dict(self, state_dict: dict[str, Any]) -> None:
+        self.rows = list(state_dict["rows"])
+
+    def on_train_epoch_end(self, trainer, pl_module) -> None:
+        row = {"epoch": trainer.current_epoch + 1, "step": trainer.global_step}
+        for k, v in sorted(trainer.callback_metrics.items()):
+            if "loss" in k:
+                row[k.replace("/", "_")] = float(v)
+        self.rows.append(row)
 
 
 def _file_digest(path: Path) -> str:
@@ -194,7 +218,7 @@ def fit_and_save(
         gradient_clip_val=cfg.grad_clip or None,
         log_every_n_steps=cfg.log_every_n_steps,
         logger=logger if logger is not None else False,
-        callbacks=[ckpt_cb, speed, _RngState()]
+        callbacks=[ckpt_cb, speed, _RngState(), LossCurve()]
         + ([] if sys.stdout.isatty() else [_EpochLines(Path(ckpt_out).stem)]),
         default_root_dir=str(work_dir),
         fast_dev_run=fast_dev_run,
@@ -290,8 +314,10 @@ def fit_report(
     variant: str,
     lam: float,
 ) -> dict[str, Any]:
-    """The stage report: sizes, steps, throughput and the final logged metrics."""
+    """The stage report: sizes, steps, throughput, the final logged metrics and
+    ``loss_curve`` (per-epoch rows of :class:`LossCurve`)."""
     metrics = {k: float(v) for k, v in trainer.callback_metrics.items()}
+    curve = next((c.rows for c in trainer.callbacks if isinstance(c, LossCurve)), [])
     return {
         "variant": variant,
         "lambda_jerk": lam,
@@ -304,4 +330,5 @@ def fit_report(
         "train_samples_per_s": speed.samples / speed.seconds if speed.seconds else 0.0,
         "device": str(next(net.parameters()).device),
         **metrics,
+        "loss_curve": curve,
     }

@@ -107,15 +107,28 @@ def log_sections(logger: Any, params: Mapping[str, Any], sections: tuple[str, ..
     logger.log_hyperparams({k: str(v)[:6000] for k, v in flat.items()})
 
 
+def curve_csv(rows: list[Mapping[str, Any]]) -> str:
+    """Rows of dicts -> CSV text (the union of their keys as columns, first-seen order)."""
+    cols: list[str] = []
+    for r in rows:
+        cols += [k for k in r if k not in cols]
+    lines = [",".join(cols)]
+    lines += [",".join("" if r.get(c) is None else f"{r[c]:.6g}" for c in cols) for r in rows]
+    return "\n".join(lines) + "\n"
+
+
 def finish_model_stage(
     logger: Any, stage: str, variant: str, report: dict[str, Any], ckpt: Path, reports: Path
 ) -> None:
-    """Write ``reports/<stage>-<variant>.json`` (with the MLflow run id), log the checkpoint
-    as an artifact, close the run and print a one-line summary."""
-    from hatraj.core.io import write_json_atomic
+    """Write ``reports/<stage>-<variant>.json`` (with the MLflow run id) and the per-epoch
+    ``report["loss_curve"]`` as the DVC plot ``reports/curves/<stage>-<variant>.csv``, log
+    the checkpoint as an artifact, close the run and print a one-line summary."""
+    from hatraj.core.io import write_json_atomic, write_text_atomic
 
     report["mlflow_run_id"] = logger.run_id
+    curve = report.pop("loss_curve", [])
     write_json_atomic(report, Path(reports) / f"{stage}-{variant}.json")
+    write_text_atomic(curve_csv(curve), Path(reports) / "curves" / f"{stage}-{variant}.csv")
     logger.experiment.log_artifact(logger.run_id, str(ckpt))
     logger.finalize("success")
     print(
