@@ -41,6 +41,7 @@ scene:
   extra_radius: [0.03, 0.08]
   extra_length: [0.10, 0.40]
   extra_distance: [0.35, 0.90]
+  extra_height: [0.10, 0.80]       # centre height above the table
   max_start_tries: 1000
 
 ik:

@@ -210,6 +210,7 @@ class SceneConfig:
     extra_radius: tuple[float, float]
     extra_length: tuple[float, float]
     extra_distance: tuple[float, float]  # horizontal distance of extra capsule centres
+    extra_height: tuple[float, float]  # height of extra capsule centres above the table
     max_start_tries: int  # rejection-sampling budget for a valid start configuration
 
     def check(self, name: str) -> None:
@@ -225,6 +226,7 @@ class SceneConfig:
             "extra_radius",
             "extra_length",
             "extra_distance",
+            "extra_height",
         ):
             _range(getattr(self, key), f"{name}.{key}")
         _require(len(self.arm_types) >= 1, f"{name}.arm_types", "needs at least one type")

@@ -145,7 +145,7 @@ def extra_capsules(cfg: SceneConfig, rng: np.random.Generator) -> np.ndarray:
     for _ in range(cfg.extra_obstacles):
         d = rng.uniform(*cfg.extra_distance)
         az = rng.uniform(-math.pi, math.pi)
-        centre = np.array([d * math.cos(az), d * math.sin(az), rng.uniform(0.1, 0.8)])
+        centre = np.array([d * math.cos(az), d * math.sin(az), rng.uniform(*cfg.extra_height)])
         axis = _unit(rng.normal(size=3))
         half = 0.5 * rng.uniform(*cfg.extra_length)
         out.append(
