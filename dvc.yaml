@@ -71,6 +71,7 @@ stages:
       - model
       - diffusion
       - jerk
+      - trainer
       - train
       - robot
       - collision
@@ -104,6 +105,7 @@ stages:
       params:
       - distill
       - jerk
+      - trainer
       outs:
       - models/consistency-${item}.ckpt
       metrics:

@@ -17,6 +17,6 @@ p["smoothing"]["modes"] = 0
 yaml.safe_dump(p, open(sys.argv[1], "w"), sort_keys=False)
 PY
 python pipeline/train.py --variant jerk --params "$out/params.yaml" \
-  --models "$out/models" --reports "$out/reports"
+  --models "$out/models" --reports "$out/reports" --work "$out/work/train"
 python pipeline/distill.py --variant jerk --params "$out/params.yaml" \
-  --models "$out/models" --reports "$out/reports"
+  --models "$out/models" --reports "$out/reports" --work "$out/work/distill"

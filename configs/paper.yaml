@@ -114,6 +114,15 @@ guidance:
   max_grad_norm: 1.0            # clip of grad C per trajectory (normalized units)
   last_steps: -1                # guide only the last this many sampler steps; -1 = all (paper)
 
+trainer:                        # the Lightning Trainer of train and distill
+  accelerator: auto             # auto | cpu | gpu
+  devices: 1                    # processes per node; > 1 with strategy ddp = data parallel
+  num_nodes: 1
+  strategy: auto                # auto (one process) | ddp | ddp_spawn (see README)
+  precision: 32-true
+  num_workers: 0                # data-loader workers per process
+  log_every_n_steps: 10
+
 train:
   seed: 42
   batch_size: 256
@@ -122,10 +131,6 @@ train:
   lr: 2.0e-4
   weight_decay: 0.0
   grad_clip: 1.0
-  accelerator: auto
-  precision: 32-true
-  num_workers: 0
-  log_every_n_steps: 10
 
 distill:
   seed: 43
@@ -136,10 +141,6 @@ distill:
   max_steps: -1
   lr: 1.0e-4
   grad_clip: 1.0
-  accelerator: auto
-  precision: 32-true
-  num_workers: 0
-  log_every_n_steps: 10
   sample_timesteps: [199, 132, 66, 0]   # Algorithm 2 (M = 4), 0-based: 199 = K
 
 consistency_guidance:

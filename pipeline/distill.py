@@ -16,7 +16,7 @@ def main() -> None:
     check_params(params)  # every section, so a bad value anywhere stops us before any work
     teacher = Path(args.models) / f"diffusion-{args.variant}.ckpt"
     ckpt = Path(args.models) / f"consistency-{args.variant}.ckpt"
-    work = Path("build") / f"distill-{args.variant}"
+    work = Path(args.work or Path("build") / f"distill-{args.variant}")
     fp = distill_fingerprint(params, args.variant, teacher, args.splits)
     _, run_id = resume_point(work, fp)  # a killed run's checkpoint and MLflow run
     logger = mlflow_logger("distill", args.variant, run_id=run_id)
@@ -30,7 +30,8 @@ def main() -> None:
         work,
         logger,
     )
-    finish_model_stage(logger, "distill", args.variant, report, ckpt, Path(args.reports))
+    if report["global_rank"] == 0:  # DDP: the other ranks only trained
+        finish_model_stage(logger, "distill", args.variant, report, ckpt, Path(args.reports))
 
 
 if __name__ == "__main__":

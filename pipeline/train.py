@@ -25,7 +25,7 @@ def main() -> None:
     params = load_params(args.params)
     check_params(params)  # every section, so a bad value anywhere stops us before any work
     splits = Path(args.splits)
-    work = Path("build") / f"train-{args.variant}"
+    work = Path(args.work or Path("build") / f"train-{args.variant}")
     _, run_id = resume_point(work, train_fingerprint(params, args.variant, splits))
     logger = mlflow_logger("train", args.variant, run_id=run_id)  # a killed run's, if any
     log_sections(logger, params, HPARAM_SECTIONS)
@@ -34,7 +34,8 @@ def main() -> None:
     )
     ckpt = Path(args.models) / f"diffusion-{args.variant}.ckpt"
     report = train_diffusion(params, args.variant, splits, ckpt, work, logger)
-    finish_model_stage(logger, "train", args.variant, report, ckpt, Path(args.reports))
+    if report["global_rank"] == 0:  # DDP: the other ranks only trained
+        finish_model_stage(logger, "train", args.variant, report, ckpt, Path(args.reports))
 
 
 if __name__ == "__main__":

@@ -25,12 +25,12 @@ def shrink(params: dict) -> dict:
         p["model"].update(base_width=16, dim_mults=[1, 2], emb_dim=32, obstacle_dim=32)
     if "diffusion" in p:
         p["diffusion"].update(steps=20, beta_start=1e-3, beta_end=0.3)  # alpha_bar_K ~ 0.05
+    if "trainer" in p:
+        p["trainer"].update(accelerator="cpu")
     if "train" in p:
-        p["train"].update(batch_size=4, max_epochs=1, accelerator="cpu")
+        p["train"].update(batch_size=4, max_epochs=1)
     if "distill" in p:
-        p["distill"].update(
-            batch_size=4, max_epochs=1, accelerator="cpu", sample_timesteps=[19, 13, 6, 0]
-        )
+        p["distill"].update(batch_size=4, max_epochs=1, sample_timesteps=[19, 13, 6, 0])
     if "evaluate" in p:
         p["evaluate"].update(
             n_candidates=4,
@@ -127,7 +127,8 @@ def tiny_train_params(params):
     p = copy.deepcopy(params)
     p["model"].update(base_width=16, dim_mults=[1, 2], emb_dim=32, obstacle_dim=32)
     p["diffusion"].update(steps=20, beta_start=1e-3, beta_end=0.3)
-    p["train"].update(batch_size=8, max_epochs=1, accelerator="cpu")
+    p["trainer"].update(accelerator="cpu")
+    p["train"].update(batch_size=8, max_epochs=1)
     return p
 
 
@@ -138,9 +139,7 @@ def ckpts(tiny_train_params, tiny_splits, tmp_path_factory):
     from hatraj.learning.train import train_diffusion
 
     p = copy.deepcopy(tiny_train_params)
-    p["distill"].update(
-        batch_size=8, max_epochs=1, accelerator="cpu", sample_timesteps=[19, 13, 6, 0]
-    )
+    p["distill"].update(batch_size=8, max_epochs=1, sample_timesteps=[19, 13, 6, 0])
     d = tmp_path_factory.mktemp("models")
     train_diffusion(p, "jerk", tiny_splits, d / "diffusion-jerk.ckpt", d / "w1", fast_dev_run=True)
     distill_consistency(

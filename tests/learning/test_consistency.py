@@ -167,7 +167,7 @@ def test_distilled_student_matches_the_teacher_better_than_its_own_jumps(
 
 def test_distill_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp_path):
     p = copy.deepcopy(tiny_train_params)
-    p["distill"].update(batch_size=8, max_epochs=1, accelerator="cpu")
+    p["distill"].update(batch_size=8, max_epochs=1)
     teacher = tmp_path / "diffusion-jerk.ckpt"
     train_diffusion(p, "jerk", tiny_splits, teacher, tmp_path / "w1", fast_dev_run=True)
     out = tmp_path / "consistency-jerk.ckpt"

@@ -41,12 +41,11 @@ def test_teacher_and_student_reproduce_their_training_trajectories(params, tmp_p
     p = copy.deepcopy(params)
     p["model"].update(base_width=32, dim_mults=[1, 2], emb_dim=64, obstacle_dim=32)
     p["diffusion"].update(steps=200, beta_start=1e-4, beta_end=0.03)
-    p["train"].update(batch_size=32, max_epochs=25, lr=1e-3, accelerator="cpu")
+    p["train"].update(batch_size=32, max_epochs=25, lr=1e-3)
     p["distill"].update(
         batch_size=32,
         max_epochs=8,
         lr=2e-4,
-        accelerator="cpu",
         sample_timesteps=[199, 132, 66, 0],
     )
     train_diffusion(p, "nojerk", splits, tmp_path / "d.ckpt", tmp_path / "w1")

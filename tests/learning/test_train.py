@@ -141,3 +141,55 @@ def test_sigkilled_training_resumes_to_the_same_weights_and_mlflow_run(
     assert [r.info.run_id for r in runs] == [run_id]  # continued, not duplicated
     assert runs[0].data.tags["hatraj.resumed"] == "true"
     assert runs[0].info.status == "FINISHED"
+
+
+RUN_DDP = textwrap.dedent(
+    """
+    import json, sys
+    from pathlib import Path
+    from hatraj.learning.train import train_diffusion
+    from hatraj.tracking.runs import mlflow_logger
+
+    params = json.loads(Path(sys.argv[1]).read_text())
+    splits, out, work = sys.argv[2:5]
+    logger = mlflow_logger("train", "jerk")
+    report = train_diffusion(params, "jerk", splits, out, work, logger)
+    rank = report.pop("global_rank")
+    report.pop("loss_curve")
+    Path(out).with_name(f"rank{rank}.json").write_text(json.dumps(report))
+    if rank == 0:
+        logger.finalize("success")
+    """
+)
+
+
+@pytest.mark.slow
+def test_ddp_on_two_cpu_processes_writes_one_checkpoint_and_one_mlflow_run(
+    tiny_train_params, tiny_splits, tmp_path
+):
+    p = copy.deepcopy(tiny_train_params)
+    p["trainer"].update(accelerator="cpu", devices=2, strategy="ddp")
+    p["train"].update(batch_size=4, max_epochs=2)
+    pfile = tmp_path / "params.json"
+    pfile.write_text(json.dumps(p))
+    script = tmp_path / "run.py"
+    script.write_text(RUN_DDP)
+    env = {**os.environ, "MLFLOW_TRACKING_URI": f"sqlite:///{tmp_path / 'mlflow.db'}"}
+    env["MLFLOW_EXPERIMENT_NAME"] = "ddp-test"
+    out = tmp_path / "models" / "diffusion-jerk.ckpt"
+    _run(script, [pfile, tiny_splits, out, tmp_path / "work"], env)
+    ranks = {int(f.stem[4:]): json.loads(f.read_text()) for f in out.parent.glob("rank*.json")}
+    assert sorted(ranks) == [0, 1] and all(r["world_size"] == 2 for r in ranks.values())
+    # 24 rows over 2 processes of batch 4: 3 steps per epoch each, the same on both ranks
+    assert ranks[0]["steps"] == ranks[1]["steps"] == 6
+    assert [f.name for f in out.parent.glob("*.ckpt")] == [out.name]  # one, no temp left
+    from hatraj.learning.ddpm import DiffusionModel
+    from hatraj.planner.planner import Planner
+
+    assert DiffusionModel.from_checkpoint(out).horizon == 16
+    assert Planner.load(out, device="cpu", params=p).consistency is None  # a diffusion planner
+    import mlflow
+
+    mlflow.set_tracking_uri(env["MLFLOW_TRACKING_URI"])
+    runs = mlflow.search_runs(experiment_names=["ddp-test"], output_format="list")
+    assert len(runs) == 1 and runs[0].info.status == "FINISHED"

@@ -35,6 +35,7 @@ __all__ = [
     "SmoothingConfig",
     "SplitConfig",
     "TrainConfig",
+    "TrainerConfig",
     "check_params",
     "from_params",
     "load_params",
@@ -415,7 +416,7 @@ class GuidanceConfig:
 
 @dataclasses.dataclass(frozen=True)
 class TrainConfig:
-    """``train:`` the Lightning trainer for the diffusion models."""
+    """``train:`` optimisation of the diffusion models (the Trainer itself: ``trainer:``)."""
 
     seed: int
     batch_size: int
@@ -424,10 +425,6 @@ class TrainConfig:
     lr: float
     weight_decay: float
     grad_clip: float  # 0 = off
-    accelerator: str  # "auto", "cpu", "gpu"
-    precision: str  # "32-true", "bf16-mixed", ...
-    num_workers: int
-    log_every_n_steps: int
 
     def check(self, name: str) -> None:
         _require(self.batch_size >= 1, f"{name}.batch_size", "must be >= 1")
@@ -436,6 +433,26 @@ class TrainConfig:
         _require(self.lr > 0, f"{name}.lr", "must be > 0")
         _require(self.weight_decay >= 0, f"{name}.weight_decay", "must be >= 0")
         _require(self.grad_clip >= 0, f"{name}.grad_clip", "must be >= 0")
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainerConfig:
+    """``trainer:`` the Lightning ``Trainer`` of both ``train`` and ``distill``: hardware,
+    distribution (DDP: ``strategy: ddp`` with ``devices`` per node x ``num_nodes``; metrics,
+    checkpoints and the MLflow run are written by rank 0 only), precision, data loading."""
+
+    accelerator: str  # "auto", "cpu", "gpu"
+    devices: int  # processes (GPUs or CPU processes) per node
+    num_nodes: int
+    strategy: str  # "auto" (one process) | "ddp" | "ddp_spawn" | any Lightning strategy name
+    precision: str  # "32-true", "bf16-mixed", ...
+    num_workers: int  # data-loader worker processes per training process
+    log_every_n_steps: int
+
+    def check(self, name: str) -> None:
+        _require(self.devices >= 1, f"{name}.devices", "must be >= 1")
+        _require(self.num_nodes >= 1, f"{name}.num_nodes", "must be >= 1")
+        _require(bool(self.strategy), f"{name}.strategy", "must name a Lightning strategy")
         _require(self.num_workers >= 0, f"{name}.num_workers", "must be >= 0")
         _require(self.log_every_n_steps >= 1, f"{name}.log_every_n_steps", "must be >= 1")
 
@@ -452,10 +469,6 @@ class DistillConfig:
     max_steps: int  # -1 = no step limit
     lr: float
     grad_clip: float  # 0 = off
-    accelerator: str
-    precision: str
-    num_workers: int
-    log_every_n_steps: int
     sample_timesteps: tuple[int, ...]  # Algorithm 2's k_1 > ... > k_M (0-based: 199 = K)
 
     def check(self, name: str) -> None:
@@ -466,8 +479,6 @@ class DistillConfig:
         _require(self.max_steps == -1 or self.max_steps >= 1, f"{name}.max_steps", "-1 or >= 1")
         _require(self.lr > 0, f"{name}.lr", "must be > 0")
         _require(self.grad_clip >= 0, f"{name}.grad_clip", "must be >= 0")
-        _require(self.num_workers >= 0, f"{name}.num_workers", "must be >= 0")
-        _require(self.log_every_n_steps >= 1, f"{name}.log_every_n_steps", "must be >= 1")
         ks = self.sample_timesteps
         _require(
             len(ks) >= 1 and all(a > b for a, b in zip(ks[:-1], ks[1:])) and ks[-1] >= 0,
@@ -572,6 +583,7 @@ class Params:
     model: ModelConfig
     diffusion: DiffusionConfig
     guidance: GuidanceConfig
+    trainer: TrainerConfig
     train: TrainConfig
     distill: DistillConfig
     consistency_guidance: GuidanceConfig

@@ -93,7 +93,9 @@ def load_checkpoint_module(cls, path: str | Path, stage: str, map_location: Any 
     return model
 
 
-CHECKPOINT_FORMAT = 1  # bump when a checkpoint written before cannot be read correctly
+# bump when a checkpoint written before cannot be read correctly (2: the trainer: section
+# split off train: and distill:)
+CHECKPOINT_FORMAT = 2
 
 
 def check_checkpoint_fits(hp: Mapping[str, Any], robot_digest: str, path: str | Path) -> None:

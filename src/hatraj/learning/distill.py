@@ -8,7 +8,7 @@ from typing import Any
 
 import lightning as L
 
-from hatraj.core.config import DistillConfig, from_params
+from hatraj.core.config import DistillConfig, TrainerConfig, from_params
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.datamodule import TrajectoryDataModule
 from hatraj.learning.ddpm import DiffusionModel
@@ -24,7 +24,7 @@ def distill_fingerprint(
     config = {
         "stage": "distill",
         "variant": variant,
-        **{k: params[k] for k in ("distill", "jerk")},
+        **{k: params[k] for k in ("distill", "jerk", "trainer")},
     }
     files = [Path(teacher_ckpt)] + [Path(split_dir) / f"{n}.parquet" for n in ("train", "val")]
     return fingerprint(config, files)
@@ -45,10 +45,11 @@ def distill_consistency(
     model, schedule, robot and normalizer are kept; ``distill`` and ``jerk`` come from
     ``params``."""
     cfg = from_params(DistillConfig, params.get("distill"), "distill")
+    trainer_cfg = from_params(TrainerConfig, params.get("trainer"), "trainer")
     lam = lambda_for_variant(params, variant)
     teacher = DiffusionModel.from_checkpoint(teacher_ckpt)
     L.seed_everything(cfg.seed, workers=True)
-    dm = TrajectoryDataModule(split_dir, cfg.batch_size, cfg.num_workers, cfg.seed)
+    dm = TrajectoryDataModule(split_dir, cfg.batch_size, trainer_cfg.num_workers, cfg.seed)
     dm.setup()
     if dm.horizon != teacher.horizon:
         raise ValueError(
@@ -65,6 +66,6 @@ def distill_consistency(
     module = ConsistencyModel(teacher.net, teacher.normalizer, teacher.chain, hp)
     fp = distill_fingerprint(params, variant, teacher_ckpt, split_dir)
     trainer, speed, wall = fit_and_save(
-        module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run, fp
+        module, dm, cfg, trainer_cfg, ckpt_out, work_dir, logger, fast_dev_run, fp
     )
     return fit_report(trainer, speed, wall, dm, module.student, variant, lam)

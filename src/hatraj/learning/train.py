@@ -24,6 +24,7 @@ from hatraj.core.config import (
     JerkConfig,
     ModelConfig,
     TrainConfig,
+    TrainerConfig,
     from_params,
 )
 from hatraj.core.progress import LineProgress
@@ -181,14 +182,16 @@ def fit_and_save(
     module: L.LightningModule,
     dm: L.LightningDataModule,
     cfg: TrainConfig | DistillConfig,
+    trainer_cfg: TrainerConfig,
     ckpt_out: str | Path,
     work_dir: str | Path,
     logger: Any = None,
     fast_dev_run: bool = False,
     fp: str | None = None,
 ) -> tuple[L.Trainer, _Throughput, float]:
-    """Fit with a Lightning Trainer set by ``cfg`` (the ``train:`` or ``distill:`` section;
-    progress bar) and write the final checkpoint to ``ckpt_out`` via a temp file and rename.
+    """Fit with a Lightning Trainer set by ``trainer_cfg`` (hardware, DDP) and ``cfg`` (the
+    ``train:`` or ``distill:`` budget) and write the final checkpoint to ``ckpt_out`` via a
+    temp file and rename (rank 0 only under DDP; every rank returns).
 
     Every epoch ends with ``work_dir/checkpoints/last.ckpt`` (written atomically, with the
     RNG state and the run's fingerprint ``fp``); a run with the same ``fp`` started after a
@@ -210,13 +213,15 @@ def fit_and_save(
     )
     speed = _Throughput()
     trainer = L.Trainer(
-        accelerator=cfg.accelerator,
-        devices=1,
-        precision=cfg.precision,
+        accelerator=trainer_cfg.accelerator,
+        devices=trainer_cfg.devices,
+        num_nodes=trainer_cfg.num_nodes,
+        strategy=trainer_cfg.strategy,
+        precision=trainer_cfg.precision,
         max_epochs=cfg.max_epochs,
         max_steps=cfg.max_steps,
         gradient_clip_val=cfg.grad_clip or None,
-        log_every_n_steps=cfg.log_every_n_steps,
+        log_every_n_steps=trainer_cfg.log_every_n_steps,
         logger=logger if logger is not None else False,
         callbacks=[ckpt_cb, speed, _RngState(), LossCurve()]
         + ([] if sys.stdout.isatty() else [_EpochLines(Path(ckpt_out).stem)]),
@@ -237,16 +242,19 @@ def fit_and_save(
     wall = time.perf_counter() - t0
     ckpt_out = Path(ckpt_out)
     ckpt_out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp-{os.getpid()}")
-    trainer.save_checkpoint(tmp, weights_only=False)  # the format safe_load_checkpoint reads
-    os.replace(tmp, ckpt_out)
-    shutil.rmtree(ckdir, ignore_errors=True)
+    tmp = ckpt_out.with_name(f".{ckpt_out.name}.tmp")
+    # every rank takes part (DDP: rank 0 writes, then a barrier); the format safe_load reads
+    trainer.save_checkpoint(tmp, weights_only=False)
+    if trainer.is_global_zero:
+        os.replace(tmp, ckpt_out)
+        shutil.rmtree(ckdir, ignore_errors=True)
     return trainer, speed, wall
 
 
 def train_fingerprint(params: Mapping[str, Any], variant: str, split_dir: str | Path) -> str:
     """The :func:`fingerprint` of a ``train@variant`` run: its params sections and splits."""
-    config = {"stage": "train", "variant": variant, **{k: params[k] for k in HPARAM_SECTIONS}}
+    sections = (*HPARAM_SECTIONS, "trainer")
+    config = {"stage": "train", "variant": variant, **{k: params[k] for k in sections}}
     return fingerprint(config, [Path(split_dir) / f"{n}.parquet" for n in ("train", "val")])
 
 
@@ -262,6 +270,7 @@ def train_diffusion(
     """Fit the ``variant`` diffusion model on ``split_dir``; write the final checkpoint to
     ``ckpt_out`` (atomically) and return the report (final losses, throughput)."""
     cfg = from_params(TrainConfig, params.get("train"), "train")
+    trainer_cfg = from_params(TrainerConfig, params.get("trainer"), "trainer")
     model_cfg = from_params(ModelConfig, params.get("model"), "model")
     lam = lambda_for_variant(params, variant)
     L.seed_everything(cfg.seed, workers=True)
@@ -269,7 +278,7 @@ def train_diffusion(
     dm = TrajectoryDataModule(
         split_dir,
         cfg.batch_size,
-        cfg.num_workers,
+        trainer_cfg.num_workers,
         cfg.seed,
         residual=diff_cfg.parameterization == "residual",
         norm_eps=diff_cfg.norm_eps,
@@ -288,20 +297,23 @@ def train_diffusion(
     module = DiffusionModel(build_unet(model_cfg, horizon), dm.normalizer, robot.chain, hp)
     fp = train_fingerprint(params, variant, split_dir)
     trainer, speed, wall = fit_and_save(
-        module, dm, cfg, ckpt_out, work_dir, logger, fast_dev_run, fp
+        module, dm, cfg, trainer_cfg, ckpt_out, work_dir, logger, fast_dev_run, fp
     )
     return fit_report(trainer, speed, wall, dm, module.net, variant, lam)
 
 
 def stage_parser(description: str | None) -> argparse.ArgumentParser:
     """Arguments of the ``train@`` / ``distill@`` stage scripts: ``--variant``, ``--params``,
-    ``--splits``, ``--models``, ``--reports``."""
+    ``--splits``, ``--models``, ``--reports``, ``--work``."""
     ap = argparse.ArgumentParser(description=description)
     ap.add_argument("--variant", required=True, choices=["jerk", "nojerk"])
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--splits", default="data/splits")
     ap.add_argument("--models", default="models")
     ap.add_argument("--reports", default="reports")
+    ap.add_argument(
+        "--work", default=None, help="epoch checkpoints (default build/<stage>-<variant>)"
+    )
     return ap
 
 
@@ -329,6 +341,8 @@ def fit_report(
         "wall_s": wall,
         "train_samples_per_s": speed.samples / speed.seconds if speed.seconds else 0.0,
         "device": str(next(net.parameters()).device),
+        "world_size": int(trainer.world_size),
+        "global_rank": int(trainer.global_rank),
         **metrics,
         "loss_curve": curve,
     }
