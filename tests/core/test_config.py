@@ -96,8 +96,8 @@ def test_the_root_model_types_every_section_and_names_what_is_wrong():
     assert isinstance(p.consistency_guidance, GuidanceConfig)
     assert check_params(load_params(ROOT / "configs" / "paper.yaml")).diffusion.steps == 200
     bad = copy.deepcopy(real)
-    bad["trainer"] = {}
-    with pytest.raises(ConfigError, match=r"unknown section.*trainer"):
+    bad["trainr"] = {}  # a misspelt section
+    with pytest.raises(ConfigError, match=r"unknown section.*trainr"):
         check_params(bad)
     bad = copy.deepcopy(real)
     del bad["refine"]
