@@ -42,14 +42,15 @@ STANDARD_ROWS = (
     "no smoothing=smoothing.modes=0",
     "smoothing 8 modes=smoothing.modes=8",
     "smoothing in sampler=smoothing.in_sampler=true",
-    "guidance at the last step only=consistency_guidance.last_steps=1",
+    "guidance at every step (paper)=consistency_guidance.last_steps=-1",
     "no guidance=consistency_guidance.scale=0",
     "no refinement=refine.enabled=false",
-    "paper inference (no smoothing, no refinement)=smoothing.modes=0,refine.enabled=false",
+    "paper inference (no smoothing, no refinement, guidance every step)=smoothing.modes=0,"
+    "refine.enabled=false,consistency_guidance.last_steps=-1",
     "nojerk model=checkpoint=models/consistency-nojerk.ckpt",
     "nojerk model, no smoothing=checkpoint=models/consistency-nojerk.ckpt,smoothing.modes=0",
     f"paper-faithful model + paper inference=checkpoint={PAPER_CKPT},"
-    "smoothing.modes=0,refine.enabled=false",
+    "smoothing.modes=0,refine.enabled=false,consistency_guidance.last_steps=-1",
     f"paper-faithful model + default inference=checkpoint={PAPER_CKPT}",
 )
 COLUMNS = (
