@@ -125,7 +125,8 @@ trainer:                        # the Lightning Trainer of train and distill
 train:
   seed: 42
   batch_size: 64
-  max_epochs: 60
+  max_epochs: 120               # ~1,900 optimiser steps: 15x smoother selections than 60
+                                #   at the same success (reports/learning_curve.md)
   max_steps: -1
   lr: 2.0e-4
   weight_decay: 0.0

@@ -12,7 +12,7 @@ from hatraj.data.metrics import (
     select_best,
 )
 from hatraj.data.scene import Scene
-from hatraj.evaluation.evaluate import relative_claims, summarize
+from hatraj.evaluation.evaluate import relative_claims, smoother_share, summarize
 from hatraj.planner.selection import check_and_select
 from hatraj.robot.kinematics import forward_kinematics
 
@@ -105,3 +105,40 @@ def test_check_and_select_and_failed_scene_summary(collision, params):
     assert s["success_strict"] == 0.0 and s["joint_jerk_strict"] is None
     claims = relative_claims({"diffusion_jerk": s, "diffusion_nojerk": s})
     assert claims["diffusion_joint_jerk_reduction_pct_strict"] is None
+
+
+def test_jerk_claims_paired_and_median() -> None:
+    """Medians and the paired share resist one rough scene; ratios of means do not."""
+
+    def row(method: str, sid: str, jerk: float) -> dict:
+        r = {
+            "method": method,
+            "scene_id": sid,
+            "time_ms": 1.0,
+            "n_candidates": 1,
+            "n_pass_paper": 1,
+            "n_pass_strict": 1,
+            "success_paper": True,
+            "success_strict": True,
+        }
+        for c in ("paper", "strict"):
+            for k in ("manipulability", "ee_jerk", "ee_path", "min_clearance"):
+                r[f"{k}_{c}"] = 1.0
+            r[f"joint_jerk_{c}"] = jerk
+        return r
+
+    # jerk variant smoother on 3 of 4 scenes, but one scene is 100x rougher
+    a = [row("consistency_jerk", s, j) for s, j in zip("abcd", (1.0, 1.0, 1.0, 1000.0))]
+    b = [row("consistency_nojerk", s, j) for s, j in zip("abcd", (2.0, 2.0, 2.0, 10.0))]
+    b.append(row("consistency_nojerk", "e", 0.0))  # not solved by the other: not paired
+    rows = a + b
+    summary = {
+        m: summarize([r for r in rows if r["method"] == m])
+        for m in ("consistency_jerk", "consistency_nojerk")
+    }
+    assert summary["consistency_jerk"]["joint_jerk_median_strict"] == 1.0
+    claims = relative_claims(summary, rows)
+    assert claims["consistency_joint_jerk_reduction_pct_strict"] < 0  # the mean says rougher
+    assert claims["consistency_joint_jerk_median_reduction_pct_strict"] == 50.0
+    assert claims["consistency_jerk_joint_jerk_smoother_scenes_pct_strict"] == 75.0
+    assert smoother_share(rows, "consistency_jerk", "missing", "joint_jerk_strict") is None

@@ -49,6 +49,7 @@ __all__ = [
     "run_baseline",
     "run_evaluate",
     "run_learned",
+    "smoother_share",
     "summarize",
 ]
 
@@ -239,6 +240,11 @@ def _mean(values: list[float]) -> float | None:
     return float(np.mean(v)) if v else None
 
 
+def _median(values: list[float]) -> float | None:
+    v = [x for x in values if x == x]
+    return float(np.median(v)) if v else None
+
+
 def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     """Aggregate one method's per-scene rows (failed scenes excluded from quality means)."""
     if not rows:
@@ -258,6 +264,8 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     for crit in ("paper", "strict"):
         for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
             out[f"{k}_{crit}"] = _mean([r[f"{k}_{crit}"] for r in rows])
+        for k in ("joint_jerk", "ee_jerk"):
+            out[f"{k}_median_{crit}"] = _median([r[f"{k}_{crit}"] for r in rows])
     for k in ("raw_position_error_median", "raw_orientation_error_deg_median"):
         vals = [r[k] for r in rows if k in r and r[k] == r[k]]
         out[k] = float(np.median(vals)) if vals else None
@@ -276,8 +284,27 @@ def _pct(a: float | None, b: float | None) -> float | None:
     return 100.0 * (a / b - 1.0)
 
 
-def relative_claims(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, float | None]:
-    """The paper's relative numbers, recomputed from this run (strict selection)."""
+def smoother_share(rows: list[dict[str, Any]], a: str, b: str, key: str) -> float | None:
+    """% of the scenes where both ``a`` and ``b`` succeeded on which ``a``'s ``key`` is lower.
+
+    A paired comparison on the same scenes: unlike a ratio of means, a few rough scenes cannot
+    decide it (ties count half)."""
+    va = {r["scene_id"]: r[key] for r in rows if r["method"] == a and r[key] == r[key]}
+    vb = {r["scene_id"]: r[key] for r in rows if r["method"] == b and r[key] == r[key]}
+    common = sorted(set(va) & set(vb))
+    if not common:
+        return None
+    wins = [1.0 if va[i] < vb[i] else 0.5 if va[i] == vb[i] else 0.0 for i in common]
+    return 100.0 * float(np.mean(wins))
+
+
+def relative_claims(
+    summary: Mapping[str, Mapping[str, Any]], rows: list[dict[str, Any]] | None = None
+) -> dict[str, float | None]:
+    """The paper's relative numbers, recomputed from this run (strict and paper selection).
+
+    ``*_reduction_pct_*``: from the means (the paper's numbers); ``*_median_reduction_*``:
+    from per-scene medians; ``*_smoother_scenes_pct``: paired share of scenes (``rows``)."""
     g = {m: summary.get(m, {}) for m in METHOD_LABELS}
 
     def val(m: str, k: str) -> float | None:
@@ -295,6 +322,14 @@ def relative_claims(summary: Mapping[str, Mapping[str, Any]]) -> dict[str, float
                 out[f"consistency_{v}_vs_teacher_{kind}_change_pct_{crit}"] = _pct(
                     val(f"consistency_{v}", k), val(f"diffusion_{v}", k)
                 )
+            km = f"{kind}_median_{crit}"
+            for fam in ("diffusion", "consistency"):
+                red = _pct(val(f"{fam}_jerk", km), val(f"{fam}_nojerk", km))
+                out[f"{fam}_{kind}_median_reduction_pct_{crit}"] = None if red is None else -red
+                if rows is not None:
+                    out[f"{fam}_jerk_{kind}_smoother_scenes_pct_{crit}"] = smoother_share(
+                        rows, f"{fam}_jerk", f"{fam}_nojerk", k
+                    )
     for v in ("jerk", "nojerk"):
         red = _pct(val(f"consistency_{v}", "time_ms_mean"), val(f"diffusion_{v}", "time_ms_mean"))
         out[f"inference_time_reduction_pct_{v}"] = None if red is None else -red
@@ -381,4 +416,6 @@ def run_evaluate(
         rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress)
     summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}
     summary = {m: s for m, s in summary.items() if s.get("scenes", 0) > 0}
-    return EvaluationRun(summary, relative_claims(summary), rows, models, scenes, str(device))
+    return EvaluationRun(
+        summary, relative_claims(summary, rows), rows, models, scenes, str(device)
+    )

@@ -16,7 +16,9 @@ _ROWS = [
     ("pass_rate_strict", "Candidate pass rate (strict)", "%"),
     ("manipulability_{c}", "Manipulability", "–"),
     ("joint_jerk_{c}", "Joint jerk", "rad²/s⁶"),
+    ("joint_jerk_median_{c}", "Joint jerk, per-scene median", "rad²/s⁶"),
     ("ee_jerk_{c}", "EE jerk", "m²/s⁶"),
+    ("ee_jerk_median_{c}", "EE jerk, per-scene median", "m²/s⁶"),
     ("ee_path_{c}", "EE path length", "m"),
     ("min_clearance_{c}", "Minimum clearance", "m"),
 ]
@@ -66,7 +68,9 @@ def table_columns(summary: Mapping[str, Mapping[str, Any]], labels: Mapping[str,
         "pass_rate_strict",
         "manipulability_strict",
         "joint_jerk_strict",
+        "joint_jerk_median_strict",
         "ee_jerk_strict",
+        "ee_jerk_median_strict",
         "ee_path_strict",
         "min_clearance_strict",
     ]
@@ -108,9 +112,10 @@ def markdown_tables(
         "### Table III — All methods (strict selection)",
         "",
         "| Method | Scenes | Time mean (ms) | Time p95 (ms) | Success paper (%) | "
-        "Success strict (%) | Manipulability | Joint jerk | EE jerk | EE path (m) | "
+        "Success strict (%) | Manipulability | Joint jerk | Joint jerk median | EE jerk | "
+        "EE path (m) | "
         "Min clearance (m) |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for m, s in summary.items():
         vals = [
@@ -123,6 +128,7 @@ def markdown_tables(
                 "success_strict",
                 "manipulability_strict",
                 "joint_jerk_strict",
+                "joint_jerk_median_strict",
                 "ee_jerk_strict",
                 "ee_path_strict",
                 "min_clearance_strict",
@@ -169,6 +175,13 @@ def markdown_tables(
     for k, v in claims.items():
         ref = f" [{paper[k]}]" if k in paper else ""
         out.append(f"- `{k}`: {format_value(v)} %{ref}")
+    out += [
+        "",
+        "`*_reduction_pct_*`: from the means over successful scenes (the paper's definition); "
+        "`*_median_reduction_pct_*`: from per-scene medians; `*_smoother_scenes_pct_*`: share "
+        "of the scenes both variants solved on which the jerk variant is the smoother one "
+        "(paired; 50 = no difference).",
+    ]
     out.append("")
     return "\n".join(out)
 
