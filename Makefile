@@ -13,16 +13,16 @@ $(STAMP): pyproject.toml $(LOCK)
 	@# keep an existing torch (e.g. a CUDA build); otherwise take the CPU wheel
 	$(PY) -c "import torch" 2>/dev/null || $(PY) -m pip install -q $(TORCH_CPU)
 	@# every other package at the version of the lock (pip constraints: exact pins)
-	$(PY) -m pip install -q -c $(LOCK) -e ".[dev]"
+	$(PY) -m pip install -q -c $(LOCK) -e ".[dev,ray]"
 	touch $(STAMP)
 
-# Refresh the lock: resolve pyproject.toml (with the dev extra) in a fresh venv, pin all.
+# Refresh the lock: resolve pyproject.toml (with the dev and ray extras) in a fresh venv.
 lock:
 	rm -rf build/lock-venv
 	python3 -m venv build/lock-venv
 	build/lock-venv/bin/python -m pip install -q --upgrade pip
 	build/lock-venv/bin/python -m pip install -q $(TORCH_CPU)
-	build/lock-venv/bin/python -m pip install -q -e ".[dev]"
+	build/lock-venv/bin/python -m pip install -q -e ".[dev,ray]"
 	{ echo "# pip constraints for 'make install', written by 'make lock' (do not edit):"; \
 	  echo "# every package pyproject.toml resolves to, torch excepted (the Makefile pins it)"; \
 	  build/lock-venv/bin/python -m pip freeze --exclude-editable \

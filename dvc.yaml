@@ -28,6 +28,7 @@ stages:
     - generate.shortcut
     - generate.smooth_bspline
     - generate.resample
+    - viewer
     outs:
     - data/generated:
         persist: true
@@ -150,8 +151,12 @@ stages:
     - generate.rrtstar_range
     - generate.goal_bias
     - generate.resample
+    - viewer
     outs:
     - reports/per_scene.parquet
+    - reports/viewer          # interactive 3-D viewers (offline HTML), viewer.scenes scenes
+    - reports/success_vs_candidates.csv:
+        cache: false
     - reports/tables.md:
         cache: false
     metrics:
@@ -168,3 +173,12 @@ stages:
         cache: false
     - reports/figures/comparison.png:
         cache: false
+
+# the success-vs-candidates curve of the learned methods (`dvc plots show` / `dvc plots diff`)
+plots:
+- reports/success_vs_candidates.csv:
+    x: candidates
+    y: [consistency_jerk, consistency_nojerk, diffusion_jerk, diffusion_nojerk]
+    title: Strict success vs sampled candidates
+    x_label: candidates per scene
+    y_label: strict success (%)

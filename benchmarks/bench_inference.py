@@ -4,6 +4,7 @@ Default-config networks (random weights: timing does not depend on them) on one 
 scene: 200-step guided DDPM vs 4-step guided consistency sampling of 150 candidates, the full
 planner call (sampling + guidance + checks + selection), a batched call, and where the time
 goes. Usage: python benchmarks/bench_inference.py [--device cpu|cuda] [--scenes 8]
+[--params configs/paper.yaml] (the paper-scale network and batch: docs/paper_scale.md)
 """
 
 from __future__ import annotations
@@ -46,9 +47,10 @@ def main() -> None:
     ap.add_argument("--device", default="cuda" if torch.cuda.is_available() else "cpu")
     ap.add_argument("--scenes", type=int, default=8)
     ap.add_argument("--reps", type=int, default=5)
+    ap.add_argument("--params", default="params.yaml")
     args = ap.parse_args()
     dev = torch.device(args.device)
-    params = load_params()
+    params = load_params(args.params)
     collision = make_collision_model(params)
     T = params["generate"]["horizon"]
     hp = {k: params[k] for k in HPARAM_SECTIONS}

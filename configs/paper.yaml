@@ -19,6 +19,7 @@ collision:
   capsules_per_link: 4          # fast model: capsules fitted to each link's collision mesh
   capsule_padding: 0.0          # m on every fitted capsule (they enclose the mesh exactly)
   mesh_max_edge: 0.01           # m, triangles subdivided to this before fitting
+  fit_cuts: [0.2, 0.35, 0.5, 0.65, 0.8]  # quantiles where a link's triangles may be split
   exact_check: true             # verdicts on the real meshes (coal), capsules as pre-filter
   exact_band: 0.02              # m: a capsule failure less than this below the clearance
                                 #   is re-decided on the meshes (0 = capsules alone)
@@ -70,6 +71,8 @@ generate:
   shortcut: false               # OMPL PathSimplifier.reduceVertices on the raw path
   smooth_bspline: false         # OMPL PathSimplifier.smoothBSpline (each change checked)
   resample: keep_vertices       # keep the planner's vertices (valid stays valid) | uniform
+  backend: local                # local (process pool) | ray (cluster at RAY_ADDRESS, README)
+  max_retries: 3                # ray: a shard whose worker dies is rerun up to this often
 
 split:
   train: 42000                  # paper: 42,000
@@ -174,3 +177,9 @@ evaluate:
   rrtconnect_iterations: 5000
   device: auto
   figures: true
+  success_at: [1, 10, 50, 150]   # strict success also with only the first n candidates
+
+viewer:                         # interactive 3-D viewer: hatraj show --html, reports/viewer/
+  scenes: 2                     # test scenes evaluate writes a viewer for (every method in each)
+  mesh_cell: 0.01               # m: visual meshes simplified by vertex clustering to this cell
+  capsule_segments: 16          # facets around each drawn capsule

@@ -12,12 +12,17 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from hatraj.core.config import check_params, load_params
-from hatraj.core.io import write_json_atomic
+from hatraj.core.config import ViewerConfig, check_params, from_params, load_params
+from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.core.progress import StageProgress
 from hatraj.data.dataset import read_table, trajectories
 from hatraj.data.scene import scene_to_dict
-from hatraj.evaluation.evaluate import METHOD_LABELS, evaluation_context, run_evaluate
+from hatraj.evaluation.evaluate import (
+    METHOD_LABELS,
+    evaluation_context,
+    run_evaluate,
+    success_vs_candidates,
+)
 from hatraj.evaluation.figures import (
     chain_figure,
     comparison_figure,
@@ -26,6 +31,7 @@ from hatraj.evaluation.figures import (
     scene_figure,
 )
 from hatraj.evaluation.report import flat_metrics, markdown_tables, table_columns
+from hatraj.evaluation.viewer import viewer_html, write_viewer
 from hatraj.learning.condition import Condition
 from hatraj.robot.factory import make_collision_model
 from hatraj.sampling import constraint_cost, sample
@@ -40,7 +46,36 @@ SECTIONS = (
     "jerk",
     "ik",
     "generate",
+    "viewer",
 )
+
+
+def _viewers(run, params, collision, out: Path) -> list[Path]:
+    """One interactive viewer per scene of the first ``viewer.scenes`` test scenes, with the
+    strictly selected trajectory of every method (``reports/viewer/<scene_id>.html``)."""
+    cfg = from_params(ViewerConfig, params["viewer"], "viewer")
+    for old in out.glob("*.html"):
+        old.unlink()  # a shorter list this run must not leave last run's pages behind
+    paths = []
+    for scene in run.scenes[: cfg.scenes]:
+        plans = {
+            METHOD_LABELS.get(r["method"], r["method"]): None
+            if r["trajectory_strict"] is None
+            else np.asarray(r["trajectory_strict"])
+            for r in run.rows
+            if r["scene_id"] == scene.scene_id
+        }
+        html = viewer_html(collision, scene, plans, float(params["jerk"]["dt"]), cfg)
+        paths.append(write_viewer(html, out / f"{scene.scene_id}.html"))
+    return paths
+
+
+def _curve_csv(rows: list[dict]) -> str:
+    cols = list(dict.fromkeys(k for r in rows for k in r))
+    lines = [",".join(cols)]
+    for r in rows:
+        lines.append(",".join("" if r.get(c) is None else f"{r[c]:g}" for c in cols))
+    return "\n".join(lines) + "\n"
 
 
 def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
@@ -108,9 +143,13 @@ def main() -> None:
     tmp = reports / f".per_scene.parquet.tmp-{os.getpid()}"
     pq.write_table(per_scene, tmp)
     os.replace(tmp, reports / "per_scene.parquet")
+    write_text_atomic(
+        _curve_csv(success_vs_candidates(run.summary)), reports / "success_vs_candidates.csv"
+    )
     figures = []
     if evaluation_context(params)["cfg"].figures:
         figures = _figures(run, params, collision, test_path, reports / "figures")
+    viewers = _viewers(run, params, collision, reports / "viewer")
 
     import mlflow
 
@@ -142,6 +181,9 @@ def main() -> None:
         mlflow.log_artifact(str(reports / "tables.md"))
         for f in figures:
             mlflow.log_artifact(str(f), "figures")
+        for f in viewers:  # the MLflow UI shows HTML artifacts inline
+            mlflow.log_artifact(str(f), "viewer")
+        mlflow.log_artifact(str(reports / "success_vs_candidates.csv"))
         # the consistency planner as a servable pyfunc model (models:/hatraj-planner/latest)
         log_planner_model(
             Path(args.models) / "consistency-jerk.ckpt",

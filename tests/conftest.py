@@ -39,6 +39,8 @@ def shrink(params: dict) -> dict:
             device="cpu",
             baselines=["ik_line", "rrtconnect"],
         )
+    if "viewer" in p:
+        p["viewer"].update(scenes=1)
     return p
 
 

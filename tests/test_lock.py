@@ -31,7 +31,8 @@ def lock_pins() -> dict[str, Version]:
 def test_every_dependency_of_pyproject_is_pinned_within_its_range():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
     reqs = [Requirement(r) for r in project["dependencies"]]
-    reqs += [Requirement(r) for r in project["optional-dependencies"]["dev"]]
+    for extra in ("dev", "ray"):  # make install installs both
+        reqs += [Requirement(r) for r in project["optional-dependencies"][extra]]
     pins = lock_pins()
     for req in reqs:
         name = canonicalize_name(req.name)

@@ -63,6 +63,13 @@ def test_tiny_dvc_repro_all_stages(tmp_path, params):
         assert (repo / f"reports/figures/{f}.png").stat().st_size > 1000
     for f in ("diffusion-jerk", "diffusion-nojerk", "consistency-jerk", "consistency-nojerk"):
         assert (repo / f"models/{f}.ckpt").is_file()
+    viewers = sorted((repo / "reports/viewer").glob("*.html"))
+    assert len(viewers) == params["viewer"]["scenes"]
+    assert "hatraj-data" in viewers[0].read_text()
+    curve = (repo / "reports/success_vs_candidates.csv").read_text().splitlines()
+    assert curve[0].startswith("candidates,") and "consistency_jerk" in curve[0]
+    counts = [int(line.split(",")[0]) for line in curve[1:]]
+    assert counts == sorted(params["evaluate"]["success_at"])
     gen = json.loads((repo / "reports/generate.json").read_text())
     split = json.loads((repo / "reports/split.json").read_text())
     assert gen["scenes"] == params["generate"]["n_scenes"]

@@ -77,32 +77,85 @@ def _plan(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hatraj.core.config import load_params
+    from hatraj.core.config import ConfigError, ViewerConfig, from_params, load_params
     from hatraj.data.scene import SceneError, load_scenes
-    from hatraj.evaluation.figures import save_figure, scene_figure
-    from hatraj.robot.factory import make_collision_model
 
     try:
         items = load_scenes(args.scene)
     except (OSError, SceneError) as exc:
         _err(str(exc))
         return 2
-    scene = items[0]
-    if isinstance(scene, SceneError):
-        _err(str(scene))
+    bad = [it for it in items if isinstance(it, SceneError)]
+    if bad:
+        _err(str(bad[0]))
         return 2
+    if args.scene_id is None:
+        scene = items[0]
+    else:
+        match = [it for it in items if it.scene_id == args.scene_id]
+        if not match:
+            _err(f"{args.scene}: no scene with id '{args.scene_id}'")
+            return 2
+        scene = match[0]
     traj = None
     if args.result:
-        for line in Path(args.result).read_text().splitlines():
-            r = json.loads(line)
-            if r.get("scene_id") == scene.scene_id and r.get("trajectory"):
-                traj = np.asarray(r["trajectory"], float)
+        try:
+            lines = Path(args.result).read_text().splitlines()
+        except OSError as exc:
+            _err(str(exc))
+            return 2
+        for n, line in enumerate(lines, 1):
+            if not line.strip():
+                continue
+            try:
+                r = json.loads(line)
+            except json.JSONDecodeError as exc:
+                _err(f"{args.result}:{n}: not JSON ({exc.msg})")
+                return 2
+            if isinstance(r, dict) and r.get("scene_id") == scene.scene_id and r.get("trajectory"):
+                traj = np.asarray(r["trajectory"], dtype=object)
+                try:
+                    traj = traj.astype(float)
+                except (TypeError, ValueError):
+                    traj = None
+                if traj is None or traj.ndim != 2 or traj.shape[1] != 6:
+                    shape = "ragged" if traj is None else list(traj.shape)
+                    _err(
+                        f"{args.result}:{n}: 'trajectory' of scene '{scene.scene_id}' must "
+                        f"be a [T, 6] list of joint angles (rad), got {shape}"
+                    )
+                    return 2
         if traj is None:
             _err(f"{args.result}: no trajectory for scene '{scene.scene_id}'")
             return 2
-    collision = make_collision_model(load_params(args.params))
-    path = save_figure(scene_figure(collision, scene, traj), args.out)
-    print(f"hatraj show: {path}")
+    try:
+        params = load_params(args.params)
+        viewer_cfg = from_params(ViewerConfig, params.get("viewer"), "viewer")
+        dt = float(params["jerk"]["dt"])
+    except (OSError, ConfigError, KeyError, TypeError, ValueError) as exc:
+        _err(f"{args.params}: {exc}")
+        return 2
+    from hatraj.robot.factory import make_collision_model
+
+    collision = make_collision_model(params)
+    png = args.out if args.out is not None or args.html is None else "scene.png"
+    if args.html is not None:
+        from hatraj.evaluation.viewer import viewer_html, write_viewer
+
+        label = "plan" if traj is None else Path(args.result).stem
+        try:
+            html = viewer_html(
+                collision, scene, {label: traj} if traj is not None else {}, dt, viewer_cfg
+            )
+        except ValueError as exc:
+            _err(f"{args.result}: {exc}")
+            return 2
+        print(f"hatraj show: {write_viewer(html, args.html)}")
+    if png is not None:
+        from hatraj.evaluation.figures import save_figure, scene_figure
+
+        path = save_figure(scene_figure(collision, scene, traj), png)
+        print(f"hatraj show: {path}")
     return 0
 
 
@@ -161,11 +214,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--params", default="params.yaml")
     p.add_argument("--out", required=True, help="results JSONL, one line per scene")
     p.set_defaults(func=_plan)
-    s = sub.add_parser("show", help="draw a scene (and a planned trajectory) to PNG")
-    s.add_argument("scene")
-    s.add_argument("result", nargs="?", default=None)
+    s = sub.add_parser(
+        "show", help="draw a scene (and a planned trajectory): PNG, or an interactive HTML viewer"
+    )
+    s.add_argument("scene", help="scene JSON or JSONL file")
+    s.add_argument("result", nargs="?", default=None, help="results JSONL of `hatraj plan`")
+    s.add_argument("--scene-id", default=None, help="which scene of a JSONL file (default: first)")
     s.add_argument("--params", default="params.yaml")
-    s.add_argument("--out", default="scene.png")
+    s.add_argument("--out", default=None, help="PNG path (default scene.png unless --html)")
+    s.add_argument("--html", default=None, help="interactive 3-D viewer, one offline HTML file")
     s.set_defaults(func=_show)
     args = ap.parse_args(argv)
     if getattr(args, "candidates", None) is not None and args.candidates < 1:

@@ -1,90 +1,50 @@
-import coal
+"""Drawing geometry: capsule meshes and vertex clustering."""
+
+from __future__ import annotations
+
+from collections import Counter
+
 import numpy as np
 import pytest
-import torch
 
-from hatraj.robot.geometry import (
-    capsule_distance,
-    fit_enclosing_capsule,
-    point_capsule_distance,
-    segment_distance,
-)
+from hatraj.robot.geometry import capsule_mesh, cluster_vertices, point_capsule_distance
 
 
-def _coal_capsule(p1, p2, r):
-    axis = p2 - p1
-    length = float(np.linalg.norm(axis))
-    z = axis / length if length > 0 else np.array([0.0, 0.0, 1.0])
-    x = np.cross(z, [1.0, 0.0, 0.0])
-    if np.linalg.norm(x) < 1e-6:
-        x = np.cross(z, [0.0, 1.0, 0.0])
-    x /= np.linalg.norm(x)
-    R = np.stack([x, np.cross(z, x), z], axis=1)
-    return coal.Capsule(r, length), coal.Transform3s(R, 0.5 * (p1 + p2))
-
-
-def test_capsule_distance_matches_coal():
-    rng = np.random.default_rng(0)
-    checked = 0
-    for _ in range(300):
-        p1, q1, p2, q2 = rng.uniform(-0.5, 0.5, (4, 3))
-        r1, r2 = rng.uniform(0.02, 0.1, 2)
-        ours = float(capsule_distance(p1, q1, r1, p2, q2, r2))
-        g1, t1 = _coal_capsule(p1, q1, r1)
-        g2, t2 = _coal_capsule(p2, q2, r2)
-        res = coal.DistanceResult()
-        ref = coal.distance(g1, t1, g2, t2, coal.DistanceRequest(), res)
-        if ref > 0:  # coal reports penetration depth differently; compare separated pairs
-            assert ours == pytest.approx(ref, abs=1e-6)
-            checked += 1
-        else:
-            assert ours <= 1e-6
-    assert checked > 200
-
-
-def test_segment_distance_special_cases():
-    z = np.zeros(3)
-    ex, ey = np.eye(3)[0], np.eye(3)[1]
-    # parallel, overlapping
-    assert segment_distance(z, ex, ey, ey + ex) == pytest.approx(1.0)
-    # parallel, disjoint along the axis
-    assert segment_distance(z, ex, 3 * ex + ey, 4 * ex + ey) == pytest.approx(np.sqrt(5.0))
-    # point vs segment, point vs point
-    assert segment_distance(ey, ey, z, ex) == pytest.approx(1.0)
-    assert segment_distance(ey, ey, ex, ex) == pytest.approx(np.sqrt(2.0))
-    # crossing
-    assert segment_distance(-ex, ex, -ey + 0.2 * np.eye(3)[2], ey + 0.2 * np.eye(3)[2]) == (
-        pytest.approx(0.2)
+def test_capsule_mesh_lies_on_the_capsule_and_is_closed() -> None:
+    p1, p2, r = np.array([0.1, -0.2, 0.3]), np.array([0.4, 0.1, 0.9]), 0.07
+    v, f = capsule_mesh(p1, p2, r, 12)
+    d = point_capsule_distance(v, p1, p2, np.float64(r))
+    assert np.abs(d).max() < 1e-9  # every vertex on the surface
+    # both poles reached
+    assert np.linalg.norm(v - p1, axis=1).min() == pytest.approx(r, abs=1e-9)
+    assert np.linalg.norm(v - p2, axis=1).min() == pytest.approx(r, abs=1e-9)
+    # watertight up to the duplicated pole / equator vertices: merge coincident vertices,
+    # then every non-degenerate edge is shared by exactly two triangles
+    _, ids = np.unique(np.round(v, 9), axis=0, return_inverse=True)
+    t = ids.reshape(-1)[f]
+    t = t[(t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2])]
+    edges = Counter(
+        tuple(sorted(e))
+        for tri in t
+        for e in ((tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0]))
     )
+    assert set(edges.values()) == {2}
+    with pytest.raises(ValueError, match="segments"):
+        capsule_mesh(p1, p2, r, 2)
 
 
-def test_torch_gradients_finite_at_degenerate_and_parallel():
-    cases = [
-        ([0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]),  # parallel
-        ([0, 0, 0], [0, 0, 0], [0, 1, 0], [1, 1, 0]),  # point vs segment
-        ([0, 0, 0], [0, 0, 0], [0, 0, 0], [0, 0, 0]),  # coincident points
-        ([0, 0, 0], [1, 0, 0], [0, 0, 0], [1, 0, 0]),  # identical segments
-    ]
-    for c in cases:
-        pts = [torch.tensor(v, dtype=torch.float64, requires_grad=True) for v in c]
-        d = segment_distance(*pts)
-        d.backward()
-        for p in pts:
-            assert torch.isfinite(p.grad).all()
-    # numpy and torch agree
-    rng = np.random.default_rng(1)
-    a = rng.normal(size=(50, 4, 3))
-    ref = segment_distance(a[:, 0], a[:, 1], a[:, 2], a[:, 3])
-    t = torch.tensor(a)
-    np.testing.assert_allclose(segment_distance(t[:, 0], t[:, 1], t[:, 2], t[:, 3]).numpy(), ref)
-
-
-def test_fit_enclosing_capsule_contains_all_points():
-    rng = np.random.default_rng(2)
-    pts = rng.normal(size=(500, 3)) * [0.3, 0.05, 0.02] + [1.0, 2.0, 3.0]
-    p1, p2, r = fit_enclosing_capsule(pts, padding=0.0)
-    d = point_capsule_distance(pts, p1, p2, r)
-    assert d.max() <= 1e-9
-    assert np.linalg.norm(p2 - p1) > 0.5  # along the long axis
-    with pytest.raises(ValueError, match="points"):
-        fit_enclosing_capsule(np.zeros((1, 3)))
+def test_cluster_vertices_simplifies_within_a_cell(robot) -> None:
+    _, _, v, f = max(robot.visual_meshes, key=lambda m: len(m[2]))
+    cell = 0.01
+    v2, f2 = cluster_vertices(v, f, cell)
+    assert len(v2) < len(v) / 5 and len(f2) < len(f) / 5 and len(f2) > 100
+    # each merged vertex is the mean of vertices of one cell: within a cell diagonal of one
+    nearest = np.min(np.linalg.norm(v2[:, None] - v[None, ::7], axis=-1), axis=1)
+    assert nearest.max() < np.sqrt(3) * cell + 7e-3
+    assert f2.min() >= 0 and f2.max() < len(v2)
+    assert (f2[:, 0] != f2[:, 1]).all() and (f2[:, 1] != f2[:, 2]).all()
+    assert len(np.unique(np.sort(f2, axis=1), axis=0)) == len(f2)  # no duplicates
+    # the outline is kept: bounding boxes agree to a cell
+    assert np.abs(v2.min(0) - v.min(0)).max() < cell and np.abs(v2.max(0) - v.max(0)).max() < cell
+    with pytest.raises(ValueError, match="cell"):
+        cluster_vertices(v, f, 0.0)

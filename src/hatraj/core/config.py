@@ -36,6 +36,7 @@ __all__ = [
     "SplitConfig",
     "TrainConfig",
     "TrainerConfig",
+    "ViewerConfig",
     "check_params",
     "from_params",
     "load_params",
@@ -174,6 +175,7 @@ class CollisionConfig:
     capsules_per_link: int  # fast model: capsules fitted to each link's collision mesh
     capsule_padding: float  # m added to every fitted capsule's radius
     mesh_max_edge: float  # m, mesh triangles are subdivided to this edge length before fitting
+    fit_cuts: tuple[float, ...]  # quantiles where a capsule's triangle group may be split
     exact_check: bool  # verdicts (dataset, strict check, start) on the real meshes (coal)
     exact_band: float  # m: capsule failures this close below the clearance -> mesh decides
 
@@ -181,6 +183,11 @@ class CollisionConfig:
         _require(self.capsules_per_link >= 1, f"{name}.capsules_per_link", "must be >= 1")
         _require(self.capsule_padding >= 0, f"{name}.capsule_padding", "must be >= 0")
         _require(self.mesh_max_edge > 0, f"{name}.mesh_max_edge", "must be > 0 m")
+        _require(
+            len(self.fit_cuts) >= 1 and all(0 < c < 1 for c in self.fit_cuts),
+            f"{name}.fit_cuts",
+            "must be a non-empty list of quantiles in (0, 1)",
+        )
         _require(self.exact_band >= 0, f"{name}.exact_band", "must be >= 0 m (0 = capsules alone)")
         _require(0 < self.resolution <= 0.5, f"{name}.resolution", "must be in (0, 0.5] rad")
         _require(self.clearance >= 0, f"{name}.clearance", "must be >= 0")
@@ -282,8 +289,12 @@ class GenerateConfig:
     shortcut: bool  # OMPL PathSimplifier.reduceVertices (random shortcuts) on the raw path
     smooth_bspline: bool  # OMPL PathSimplifier.smoothBSpline (checked)
     resample: str  # keep_vertices (a valid path stays valid) | uniform (arc length)
+    backend: str  # local (process pool) | ray (tasks on the cluster at RAY_ADDRESS)
+    max_retries: int  # ray: a shard whose worker dies is rerun this many times
 
     def check(self, name: str) -> None:
+        _require(self.backend in ("local", "ray"), f"{name}.backend", "must be 'local' or 'ray'")
+        _require(self.max_retries >= 0, f"{name}.max_retries", "must be >= 0")
         _require(
             self.resample in ("keep_vertices", "uniform"),
             f"{name}.resample",
@@ -502,9 +513,15 @@ class EvaluateConfig:
     rrtconnect_iterations: int
     device: str  # "auto", "cpu" or "cuda"
     figures: bool
+    success_at: tuple[int, ...]  # strict success also reported with only the first n candidates
 
     def check(self, name: str) -> None:
         _require(self.n_candidates >= 1, f"{name}.n_candidates", "must be >= 1")
+        _require(
+            len(self.success_at) >= 1 and all(n >= 1 for n in self.success_at),
+            f"{name}.success_at",
+            "must be a non-empty list of candidate counts >= 1",
+        )
         _require(
             self.test_scenes == -1 or self.test_scenes >= 1,
             f"{name}.test_scenes",
@@ -568,6 +585,20 @@ class RefineConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ViewerConfig:
+    """``viewer:`` the interactive 3-D viewer (``hatraj show --html``, ``reports/viewer/``)."""
+
+    scenes: int  # test scenes evaluate writes a viewer for (all methods in each); 0 = none
+    mesh_cell: float  # m: the visual meshes are simplified by vertex clustering to this cell
+    capsule_segments: int  # facets around each drawn capsule
+
+    def check(self, name: str) -> None:
+        _require(self.scenes >= 0, f"{name}.scenes", "must be >= 0 (0 = no viewers)")
+        _require(self.mesh_cell > 0, f"{name}.mesh_cell", "must be > 0 (m)")
+        _require(self.capsule_segments >= 3, f"{name}.capsule_segments", "must be >= 3")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole ``params.yaml``: one typed section per component (the root model). Built by
     :func:`check_params`; every stage validates all of it first, so a bad value anywhere is
@@ -590,6 +621,7 @@ class Params:
     smoothing: SmoothingConfig
     refine: RefineConfig
     evaluate: EvaluateConfig
+    viewer: ViewerConfig
 
 
 def check_params(params: Mapping[str, Any]) -> Params:

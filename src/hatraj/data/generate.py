@@ -21,7 +21,7 @@ import multiprocessing as mp
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
@@ -56,7 +56,8 @@ def config_hash(params: Mapping[str, Any]) -> str:
     other params or other code."""
     sub = {k: params[k] for k in SECTIONS}
     sub = json.loads(json.dumps(sub))
-    sub["generate"].pop("workers", None)
+    for key in ("workers", "backend", "max_retries"):  # where it runs, not what it makes
+        sub["generate"].pop(key, None)
     h = hashlib.sha256(json.dumps(sub, sort_keys=True).encode())
     for path in module_closure("hatraj.data.generate"):  # the same closure dvc.yaml lists
         h.update(path.read_bytes())
@@ -228,6 +229,27 @@ def _worker(args: tuple[Mapping[str, Any], int, str, RobotCapsules]) -> dict[str
     return generate_shard(*args)
 
 
+def _run_shards(
+    params: Mapping[str, Any],
+    gen: GenerateConfig,
+    todo: list[int],
+    out_dir: Path,
+    caps: RobotCapsules,
+    workers: int,
+) -> Iterator[dict[str, Any]]:
+    """Shard stats as the shards finish, on the configured backend."""
+    if gen.backend == "ray":
+        from hatraj.data.ray_backend import ray_shards
+
+        yield from ray_shards(params, todo, str(out_dir), caps, gen.workers, gen.max_retries)
+        return
+    ctx = mp.get_context("spawn")
+    with ctx.Pool(workers, maxtasksperchild=1) as pool:
+        yield from pool.imap_unordered(
+            _worker, [(dict(params), s, str(out_dir), caps) for s in todo]
+        )
+
+
 def run_generate(
     params: Mapping[str, Any],
     out_dir: str | Path,
@@ -260,14 +282,14 @@ def run_generate(
     resumed = len(done)
     if todo:
         caps = make_collision_model(params).caps  # fitted once, not once per shard
-        ctx = mp.get_context("spawn")
-        with ctx.Pool(workers, maxtasksperchild=1) as pool:
-            for st in pool.imap_unordered(
-                _worker, [(dict(params), s, str(out_dir), caps) for s in todo]
-            ):
+        try:
+            for st in _run_shards(params, gen, todo, out_dir, caps, workers):
                 done[st["shard"]] = st
                 if progress is not None:
                     progress(st, len(done), n_shards)
+        finally:
+            for tmp in out_dir.glob(".shard-*.tmp-*"):  # left by a worker that was killed
+                tmp.unlink(missing_ok=True)
     wall = time.perf_counter() - t0
     return _report([done[s] for s in range(n_shards)], wall, workers, resumed, len(todo))
 

@@ -50,6 +50,7 @@ __all__ = [
     "run_evaluate",
     "run_learned",
     "smoother_share",
+    "success_vs_candidates",
     "summarize",
 ]
 
@@ -127,6 +128,8 @@ def _row(
         desc = _describe(collision, scene, cands[b], dt) if b >= 0 else {}
         for k in ("manipulability", "joint_jerk", "ee_jerk", "ee_path", "min_clearance"):
             row[f"{k}_{crit}"] = desc.get(k, float("nan"))
+        if crit == "strict":  # the selected trajectory [T, 6] rad, for viewers (None: failed)
+            row["trajectory_strict"] = cands[b].tolist() if b >= 0 else None
         row[f"position_error_{crit}"] = float(chk.pos_err[b]) if b >= 0 else float("nan")
         row[f"orientation_error_deg_{crit}"] = (
             math.degrees(float(chk.ang_err[b])) if b >= 0 else float("nan")
@@ -177,7 +180,7 @@ def run_learned(
         else:
             cands = _selected_candidates(res)
             row = _row(name, s, planner.collision, res.selection, cands, elapsed, planner.dt)
-            row.update(_success_at(res.selection, (1, 10, 50, 150)))
+            row.update(_success_at(res.selection, planner.eval_cfg.success_at))
             if res.selection_unrefined is not None:
                 row["success_strict_unrefined"] = res.selection_unrefined.best_strict >= 0
         row.update({f"timing_{k}_ms": v for k, v in res.timing_ms.items()})
@@ -275,6 +278,29 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         scale = 100.0 if k.startswith("success") else 1.0
         out[k] = scale * float(np.mean(vals)) if vals else None
     return out
+
+
+def success_vs_candidates(summary: Mapping[str, Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """Strict success (%) of each learned method when only the first n candidates are
+    sampled, n in 1, 10, 50, 150 (rows for a DVC plot: ``candidates`` + one column per
+    method)."""
+    counts = sorted(
+        {
+            int(k.rsplit("_", 1)[1])
+            for s in summary.values()
+            for k in s
+            if k.startswith("success_strict_at_")
+        }
+    )
+    return [
+        {"candidates": n}
+        | {
+            m: s.get(f"success_strict_at_{n}")
+            for m, s in summary.items()
+            if f"success_strict_at_{n}" in s
+        }
+        for n in counts
+    ]
 
 
 def _pct(a: float | None, b: float | None) -> float | None:

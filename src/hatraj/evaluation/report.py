@@ -137,10 +137,17 @@ def markdown_tables(
         out.append(f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |")
     diag = [
         ("success_strict_unrefined", "Strict before refinement (%)"),
-        ("success_strict_at_1", "Strict @1 (%)"),
-        ("success_strict_at_10", "Strict @10 (%)"),
-        ("success_strict_at_50", "Strict @50 (%)"),
-        ("success_strict_at_150", "Strict @150 (%)"),
+        *(
+            (f"success_strict_at_{n}", f"Strict @{n} (%)")
+            for n in sorted(
+                {
+                    int(k.rsplit("_", 1)[1])
+                    for v in summary.values()
+                    for k in v
+                    if k.startswith("success_strict_at_")
+                }
+            )
+        ),
         ("pass_rate_strict", "Candidate pass rate strict (%)"),
         ("raw_position_error_median", "Raw final pos. error (m)"),
         ("raw_orientation_error_deg_median", "Raw final orient. error (deg)"),

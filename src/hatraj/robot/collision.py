@@ -96,17 +96,23 @@ def self_collision_link_pairs(robot: UR5) -> list[tuple[str, str]]:
 
 @functools.lru_cache(maxsize=8)
 def _fitted_link_capsules(
-    robot: UR5, count: int, padding: float, max_edge: float
+    robot: UR5, count: int, padding: float, max_edge: float, cuts: tuple[float, ...]
 ) -> tuple[tuple[str, int, np.ndarray, np.ndarray, float], ...]:
     out = []
     for link, (joint, verts, tris) in robot.link_meshes.items():
-        for a, b, r in fit_capsule_set(verts, tris, count, padding, max_edge):
+        for a, b, r in fit_capsule_set(verts, tris, count, padding, max_edge, tuple(cuts)):
             out.append((link, joint, a, b, r))
     return tuple(out)
 
 
 def _fit_source(robot: UR5, cfg: CollisionConfig) -> tuple:
-    return (robot.digest, cfg.capsules_per_link, cfg.capsule_padding, cfg.mesh_max_edge)
+    return (
+        robot.digest,
+        cfg.capsules_per_link,
+        cfg.capsule_padding,
+        cfg.mesh_max_edge,
+        tuple(cfg.fit_cuts),
+    )
 
 
 def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
@@ -121,7 +127,11 @@ def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
     :func:`self_collision_link_pairs`.
     """
     fitted = _fitted_link_capsules(
-        robot, cfg.capsules_per_link, cfg.capsule_padding, cfg.mesh_max_edge
+        robot,
+        cfg.capsules_per_link,
+        cfg.capsule_padding,
+        cfg.mesh_max_edge,
+        tuple(cfg.fit_cuts),
     )
     names = [f[0] for f in fitted]
     joints = [f[1] for f in fitted]

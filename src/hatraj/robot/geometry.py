@@ -12,6 +12,8 @@ from hatraj.core.arrays import Array, xp
 
 __all__ = [
     "capsule_distance",
+    "capsule_mesh",
+    "cluster_vertices",
     "fit_capsule_set",
     "fit_enclosing_capsule",
     "point_capsule_distance",
@@ -197,3 +199,61 @@ def fit_capsule_set(
         groups[k : k + 1] = [a, b]
         splits[k : k + 1] = [best_split(*a), best_split(*b)]
     return [cap for _, cap in groups]
+
+
+def cluster_vertices(
+    vertices: np.ndarray, triangles: np.ndarray, cell: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Simplify a mesh for drawing by vertex clustering: the vertices of each ``cell``-sized
+    (m) grid cube merge into their mean; triangles that collapse are dropped. ``vertices
+    [V, 3]``, ``triangles [F, 3]`` -> ``(vertices [V', 3], triangles [F', 3])``."""
+    verts = np.asarray(vertices, dtype=float)
+    tris = np.asarray(triangles, dtype=np.int64)
+    if cell <= 0:
+        raise ValueError(f"cell must be > 0, got {cell}")
+    keys = np.floor(verts / cell).astype(np.int64)
+    _, label, counts = np.unique(keys, axis=0, return_inverse=True, return_counts=True)
+    label = label.reshape(-1)
+    merged = np.zeros((len(counts), 3))
+    np.add.at(merged, label, verts)
+    merged /= counts[:, None]
+    t = label[tris]
+    keep = (t[:, 0] != t[:, 1]) & (t[:, 1] != t[:, 2]) & (t[:, 0] != t[:, 2])
+    t = t[keep]
+    first = np.unique(np.sort(t, axis=1), axis=0, return_index=True)[1]
+    return merged, t[np.sort(first)]
+
+
+def capsule_mesh(
+    p1: np.ndarray, p2: np.ndarray, radius: float, segments: int = 16
+) -> tuple[np.ndarray, np.ndarray]:
+    """A triangle mesh of the capsule ``(p1 [3], p2 [3], radius)`` (m) for drawing:
+    ``segments`` facets around, ``segments // 2`` rings per end cap."""
+    p1, p2 = np.asarray(p1, dtype=float), np.asarray(p2, dtype=float)
+    if segments < 3:
+        raise ValueError(f"segments must be >= 3, got {segments}")
+    axis = p2 - p1
+    length = float(np.linalg.norm(axis))
+    z = axis / length if length > 1e-12 else np.array([0.0, 0.0, 1.0])
+    x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+    x /= np.linalg.norm(x)
+    y = np.cross(z, x)
+    rings = max(2, segments // 2)
+    # polar angle from -pi/2 (p1's pole) to pi/2 (p2's pole); the equator ring is doubled
+    lat = np.concatenate(
+        [np.linspace(-np.pi / 2, 0, rings + 1), np.linspace(0, np.pi / 2, rings + 1)]
+    )
+    centre = np.concatenate([np.zeros(rings + 1), np.ones(rings + 1)])
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    ring = np.cos(lat)[:, None, None] * (
+        np.cos(phi)[None, :, None] * x + np.sin(phi)[None, :, None] * y
+    )
+    pts = radius * (ring + np.sin(lat)[:, None, None] * z) + (p1 + centre[:, None, None] * axis)
+    verts = pts.reshape(-1, 3)
+    n_lat = len(lat)
+    i, j = np.meshgrid(np.arange(n_lat - 1), np.arange(segments), indexing="ij")
+    a = i * segments + j
+    b = i * segments + (j + 1) % segments
+    c, d = a + segments, b + segments
+    tris = np.concatenate([np.stack([a, b, d], -1), np.stack([a, d, c], -1)]).reshape(-1, 3)
+    return verts, tris

@@ -75,7 +75,7 @@ class UR5:
                 raise ConfigError(
                     f"params.yaml: robot.{key} = {path.name!r} not found in {path.parent}"
                 )
-        model, collision, _ = pin.buildModelsFromUrdf(
+        model, collision, visual = pin.buildModelsFromUrdf(
             str(self.urdf_path), package_dirs=[str(desc.parents[2])]
         )
         tool0 = model.getFrameId("tool0")
@@ -86,6 +86,7 @@ class UR5:
         )
         self.model = model
         self.collision_model = collision
+        self.visual_model = visual
         self.data = model.createData()
         if model.nq != DOF:
             raise ConfigError(f"params.yaml: robot.urdf has {model.nq} joints, expected {DOF}")
@@ -151,6 +152,25 @@ class UR5:
             )
             link = self.model.frames[go.parentFrame].name
             out[link] = (int(go.parentJoint), v, tris)
+        return out
+
+    @functools.cached_property
+    def visual_meshes(self) -> list[tuple[str, int, np.ndarray, np.ndarray]]:
+        """Visual meshes (the URDF's ``.dae`` files, as drawn by a viewer): ``(link, parent
+        joint 0..6, vertices [V, 3] m in the joint frame, triangles [F, 3])`` per link."""
+        out = []
+        for go in self.visual_model.geometryObjects:
+            geom = go.geometry
+            if not hasattr(geom, "vertices"):
+                continue
+            v = np.asarray(geom.vertices(), dtype=float) * np.asarray(go.meshScale)
+            M = go.placement
+            tris = np.array(
+                [[t[0], t[1], t[2]] for t in (geom.tri_indices(i) for i in range(geom.num_tris))],
+                dtype=np.int64,
+            )
+            link = self.model.frames[go.parentFrame].name
+            out.append((link, int(go.parentJoint), v @ M.rotation.T + M.translation, tris))
         return out
 
     @functools.cached_property
