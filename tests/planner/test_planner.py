@@ -235,3 +235,18 @@ def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_
         assert cli["trajectory"] is None
     else:
         np.testing.assert_allclose(np.asarray(cli["trajectory"]), api.trajectory, atol=1e-12)
+
+
+def test_a_checkpoint_from_before_a_collision_key_loads_with_its_trained_value(ckpts, tmp_path):
+    """collision.fit_cuts was added after format 2: older checkpoints get the cuts they were
+    fitted with (the then hard-coded quantiles), new ones carry their own."""
+    import torch
+
+    d, p = ckpts
+    ck = torch.load(d / "consistency-jerk.ckpt", map_location="cpu", weights_only=True)
+    assert "fit_cuts" in ck["hyper_parameters"]["collision"]  # new checkpoints store it
+    del ck["hyper_parameters"]["collision"]["fit_cuts"]
+    old = tmp_path / "old.ckpt"
+    torch.save(ck, old)
+    planner = Planner.load(old, "cpu", p)
+    assert planner.collision.cfg.fit_cuts == (0.2, 0.35, 0.5, 0.65, 0.8)

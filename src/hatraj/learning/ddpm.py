@@ -118,6 +118,19 @@ def check_checkpoint_fits(hp: Mapping[str, Any], robot_digest: str, path: str | 
         )
 
 
+# Keys added to a stored params section after checkpoint format 2 was fixed, each with the
+# value that every checkpoint written before the key existed was trained with.
+_ADDED_KEYS: dict[str, dict[str, Any]] = {
+    "collision": {"fit_cuts": [0.2, 0.35, 0.5, 0.65, 0.8]},  # hard-coded before 2026-12-15
+}
+
+
+def stored_section(hp: Mapping[str, Any], name: str) -> dict[str, Any]:
+    """Section ``name`` of a checkpoint's stored params, keys added since it was written
+    filled with the value it was trained with (so a format-2 checkpoint stays loadable)."""
+    return {**_ADDED_KEYS.get(name, {}), **dict(hp[name])}
+
+
 def safe_load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:
     """``torch.load`` with ``weights_only=True`` (tensors and plain containers only: a
     crafted pickle cannot run code); anything else is refused with a clear error."""

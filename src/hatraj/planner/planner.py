@@ -38,7 +38,7 @@ from hatraj.core.config import (
 from hatraj.data.scene import Scene, SceneError
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel
-from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint
+from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
 from hatraj.planner.baselines import baseline_planner
 from hatraj.planner.refinement import refine_trajectories
 from hatraj.planner.selection import Selection, check_and_select, min_clearance
@@ -178,7 +178,7 @@ class Planner:
             if key not in p:
                 raise ConfigError(f"params: section '{key}' is needed by the planner")
         ip = dict(p)
-        ip.update(robot=hp["robot"], collision=hp["collision"])
+        ip.update(robot=hp["robot"], collision=stored_section(hp, "collision"))
         collision = make_collision_model(ip)
         if "distill" in hp:
             cm = ConsistencyModel.from_checkpoint(path).to(dev)
