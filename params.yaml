@@ -108,7 +108,8 @@ jerk:
   manip_gain: 1.0               # w_manip = 1 + gain * exp(-m / scale)
   manip_scale: 0.05
   joint_floor: 0.05             # m/rad added to Jacobian column norms
-  alpha_bar_weighting: true     # weight each sample's jerk by alpha_bar_k
+  alpha_bar_weighting: true     # weight each sample's jerk by alpha_bar_k ** alpha_bar_power
+  alpha_bar_power: 1.0          #   (reports/jerk_weight.md)
 
 guidance:
   scale: 0.5                    # eta at the cleanest step (normalized units); 0 = off

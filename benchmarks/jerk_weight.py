@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 import torch
+import yaml
 
 from hatraj.core.config import load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
@@ -76,8 +77,21 @@ def main() -> None:
     ap.add_argument("--work", default="build/jerk_weight")
     ap.add_argument("--out", default="reports/jerk_weight")
     ap.add_argument("--append", action="store_true", help="add the rows to --out's table")
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        help="SECTION.KEY=YAML_VALUE for the trained teachers, e.g. jerk.alpha_bar_power=4",
+    )
     args = ap.parse_args()
     base = load_params()
+    overrides = {}
+    for item in args.set:
+        key, value = item.split("=", 1)
+        section, name = key.split(".", 1)
+        if section not in base or name not in base[section]:
+            ap.error(f"--set {item}: no key {key} in params.yaml")
+        overrides[(section, name)] = yaml.safe_load(value)
     reuse = {float(r.split("=", 1)[0]): r.split("=", 1)[1] for r in args.reuse}
     splits = Path(args.splits)
     scenes = load_test_scenes(splits / "test.parquet", args.scenes)
@@ -86,10 +100,13 @@ def main() -> None:
     results: list[dict[str, Any]] = []
     for lam in args.lam:
         tag = f"lam{lam:g}" + (f"-s{args.steps}" if args.steps > 0 else "")
+        tag += "".join(f"-{n}{v}" for (_, n), v in overrides.items())
         ckpt = Path(reuse.get(lam, Path(args.work) / f"diffusion-{tag}.ckpt"))
         if not ckpt.exists():
             p = copy.deepcopy(base)
             p["jerk"]["lambda_jerk"] = lam
+            for (section, name), value in overrides.items():
+                p[section][name] = value
             if args.steps > 0:
                 p["train"].update(max_steps=args.steps, max_epochs=100_000)  # steps decide
             print(f"[lambda {lam:g}] training the teacher", flush=True)
@@ -107,6 +124,7 @@ def main() -> None:
         steps = int(torch.load(ckpt, map_location="cpu", weights_only=True)["global_step"])
         row = {
             "lambda_jerk": lam,
+            "overrides": "" if lam in reuse else " ".join(args.set),
             "teacher_steps": steps,
             "checkpoint": str(ckpt),
             "val_mse": val_mse(teacher, splits, base["train"]["seed"]),
@@ -137,13 +155,15 @@ def main() -> None:
         "",
         "Rerun (in order): " + "; ".join(f"`{c}`" for c in cmds),
         "",
-        "| lambda_jerk | teacher steps | checkpoint | val MSE | raw joint jerk (median) | "
-        "smoothed joint jerk (median) | smoothed joint jerk (p10) | smoothed EE jerk (median) |",
-        "|---:|---:|---|---:|---:|---:|---:|---:|",
+        "| lambda_jerk | other params | teacher steps | checkpoint | val MSE | "
+        "raw joint jerk (median) | smoothed joint jerk (median) | smoothed joint jerk (p10) | "
+        "smoothed EE jerk (median) |",
+        "|---:|---|---:|---|---:|---:|---:|---:|---:|",
     ]
     for r in results:
         lines.append(
-            f"| {r['lambda_jerk']:g} | {r['teacher_steps']} | `{r['checkpoint']}` | "
+            f"| {r['lambda_jerk']:g} | {r.get('overrides') or '–'} | {r['teacher_steps']} | "
+            f"`{r['checkpoint']}` | "
             f"{r['val_mse']:.4f} | "
             f"{r['raw_joint_jerk_median']:.3g} | {r['smoothed_joint_jerk_median']:.3g} | "
             f"{r['smoothed_joint_jerk_p10']:.3g} | {r['smoothed_ee_jerk_median']:.3g} |"

@@ -91,3 +91,28 @@ def test_train_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp
     assert lambda_for_variant(p, "nojerk") == 0.0
     with pytest.raises(ValueError, match="variant"):
         lambda_for_variant(p, "both")
+
+
+def test_jerk_term_weights_each_sample_by_alpha_bar_to_the_power(tiny_train_params, dm, robot):
+    """lambda * mean_b(alpha_bar_k ** p * lossJerk_b): a higher power mutes the noisy steps."""
+    from hatraj.learning.ddpm import jerk_term
+    from hatraj.learning.losses import jerk_loss
+
+    batch = collate_scenes([dm.train_ds[i] for i in range(4)])
+    cond = Condition.from_batch(batch)
+    x0 = torch.randn(4, dm.horizon, 6)
+    k = torch.tensor([0, 5, 10, 19])
+    terms = {}
+    for power in (1.0, 4.0):
+        p = copy.deepcopy(tiny_train_params)
+        p["jerk"]["alpha_bar_power"] = power
+        module = _module(p, dm, robot, 1e-6)
+        terms[power] = float(jerk_term(module, x0, k, cond, {}))
+        q = module.normalizer.decode(x0, cond.q_start, cond.q_goal)
+        per_sample = [
+            float(jerk_loss(robot.chain, q[i : i + 1], module.jerk_cfg)[0]) for i in range(4)
+        ]
+        ab = module.sched.alpha_bar[k].double()
+        want = 1e-6 * float((ab**power * torch.tensor(per_sample, dtype=torch.float64)).mean())
+        assert terms[power] == pytest.approx(want, rel=1e-4)
+    assert terms[4.0] < terms[1.0]

@@ -339,6 +339,7 @@ class JerkConfig:
     joint_floor: float  # m/rad added to the Jacobian column norms before normalising
     alpha_bar_weighting: bool  # weight each sample's jerk by alpha_bar_k (x0 estimates at
     # high noise are amplified by 1/sqrt(alpha_bar_k) and carry no smoothness information)
+    alpha_bar_power: float  # the weight is alpha_bar_k ** power (1 = linear in alpha_bar)
 
     def check(self, name: str) -> None:
         _require(self.lambda_jerk >= 0, f"{name}.lambda_jerk", "must be >= 0")
@@ -348,6 +349,7 @@ class JerkConfig:
         _require(self.manip_gain >= 0, f"{name}.manip_gain", "must be >= 0")
         _require(self.manip_scale > 0, f"{name}.manip_scale", "must be > 0")
         _require(self.joint_floor >= 0, f"{name}.joint_floor", "must be >= 0")
+        _require(self.alpha_bar_power >= 0, f"{name}.alpha_bar_power", "must be >= 0")
 
 
 @dataclasses.dataclass(frozen=True)

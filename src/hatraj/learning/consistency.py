@@ -33,6 +33,7 @@ from hatraj.learning.ddpm import (
     jerk_term,
     load_checkpoint_module,
     schedule_from_params,
+    stored_section,
 )
 from hatraj.learning.diffusion import add_noise, predict_x0, renoise
 from hatraj.robot.ur5 import KinematicChain
@@ -70,7 +71,7 @@ class ConsistencyModel(LossLoggingMixin, L.LightningModule):
         self.normalizer = normalizer
         self.chain = chain
         self.cfg = from_params(DistillConfig, hp["distill"], "distill")
-        self.jerk_cfg = from_params(JerkConfig, hp["jerk"], "jerk")
+        self.jerk_cfg = from_params(JerkConfig, stored_section(hp, "jerk"), "jerk")
         self.lambda_jerk = float(hp["lambda_jerk"])
         self.horizon = int(hp["horizon"])
         diffusion_cfg = from_params(DiffusionConfig, hp["diffusion"], "diffusion")

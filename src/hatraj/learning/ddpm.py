@@ -122,6 +122,7 @@ def check_checkpoint_fits(hp: Mapping[str, Any], robot_digest: str, path: str | 
 # value that every checkpoint written before the key existed was trained with.
 _ADDED_KEYS: dict[str, dict[str, Any]] = {
     "collision": {"fit_cuts": [0.2, 0.35, 0.5, 0.65, 0.8]},  # hard-coded before 2026-12-15
+    "jerk": {"alpha_bar_power": 1.0},  # linear alpha_bar weighting before 2026-12-15
 }
 
 
@@ -179,13 +180,14 @@ def jerk_term(
     info: dict[str, float],
 ) -> torch.Tensor:
     """``lambda_jerk * lossJerk`` on a network-space clean estimate ``x0_hat [B, T, 6]``
-    noised at ``k [B]`` under ``cond`` (weighted by alpha_bar_k if
-    ``jerk.alpha_bar_weighting``). The jerk is always measured into ``info`` (both variants
+    noised at ``k [B]`` under ``cond`` (weighted by alpha_bar_k ** ``jerk.alpha_bar_power``
+    if ``jerk.alpha_bar_weighting``). The jerk is always measured into ``info`` (both variants
     log it); it carries gradient only if lambda > 0."""
     lam = module.lambda_jerk
     with torch.set_grad_enabled(torch.is_grad_enabled() and lam > 0):
         cfg = module.jerk_cfg
-        w = module.sched.alpha_bar.to(x0_hat)[k] if cfg.alpha_bar_weighting else None
+        ab = module.sched.alpha_bar.to(x0_hat)[k]
+        w = ab**cfg.alpha_bar_power if cfg.alpha_bar_weighting else None
         q = module.normalizer.decode(x0_hat, cond.q_start, cond.q_goal)
         jl, jinfo = jerk_loss(module.chain, q, cfg, w)
     info.update(jinfo)
@@ -233,7 +235,7 @@ class DiffusionModel(LossLoggingMixin, L.LightningModule):
         self.save_hyperparameters(dict(hparams))
         hp = self.hparams
         self.diffusion_cfg = from_params(DiffusionConfig, hp["diffusion"], "diffusion")
-        self.jerk_cfg = from_params(JerkConfig, hp["jerk"], "jerk")
+        self.jerk_cfg = from_params(JerkConfig, stored_section(hp, "jerk"), "jerk")
         self.train_cfg = from_params(TrainConfig, hp["train"], "train")
         self.lambda_jerk = float(hp["lambda_jerk"])
         self.horizon = int(hp["horizon"])
