@@ -56,7 +56,8 @@ ik:
   dedup_tol: 0.01               # rad
 
 generate:
-  n_scenes: 210000              # scenes attempted: ~51,000 trajectories at the ~25% yield
+  n_scenes: 130000              # scenes attempted: ~51,000 trajectories (the paper's count) at
+                                #   the 39 % yield measured here (the paper: 210,000 at ~24 %)
   shard_size: 200               # scenes per shard file: unit of parallelism and resumption
   seed: 2026
   workers: 0                    # processes; 0 = all cores
@@ -110,7 +111,8 @@ jerk:
   manip_scale: 0.05
   joint_floor: 0.05             # m/rad added to Jacobian column norms
   alpha_bar_weighting: true     # weight each sample's jerk by alpha_bar_k ** alpha_bar_power
-  alpha_bar_power: 1.0          #   (reports/jerk_weight.md)
+  alpha_bar_power: 4.0          #   4: only the clean steps teach smoothness; 1 doubles the
+                                #   teacher's jerk and hurts its MSE (reports/jerk_weight.md)
 
 guidance:
   scale: 0.5                    # eta at the cleanest step (normalized units); 0 = off
