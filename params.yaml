@@ -109,7 +109,7 @@ jerk:
   manip_scale: 0.05
   joint_floor: 0.05             # m/rad added to Jacobian column norms
   alpha_bar_weighting: true     # weight each sample's jerk by alpha_bar_k ** alpha_bar_power
-  alpha_bar_power: 4.0          #   4: only the clean steps teach smoothness; 1 doubles the
+  alpha_bar_power: 4.0          #   4: only the clean steps teach smoothness; 1 triples the
                                 #   teacher's jerk and hurts its MSE (reports/jerk_weight.md)
 
 guidance:

@@ -119,6 +119,14 @@ def main() -> None:
 
     t = _time(train_step, dev, args.reps)
     print(f"train step (batch {B}, jerk term on):   {t * 1e3:8.1f} ms = {B / t:8.0f} samples/s")
+    from torch.utils.flop_counter import FlopCounterMode
+
+    with FlopCounterMode(display=False) as fc:
+        train_step()
+    print(
+        f"train step FLOPs (forward + backward):  "
+        f"{fc.get_total_flops() / B / 1e9:8.3f} GFLOP/sample"
+    )
     opt2 = torch.optim.Adam(cm.student.parameters(), lr=1e-4)
 
     def distill_step():
@@ -129,6 +137,12 @@ def main() -> None:
 
     t = _time(distill_step, dev, args.reps)
     print(f"distill step (batch {B}):               {t * 1e3:8.1f} ms = {B / t:8.0f} samples/s")
+    with FlopCounterMode(display=False) as fc:
+        distill_step()
+    print(
+        f"distill step FLOPs:                     "
+        f"{fc.get_total_flops() / B / 1e9:8.3f} GFLOP/sample"
+    )
 
     # inference, one scene
     s0 = scenes[0]
