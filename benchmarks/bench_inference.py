@@ -10,6 +10,7 @@ goes. Usage: python benchmarks/bench_inference.py [--device cpu|cuda] [--scenes 
 from __future__ import annotations
 
 import argparse
+import copy
 import os
 import platform
 import time
@@ -65,7 +66,8 @@ def main() -> None:
     norm = FeatureNormalizer()
     norm.joint_std.fill_(1.5)
     diff = DiffusionModel(net, norm, collision.chain, hp).to(dev)
-    cm = ConsistencyModel(net, norm, collision.chain, hp).to(dev)
+    # its own copy: the consistency model freezes its teacher (the diffusion net trains here)
+    cm = ConsistencyModel(copy.deepcopy(net), norm, collision.chain, hp).to(dev)
     planner = Planner(cm, diff, collision, params)
     rng = np.random.default_rng(0)
     scfg = from_params(SceneConfig, params["scene"], "scene")
@@ -74,16 +76,16 @@ def main() -> None:
         s = sample_human(scfg, rng)
         q = rng.uniform(-np.pi, np.pi, 6)
         if collision.is_valid(q, s["capsules"]):
-            scenes.append(
-                Scene(
-                    f"b{len(scenes)}",
-                    q,
-                    s["goal_position"],
-                    s["goal_rotation"],
-                    s["capsules"],
-                    s["capsule_names"],
-                )
+            sc = Scene(
+                f"b{len(scenes)}",
+                q,
+                s["goal_position"],
+                s["goal_rotation"],
+                s["capsules"],
+                s["capsule_names"],
             )
+            if planner.solve_goal(sc, 0) is not None:  # a reachable goal, as in the dataset
+                scenes.append(sc)
     n = params["evaluate"]["n_candidates"]
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
@@ -150,6 +152,9 @@ def main() -> None:
     res = [
         planner.plan(s, n_candidates=n, sampler="consistency", seed=0) for s in scenes[: args.reps]
     ]
+    res = [x for x in res if "ik" in x.timing_ms]  # scenes whose goal IK cannot reach: none
+    if not res:
+        raise SystemExit("no benchmark scene has a reachable goal: raise --scenes")
     tot = np.median([x.timing_ms["total"] for x in res])
     parts = {
         k: np.median([x.timing_ms[k] for x in res])

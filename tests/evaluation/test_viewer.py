@@ -96,16 +96,12 @@ def test_show_html_cli(collision, scene, params, tmp_path, capsys) -> None:
         json.dumps({"scene_id": scene.scene_id, "trajectory": _traj(scene).tolist()}) + "\n"
     )
     out = tmp_path / "view.html"
-    args = [
-        "show",
-        str(scene_file),
-        str(results),
-        "--params",
-        str(params_file),
-        "--html",
-        str(out),
-    ]
-    assert main(args) == 0
+
+    def show(html: Path) -> int:
+        return main(["show", str(scene_file), str(results), "--params", str(params_file),
+                     "--html", str(html)])  # fmt: skip
+
+    assert show(out) == 0
     assert len(_data(out.read_text())["methods"][0]["transforms"]) == T
     assert not (tmp_path / "scene.png").exists()  # --html alone writes no PNG
     # bad input: exit 2 with a message naming the problem, nothing written
@@ -117,16 +113,7 @@ def test_show_html_cli(collision, scene, params, tmp_path, capsys) -> None:
         (json.dumps({"scene_id": scene.scene_id, "trajectory": [[0.0] * 6, [1.0]]}), "ragged"),
     ):
         results.write_text(content + "\n")
-        args = [
-            "show",
-            str(scene_file),
-            str(results),
-            "--params",
-            str(params_file),
-            "--html",
-            str(bad),
-        ]
-        assert main(args) == 2
+        assert show(bad) == 2
         assert re.search(msg, capsys.readouterr().err)
         assert not bad.exists()
     assert main(["show", str(scene_file), "--scene-id", "nope", "--html", str(bad)]) == 2
