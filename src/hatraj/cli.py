@@ -85,16 +85,17 @@ def _show(args: argparse.Namespace) -> int:
     except (OSError, SceneError) as exc:
         _err(str(exc))
         return 2
-    bad = [it for it in items if isinstance(it, SceneError)]
-    if bad:
-        _err(str(bad[0]))
-        return 2
-    if args.scene_id is None:
+    if args.scene_id is None:  # the first scene; the others of a JSONL file do not matter
         scene = items[0]
+        if isinstance(scene, SceneError):
+            _err(str(scene))
+            return 2
     else:
-        match = [it for it in items if it.scene_id == args.scene_id]
+        match = [
+            it for it in items if not isinstance(it, SceneError) and it.scene_id == args.scene_id
+        ]
         if not match:
-            _err(f"{args.scene}: no scene with id '{args.scene_id}'")
+            _err(f"{args.scene}: no valid scene with id '{args.scene_id}'")
             return 2
         scene = match[0]
     traj = None

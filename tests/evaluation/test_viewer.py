@@ -117,7 +117,7 @@ def test_show_html_cli(collision, scene, params, tmp_path, capsys) -> None:
         assert re.search(msg, capsys.readouterr().err)
         assert not bad.exists()
     assert main(["show", str(scene_file), "--scene-id", "nope", "--html", str(bad)]) == 2
-    assert "no scene with id 'nope'" in capsys.readouterr().err
+    assert "no valid scene with id 'nope'" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".")) == []
 
 
