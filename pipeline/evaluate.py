@@ -36,6 +36,7 @@ from hatraj.learning.condition import Condition
 from hatraj.robot.factory import make_collision_model
 from hatraj.sampling import constraint_cost, sample
 from hatraj.tracking.pyfunc import log_planner_model
+from hatraj.tracking.runs import curve_csv
 
 SECTIONS = (
     "evaluate",
@@ -68,14 +69,6 @@ def _viewers(run, params, collision, out: Path) -> list[Path]:
         html = viewer_html(collision, scene, plans, float(params["jerk"]["dt"]), cfg)
         paths.append(write_viewer(html, out / f"{scene.scene_id}.html"))
     return paths
-
-
-def _curve_csv(rows: list[dict]) -> str:
-    cols = list(dict.fromkeys(k for r in rows for k in r))
-    lines = [",".join(cols)]
-    for r in rows:
-        lines.append(",".join("" if r.get(c) is None else f"{r[c]:g}" for c in cols))
-    return "\n".join(lines) + "\n"
 
 
 def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
@@ -144,7 +137,7 @@ def main() -> None:
     pq.write_table(per_scene, tmp)
     os.replace(tmp, reports / "per_scene.parquet")
     write_text_atomic(
-        _curve_csv(success_vs_candidates(run.summary)), reports / "success_vs_candidates.csv"
+        curve_csv(success_vs_candidates(run.summary)), reports / "success_vs_candidates.csv"
     )
     figures = []
     if evaluation_context(params)["cfg"].figures:
