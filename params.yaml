@@ -101,7 +101,8 @@ diffusion:
   norm_eps: 1.0e-3              # smallest std of a normalized feature
 
 jerk:
-  lambda_jerk: 1.0e-9           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units)
+  lambda_jerk: 1.0e-5           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units);
+                                #   paper: 1e-9 with modes 0 (reports/jerk_claim.md)
   dt: 0.04                      # s between waypoints (paper: 40 ms)
   time_gain: 1.0                # w_time = 1 + gain * (t/(T-4))^power
   time_power: 1.0
@@ -111,12 +112,15 @@ jerk:
   alpha_bar_weighting: true     # weight each sample's jerk by alpha_bar_k ** alpha_bar_power
   alpha_bar_power: 4.0          #   4: only the clean steps teach smoothness; 1 triples the
                                 #   teacher's jerk and hurts its MSE (reports/jerk_weight.md)
+  modes: 4                      # jerk of the estimate's lowest sine modes, what the planner's
+                                #   smoothing keeps (= smoothing.modes); 0 = raw (paper)
 
 guidance:
   scale: 0.5                    # eta at the cleanest step (normalized units); 0 = off
   power: 2.0                    # eta_k = scale * (1 - k/K)^power
   max_grad_norm: 1.0            # clip of grad C per trajectory (normalized units)
   last_steps: -1                # guide only the last this many sampler steps; -1 = all (paper)
+  metric: euclidean             # gradient metric: euclidean (paper) | velocity | acceleration
 
 trainer:                        # the Lightning Trainer of train and distill
   accelerator: auto             # auto | cpu | gpu
@@ -146,14 +150,18 @@ distill:
   max_steps: -1
   lr: 1.0e-4
   grad_clip: 1.0
-  sample_timesteps: [199, 132, 66, 0]   # Algorithm 2 (M = 4), 0-based: 199 = K
+  sample_timesteps: [199]       # Algorithm 2 with M = 1 (0-based: 199 = K); the paper's M = 4:
+                                #   [199, 132, 66, 0]: the same success, refined more, slower
+                                #   (benchmarks/results-2026-12-15b.md)
 
 consistency_guidance:
-  scale: 0.5                    # eta on the clean estimate at each few-step timestep
+  scale: 0.0                    # eta on the clean estimate at each few-step timestep; 0 = off:
+                                #   2/3 of the call, no scene's outcome changed (paper: 0.5,
+                                #   benchmarks/results-2026-12-15b.md)
   power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
   max_grad_norm: 1.0
-  last_steps: 1                 # guide only the last this many sampler steps; -1 = all (paper).
-                                #   1: half the planner time, same success (reports/ablation.md)
+  last_steps: 1                 # guide only the last this many sampler steps; -1 = all (paper)
+  metric: euclidean             # gradient metric: euclidean (paper) | velocity | acceleration
 
 smoothing:                      # low-pass projection of every sampled candidate
   modes: 4                      # sine modes kept of its deviation from its end-to-end joint line;
@@ -179,6 +187,8 @@ evaluate:
   baselines: [ik_line, ik_line_refined, rrtconnect, rrtstar]
   rrtconnect_iterations: 5000
   device: auto
+  precision: 32-true            # sampler network: 32-true | bf16-mixed (autocast; CPUs with
+                                #   AVX512-BF16 / AMX, GPUs)
   figures: true
   success_at: [1, 10, 50, 150]   # strict success also with only the first n candidates
 

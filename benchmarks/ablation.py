@@ -68,7 +68,10 @@ COLUMNS = (
 
 
 def parse_row(text: str) -> tuple[str, str | None, dict[str, Any]]:
-    """``"name=checkpoint=PATH,sec.key=val,..."`` -> (name, PATH or None, {"sec.key": val})."""
+    """``"name=checkpoint=PATH,steps=M,sec.key=val,..."`` -> (name, PATH or None,
+    {"sec.key": val}); ``steps=M`` or ``steps=199 99 0`` (the consistency steps of the
+    call, M evenly spaced ones or the timesteps) is returned in the overrides as
+    ``"steps"``."""
     name, _, rest = text.partition("=")
     if not name:
         raise SystemExit(f"--row {text!r}: expected name=section.key=value,...")
@@ -79,6 +82,10 @@ def parse_row(text: str) -> tuple[str, str | None, dict[str, Any]]:
         if sep and key == "checkpoint":
             ckpt = val
             continue
+        if sep and key == "steps":  # M, or the timesteps separated by spaces
+            ks = [int(v) for v in val.split()]
+            over["steps"] = ks[0] if len(ks) == 1 else ks
+            continue
         if not sep or "." not in key:
             raise SystemExit(f"--row {text!r}: override {item!r} must be section.key=value")
         over[key] = yaml.safe_load(val)
@@ -88,6 +95,8 @@ def parse_row(text: str) -> tuple[str, str | None, dict[str, Any]]:
 def apply_overrides(params: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     out = copy.deepcopy(params)
     for key, val in over.items():
+        if key == "steps":  # a call argument, not a params key
+            continue
         sec, k = key.split(".", 1)
         if sec not in out or k not in out[sec]:
             raise SystemExit(f"override {key}: no such key in params.yaml")
@@ -140,7 +149,15 @@ def main() -> None:
                     flush=True,
                 )
 
-        rows = run_learned(name, planner, args.sampler, scenes, warmup=1, progress=progress)
+        rows = run_learned(
+            name,
+            planner,
+            args.sampler,
+            scenes,
+            warmup=1,
+            progress=progress,
+            steps=over.get("steps"),
+        )
         summary = summarize(rows)
         results.append({"row": name, "checkpoint": ckpt, "overrides": over, "summary": summary})
         print(name, {k: summary.get(k) for k, _, _ in COLUMNS}, flush=True)

@@ -14,6 +14,8 @@ p["diffusion"]["parameterization"] = "absolute"
 p["diffusion"]["inpaint_goal"] = False
 p["refine"]["enabled"] = False
 p["smoothing"]["modes"] = 0
+p["jerk"]["modes"] = 0  # the paper's lossJerk: the raw estimate, lambda 1e-9
+p["jerk"]["lambda_jerk"] = 1.0e-9
 yaml.safe_dump(p, open(sys.argv[1], "w"), sort_keys=False)
 PY
 python pipeline/train.py --variant jerk --params "$out/params.yaml" \

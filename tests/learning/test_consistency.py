@@ -112,7 +112,9 @@ def test_consistency_sampler_shapes_and_errors(tiny_train_params, dm, robot):
 
     for last, want in ((-1, 4), (1, 1), (2, 2)):
         calls.clear()
-        g = GuidanceConfig(scale=0.1, power=0.0, max_grad_norm=1.0, last_steps=last)
+        g = GuidanceConfig(
+            scale=0.1, power=0.0, max_grad_norm=1.0, last_steps=last, metric="euclidean"
+        )
         consistency_sample(
             **kw, cond=cond, n=2, horizon=16, timesteps=STEPS, cost=cost, guidance=g
         )

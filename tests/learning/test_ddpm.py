@@ -1,4 +1,5 @@
 import copy
+import math
 
 import pytest
 import torch
@@ -36,10 +37,16 @@ def test_datamodule_batches_pad_capsules_and_normalizer_is_fitted(dm):
     torch.testing.assert_close(x.reshape(-1, 6).mean(0), torch.zeros(6), atol=1e-4, rtol=0)
 
 
-@pytest.mark.parametrize("lam", [0.0, 1e-6])
-def test_diffusion_loss_decreases_when_overfitting(tiny_train_params, dm, robot, lam):
+@pytest.mark.parametrize("lam,modes,factor", [(0.0, 0, 0.5), (1e-6, 0, 0.5), (1e-5, 4, 0.75)])
+def test_diffusion_loss_decreases_when_overfitting(
+    tiny_train_params, dm, robot, lam, modes, factor
+):
+    """The total loss falls when overfitting 4 rows; with the low-mode jerk term (modes 4) it
+    falls less (the rows' own low-mode curvature is part of its floor)."""
     torch.manual_seed(0)
-    module = _module(tiny_train_params, dm, robot, lam)
+    p = copy.deepcopy(tiny_train_params)
+    p["jerk"]["modes"] = modes
+    module = _module(p, dm, robot, lam)
     batch = collate_scenes([dm.train_ds[i] for i in range(4)])
     opt = torch.optim.Adam(module.net.parameters(), lr=2e-3)
     losses = []
@@ -50,7 +57,7 @@ def test_diffusion_loss_decreases_when_overfitting(tiny_train_params, dm, robot,
         opt.step()
         losses.append(info["loss"])
     first, last = sum(losses[:20]) / 20, sum(losses[-20:]) / 20
-    assert last < 0.5 * first
+    assert last < factor * first
     assert "loss_jerk" in info
 
 
@@ -59,7 +66,9 @@ def test_guided_sampling_lowers_constraint_cost(tiny_train_params, dm, robot, co
     module = _module(tiny_train_params, dm, robot, 0.0)
     cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
     cost = constraint_cost(collision, cond.repeat(6))
-    guide = GuidanceConfig(scale=2.0, power=0.0, max_grad_norm=5.0, last_steps=-1)
+    guide = GuidanceConfig(
+        scale=2.0, power=0.0, max_grad_norm=5.0, last_steps=-1, metric="euclidean"
+    )
     free = sample(module, cond, 6, generator=torch.Generator().manual_seed(3))
     guided = sample(
         module,
@@ -106,6 +115,7 @@ def test_jerk_term_weights_each_sample_by_alpha_bar_to_the_power(tiny_train_para
     for power in (1.0, 4.0):
         p = copy.deepcopy(tiny_train_params)
         p["jerk"]["alpha_bar_power"] = power
+        p["jerk"]["modes"] = 0  # the raw estimate's jerk (the paper's term)
         module = _module(p, dm, robot, 1e-6)
         terms[power] = float(jerk_term(module, x0, k, cond, {}))
         q = module.normalizer.decode(x0, cond.q_start, cond.q_goal)
@@ -116,3 +126,36 @@ def test_jerk_term_weights_each_sample_by_alpha_bar_to_the_power(tiny_train_para
         want = 1e-6 * float((ab**power * torch.tensor(per_sample, dtype=torch.float64)).mean())
         assert terms[power] == pytest.approx(want, rel=1e-4)
     assert terms[4.0] < terms[1.0]
+
+
+def test_jerk_term_on_low_modes_ignores_what_smoothing_removes(tiny_train_params, dm, robot):
+    """jerk.modes = M: the term is lossJerk of the estimate's lowest M sine modes, so a high
+    mode added to the estimate changes nothing (and gets no gradient); 0 = the raw jerk."""
+    from hatraj.learning.ddpm import jerk_term
+    from hatraj.learning.losses import jerk_loss
+    from hatraj.learning.sine_modes import smoothing_projection
+
+    batch = collate_scenes([dm.train_ds[i] for i in range(3)])
+    cond = Condition.from_batch(batch)
+    T = dm.horizon
+    x0 = torch.randn(3, T, 6)
+    k = torch.zeros(3, dtype=torch.long)
+    p = copy.deepcopy(tiny_train_params)
+    p["jerk"]["modes"] = 4
+    module = _module(p, dm, robot, 1e-6)
+    q = module.normalizer.decode(x0, cond.q_start, cond.q_goal)
+    w = module.sched.alpha_bar[k] ** module.jerk_cfg.alpha_bar_power
+    want = 1e-6 * float(jerk_loss(robot.chain, smoothing_projection(q, 4), module.jerk_cfg, w)[0])
+    assert float(jerk_term(module, x0, k, cond, {})) == pytest.approx(want, rel=1e-4)
+    # a high sine mode (zero at both ends) on the estimate: same term, zero gradient along it
+    j = torch.arange(T, dtype=torch.float32)
+    high = torch.zeros(3, T, 6)
+    high[..., 2] = 0.3 * torch.sin(math.pi * 12 * j / (T - 1))[None]
+    x1 = (x0 + high).requires_grad_(True)
+    term = jerk_term(module, x1, k, cond, {})
+    assert float(term) == pytest.approx(float(jerk_term(module, x0, k, cond, {})), rel=1e-3)
+    (grad,) = torch.autograd.grad(term, x1)
+    assert abs(float((grad * high).sum())) < 1e-4 * float(grad.norm() * high.norm())
+    p["jerk"]["modes"] = 0
+    raw = float(jerk_term(_module(p, dm, robot, 1e-6), x0 + high, k, cond, {}))
+    assert raw > 10 * float(term)

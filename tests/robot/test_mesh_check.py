@@ -153,3 +153,36 @@ def test_near_misses_are_re_decided_on_the_meshes(collision, rng):
     m = int(np.nonzero(ok & ~ok_caps)[0][0])
     assert collision.is_valid(q[m]) is True and caps_only.is_valid(q[m]) is False
     assert collision.invalid_reason(q[m]) == -1
+
+
+def _verdict_all_at_once(collision, traj, obs):
+    """The strict verdict from every configuration's mesh verdict (no early exit)."""
+    dense = collision.densify(traj[None])[0]
+    v = collision.exact.check(dense, obs)
+    bad = v.reason >= 0
+    if not bad.any():
+        return -1
+    clear = np.nonzero(~bad)[0]
+    if not len(clear):  # never leaves the margin
+        real = np.nonzero(~((v.reason > 0) & (v.distance > 0.0)))[0]
+        return int(v.reason[real[0]]) if len(real) else int(v.reason[0])
+    lead = np.arange(len(bad)) < clear[0]
+    bad &= ~(lead & (v.reason > 0) & (v.distance > 0.0))
+    idx = np.nonzero(bad)[0]
+    return int(v.reason[idx[0]]) if len(idx) else -1
+
+
+def test_early_exit_path_verdict_equals_the_verdict_of_every_configuration(collision, rng):
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    obs = _obstacle_at_distance(collision, up, 0.5 * collision.cfg.clearance)
+    away = up.copy()
+    away[0] += 0.6
+    paths = [np.linspace(up, away, 16), np.repeat(up[None], 16, axis=0)]
+    for _ in range(12):  # random paths, many longer than one chunk when densified
+        a, b = rng.uniform(-np.pi, np.pi, (2, 6))
+        mid = 0.5 * (a + b) + rng.normal(0, 0.5, 6)
+        paths.append(np.concatenate([np.linspace(a, mid, 8), np.linspace(mid, b, 9)[1:]]))
+    got = collision.trajectories_verdict(np.stack(paths), obs)
+    want = [_verdict_all_at_once(collision, p, obs) for p in paths]
+    assert got.tolist() == want
+    assert -1 in want and any(w > 0 for w in want)  # both verdicts are exercised

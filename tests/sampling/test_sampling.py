@@ -40,3 +40,53 @@ def test_smoothing_projection_off_and_bad_shapes():
     assert smoothing_projection(q, 14) is q  # T - 2 modes span every interior waypoint
     with pytest.raises(ValueError, match="batch, horizon, 6"):
         smoothing_projection(q[0], 3)
+
+
+@pytest.mark.parametrize("fixed_goal", [True, False])
+def test_covariant_gradient_is_smooth_keeps_the_ends_and_the_norm(fixed_goal):
+    from hatraj.sampling.guidance import covariant_gradient, metric_inverse
+
+    T = 32
+    g = torch.zeros(3, T, 6, dtype=torch.float64)
+    g[:, 12, 1] = 1.0  # the spike a collision hinge gives at one waypoint
+    g[1, 20, 4] = -0.5
+    out = covariant_gradient(g, "acceleration", fixed_goal)
+    assert torch.allclose(out.flatten(1).norm(dim=1), g.flatten(1).norm(dim=1))
+    assert torch.all(out[:, 0] == 0)
+    if fixed_goal:
+        assert torch.all(out[:, -1] == 0)
+    # the spike becomes a bump of the same sign spread over the trajectory, far smoother
+    assert torch.all(out[0, 1:-1, 1] > 0)
+    assert joint_jerk_ms(out, 0.04).max() < 1e-2 * joint_jerk_ms(g, 0.04).min()
+    # A^-1 is the inverse of the metric K^T K (eigenvalues of A^-1 scaled to <= 1)
+    inv = metric_inverse(T, "acceleration", fixed_goal, dtype=torch.float64)
+    assert inv.shape == ((T - 2, T - 2) if fixed_goal else (T - 1, T - 1))
+    assert torch.allclose(inv, inv.T)
+    assert torch.linalg.eigvalsh(inv).max() == pytest.approx(1.0)
+    assert torch.linalg.eigvalsh(inv).min() > 0
+    # euclidean is the paper's plain gradient
+    assert torch.equal(covariant_gradient(g, "euclidean", fixed_goal), g)
+    with pytest.raises(ValueError, match="metric"):
+        metric_inverse(T, "jerk", fixed_goal)
+
+
+def test_guide_step_in_a_metric_moves_along_the_smooth_direction():
+    from hatraj.sampling.guidance import guide_step
+
+    T = 24
+    x = torch.zeros(2, T, 6, dtype=torch.float64)
+    target = torch.zeros(T, 6, dtype=torch.float64)
+    target[10, 2] = 1.0
+
+    def cost(q):  # pulls one waypoint only: plain gradient = a spike there
+        return ((q - target) ** 2).sum((1, 2))
+
+    plain = guide_step(x, cost, lambda z: z, 0.1, 0.0, fixed_goal=True)
+    smooth = guide_step(x, cost, lambda z: z, 0.1, 0.0, fixed_goal=True, metric="acceleration")
+    moved = (plain - x)[0, :, 2]
+    assert torch.count_nonzero(moved) == 1
+    bent = (smooth - x)[0, :, 2]
+    assert torch.all(bent[1:-1] > 0) and bent[0] == 0 and bent[-1] == 0
+    assert (smooth - x).norm() == pytest.approx(float((plain - x).norm()))
+    # still a descent direction of the cost
+    assert float(cost(smooth)[0]) < float(cost(x)[0])

@@ -340,9 +340,11 @@ class JerkConfig:
     alpha_bar_weighting: bool  # weight each sample's jerk by alpha_bar_k (x0 estimates at
     # high noise are amplified by 1/sqrt(alpha_bar_k) and carry no smoothness information)
     alpha_bar_power: float  # the weight is alpha_bar_k ** power (1 = linear in alpha_bar)
+    modes: int  # jerk of the estimate's lowest sine modes (what smoothing keeps); 0 = raw
 
     def check(self, name: str) -> None:
         _require(self.lambda_jerk >= 0, f"{name}.lambda_jerk", "must be >= 0")
+        _require(self.modes >= 0, f"{name}.modes", "must be >= 0 (0 = the raw estimate)")
         _require(self.dt > 0, f"{name}.dt", "must be > 0")
         _require(self.time_gain >= 0, f"{name}.time_gain", "must be >= 0")
         _require(self.time_power >= 0, f"{name}.time_power", "must be >= 0")
@@ -415,9 +417,15 @@ class GuidanceConfig:
     power: float  # eta_k = scale * (1 - k / K) ** power (k = K-1 noisiest)
     max_grad_norm: float  # per-trajectory clip of grad C (normalized units); 0 = no clip
     last_steps: int  # guide only the sampler's last this many steps; -1 = every step
+    metric: str  # euclidean (the paper's plain gradient) | velocity | acceleration (CHOMP)
 
     def check(self, name: str) -> None:
         _require(self.scale >= 0, f"{name}.scale", "must be >= 0")
+        _require(
+            self.metric in ("euclidean", "velocity", "acceleration"),
+            f"{name}.metric",
+            "must be euclidean, velocity or acceleration",
+        )
         _require(
             self.last_steps == -1 or self.last_steps >= 1,
             f"{name}.last_steps",
@@ -514,6 +522,7 @@ class EvaluateConfig:
     baselines: tuple[str, ...]  # any of "ik_line", "ik_line_refined", "rrtconnect", "rrtstar"
     rrtconnect_iterations: int
     device: str  # "auto", "cpu" or "cuda"
+    precision: str  # of the sampler's network: "32-true" or "bf16-mixed" (autocast)
     figures: bool
     success_at: tuple[int, ...]  # strict success also reported with only the first n candidates
 
@@ -546,6 +555,11 @@ class EvaluateConfig:
         _require(self.rrtconnect_iterations >= 1, f"{name}.rrtconnect_iterations", "must be >= 1")
         _require(
             self.device in ("auto", "cpu", "cuda"), f"{name}.device", "must be auto, cpu or cuda"
+        )
+        _require(
+            self.precision in ("32-true", "bf16-mixed"),
+            f"{name}.precision",
+            "must be 32-true or bf16-mixed",
         )
 
 

@@ -17,7 +17,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -122,6 +122,8 @@ def _row(
         "raw_orientation_error_deg_median": float(np.degrees(np.median(chk.ang_err)))
         if chk.n
         else float("nan"),
+        # the prior's own smoothness: every candidate, before the checks and the selection
+        "candidate_joint_jerk_median": float(np.median(chk.jerk)) if chk.n else float("nan"),
     }
     for crit in ("paper", "strict"):
         b = getattr(chk, f"best_{crit}")
@@ -150,18 +152,20 @@ def run_learned(
     warmup: int = 0,
     sync: Callable[[], None] | None = None,
     progress: Callable[[str, int, int], None] | None = None,
+    steps: int | Sequence[int] | None = None,
 ) -> list[dict[str, Any]]:
     """Rows of a learned method, produced by the user's :class:`Planner` itself.
 
     One ``Planner.plan`` call per scene with ``full_check``: the time per scene is the
     call's own total (IK, sampling with guidance, refinement and the early-exit selection
     a user call performs, GPU synchronised), without the exhaustive checks that give the
-    pass rates and the before-refinement success."""
+    pass rates and the before-refinement success. ``steps``: consistency steps M or the
+    timesteps (default: the checkpoint's ``distill.sample_timesteps``)."""
     for s in scenes[: min(warmup, len(scenes))]:
-        planner.plan(s, sampler=sampler)
+        planner.plan(s, sampler=sampler, steps=steps)
     rows = []
     for i, s in enumerate(scenes):
-        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True)
+        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True, steps=steps)
         if sync is not None:
             sync()
         elapsed = 1e-3 * res.timing_ms["total"]
@@ -269,7 +273,11 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
             out[f"{k}_{crit}"] = _mean([r[f"{k}_{crit}"] for r in rows])
         for k in ("joint_jerk", "ee_jerk"):
             out[f"{k}_median_{crit}"] = _median([r[f"{k}_{crit}"] for r in rows])
-    for k in ("raw_position_error_median", "raw_orientation_error_deg_median"):
+    for k in (
+        "raw_position_error_median",
+        "raw_orientation_error_deg_median",
+        "candidate_joint_jerk_median",
+    ):
         vals = [r[k] for r in rows if k in r and r[k] == r[k]]
         out[k] = float(np.median(vals)) if vals else None
     extra = [k for k in rows[0] if k.startswith("success_strict_") or k.startswith("timing_")]
@@ -356,6 +364,11 @@ def relative_claims(
                     out[f"{fam}_jerk_{kind}_smoother_scenes_pct_{crit}"] = smoother_share(
                         rows, f"{fam}_jerk", f"{fam}_nojerk", k
                     )
+    if rows is not None:  # the prior itself: each scene's median candidate, paired
+        for fam in ("diffusion", "consistency"):
+            out[f"{fam}_jerk_candidate_joint_jerk_smoother_scenes_pct"] = smoother_share(
+                rows, f"{fam}_jerk", f"{fam}_nojerk", "candidate_joint_jerk_median"
+            )
     for v in ("jerk", "nojerk"):
         red = _pct(val(f"consistency_{v}", "time_ms_mean"), val(f"diffusion_{v}", "time_ms_mean"))
         out[f"inference_time_reduction_pct_{v}"] = None if red is None else -red

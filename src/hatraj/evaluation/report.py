@@ -151,6 +151,7 @@ def markdown_tables(
         ("pass_rate_strict", "Candidate pass rate strict (%)"),
         ("raw_position_error_median", "Raw final pos. error (m)"),
         ("raw_orientation_error_deg_median", "Raw final orient. error (deg)"),
+        ("candidate_joint_jerk_median", "Candidate joint jerk, median (rad²/s⁶)"),
         ("timing_ik_ms", "IK (ms)"),
         ("timing_sampling_ms", "Sampling (ms)"),
         ("timing_guidance_ms", "of which guidance (ms)"),
@@ -187,7 +188,9 @@ def markdown_tables(
         "`*_reduction_pct_*`: from the means over successful scenes (the paper's definition); "
         "`*_median_reduction_pct_*`: from per-scene medians; `*_smoother_scenes_pct_*`: share "
         "of the scenes both variants solved on which the jerk variant is the smoother one "
-        "(paired; 50 = no difference).",
+        "(paired; 50 = no difference); `*_candidate_joint_jerk_smoother_scenes_pct`: the "
+        "same on each scene's median candidate (the network's own smoothness, before checks "
+        "and selection).",
     ]
     out.append("")
     return "\n".join(out)

@@ -27,6 +27,7 @@ from hatraj.learning.condition import Condition
 from hatraj.learning.datamodule import FeatureNormalizer
 from hatraj.learning.diffusion import NoiseSchedule, add_noise, make_schedule, predict_x0
 from hatraj.learning.losses import diffusion_mse_loss, jerk_loss
+from hatraj.learning.sine_modes import smoothing_projection
 from hatraj.learning.unet import TemporalUNet
 from hatraj.robot.ur5 import KinematicChain
 
@@ -122,7 +123,8 @@ def check_checkpoint_fits(hp: Mapping[str, Any], robot_digest: str, path: str | 
 # value that every checkpoint written before the key existed was trained with.
 _ADDED_KEYS: dict[str, dict[str, Any]] = {
     "collision": {"fit_cuts": [0.2, 0.35, 0.5, 0.65, 0.8]},  # hard-coded before 2026-12-15
-    "jerk": {"alpha_bar_power": 1.0},  # linear alpha_bar weighting before 2026-12-15
+    # linear alpha_bar weighting before 2026-12-15, the raw estimate's jerk before 2026-12-16
+    "jerk": {"alpha_bar_power": 1.0, "modes": 0},
 }
 
 
@@ -181,14 +183,17 @@ def jerk_term(
 ) -> torch.Tensor:
     """``lambda_jerk * lossJerk`` on a network-space clean estimate ``x0_hat [B, T, 6]``
     noised at ``k [B]`` under ``cond`` (weighted by alpha_bar_k ** ``jerk.alpha_bar_power``
-    if ``jerk.alpha_bar_weighting``). The jerk is always measured into ``info`` (both variants
-    log it); it carries gradient only if lambda > 0."""
+    if ``jerk.alpha_bar_weighting``), measured on the estimate's lowest ``jerk.modes`` sine
+    modes when > 0 (:func:`hatraj.sampling.smoothing_projection`: the part of it that the
+    planner's smoothing keeps). The jerk is always measured into ``info`` (both variants log
+    it); it carries gradient only if lambda > 0."""
     lam = module.lambda_jerk
     with torch.set_grad_enabled(torch.is_grad_enabled() and lam > 0):
         cfg = module.jerk_cfg
         ab = module.sched.alpha_bar.to(x0_hat)[k]
         w = ab**cfg.alpha_bar_power if cfg.alpha_bar_weighting else None
         q = module.normalizer.decode(x0_hat, cond.q_start, cond.q_goal)
+        q = smoothing_projection(q, cfg.modes)
         jl, jinfo = jerk_loss(module.chain, q, cfg, w)
     info.update(jinfo)
     return lam * jl if lam > 0 else x0_hat.new_zeros(())

@@ -296,6 +296,7 @@ class Planner:
             in_loop = self.smooth_cfg.modes if self.smooth_cfg.in_sampler else 0
             t1 = time.perf_counter()
             opts = {"cost": cost, "generator": gen, "stats": stats, "smooth_modes": in_loop}
+            opts["precision"] = self.eval_cfg.precision
             if sampler == "consistency":
                 steps_ = self._timesteps(steps)
                 res = sample(

@@ -40,6 +40,7 @@ _FLOOR_EXEMPT = ("base_link", "shoulder_link")
 _LIFT_JOINT = 2  # the upper arm's joint (shoulder lift): its table distance is tabulated
 REASONS = ("joint_limits", "environment", "self", "floor")
 _PATH_CHUNK = 8  # near misses along a path re-decided on the meshes this many at a time
+_VERDICT_CHUNK = 48  # configurations of a dense path checked on the meshes at a time
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -658,17 +659,35 @@ class CollisionModel:
                 bad = np.nonzero(r >= 0)[0]
                 out[b] = r[bad[0]] if len(bad) else -1
                 continue
-            v = self.exact.check(dense, obstacles)
-            bad = v.reason >= 0
-            if bad.any():
-                first_clear = np.argmax(~bad) if (~bad).any() else 0  # must leave it
-                lead = np.arange(len(bad)) < first_clear
-                # leading margin run: collision-free and not a joint-limit failure
-                ok_lead = lead & (v.reason > 0) & (v.distance > 0.0)
-                bad &= ~ok_lead
-            idx = np.nonzero(bad)[0]
-            out[b] = v.reason[idx[0]] if len(idx) else -1
+            out[b] = self._exact_path_verdict(dense, obstacles)
         return out
+
+    def _exact_path_verdict(self, dense: np.ndarray, obstacles: np.ndarray | None) -> int:
+        """The meshes' verdict on the configurations ``dense [M, 6]`` of one path, in order,
+        :data:`_VERDICT_CHUNK` at a time, stopping at the first certain failure (the same
+        verdict as checking all of them: each configuration's mesh verdict is its own)."""
+        left = False  # has the path left the clearance margin yet?
+        first_reason = -1  # reason of configuration 0 while the path has not left it
+        for c in range(0, len(dense), _VERDICT_CHUNK):
+            v = self.exact.check(dense[c : c + _VERDICT_CHUNK], obstacles)
+            bad = v.reason >= 0
+            if not left:
+                clear = np.nonzero(~bad)[0]
+                end = clear[0] if len(clear) else len(bad)
+                if c == 0 and end > 0:
+                    first_reason = int(v.reason[0])
+                # leading margin run: collision-free and not a joint-limit failure
+                lead_bad = np.nonzero(~((v.reason[:end] > 0) & (v.distance[:end] > 0.0)))[0]
+                if len(lead_bad):
+                    return int(v.reason[lead_bad[0]])
+                if not len(clear):
+                    continue
+                left = True
+                bad[:end] = False
+            idx = np.nonzero(bad)[0]
+            if len(idx):
+                return int(v.reason[idx[0]])
+        return -1 if left else first_reason
 
     # ---- differentiable constraint cost (torch or numpy) -----------------------------
     def cost(self, q: Array, obstacles: Array | None = None, mask: Array | None = None) -> Array:

@@ -2,6 +2,13 @@
 ``C`` for a batch of candidates, the step size schedule ``eta_k`` and one guidance update,
 and :class:`Guide`, the hook the sampling loop calls at each step.
 
+The gradient may be taken in a smoothness metric (``guidance.metric``): CHOMP's covariant
+gradient ``A^-1 grad C``, ``A = K^T K`` with ``K`` the finite-difference velocity (or
+acceleration) operator over the free waypoints, the fixed ends as boundary. The plain
+gradient of a collision hinge is a spike at the few waypoints near contact; ``A^-1`` spreads
+it into a smooth bump, so guidance bends a path instead of denting it (the paper's
+``euclidean`` gradient is ``A = I``). The covariant direction keeps the plain gradient's norm.
+
 Shapes: candidates ``q [B, T, 6]`` rad (``B = S * n``); network-space ``x [B, T, 6]``.
 """
 
@@ -16,7 +23,16 @@ from hatraj.core.config import GuidanceConfig
 from hatraj.learning.condition import Condition
 from hatraj.robot.collision import CollisionModel
 
-__all__ = ["ConstraintCost", "CostFn", "Guide", "constraint_cost", "guidance_eta", "guide_step"]
+__all__ = [
+    "ConstraintCost",
+    "CostFn",
+    "Guide",
+    "constraint_cost",
+    "covariant_gradient",
+    "guidance_eta",
+    "guide_step",
+    "metric_inverse",
+]
 
 CostFn = Callable[[torch.Tensor], torch.Tensor]  # q [B, T, 6] rad -> cost [B]
 
@@ -47,6 +63,54 @@ def constraint_cost(collision: CollisionModel, cond: Condition) -> ConstraintCos
     return ConstraintCost(collision, cond)
 
 
+_METRICS: dict[tuple[int, str, bool, str, torch.dtype], torch.Tensor] = {}
+
+
+def metric_inverse(
+    horizon: int, metric: str, fixed_goal: bool, device=None, dtype=torch.float32
+) -> torch.Tensor:
+    """``A^-1 [F, F]`` over the ``F`` free waypoints (1 .. T-2 with ``fixed_goal``, else
+    1 .. T-1): ``A = K^T K``, ``K`` the first (``velocity``) or second (``acceleration``)
+    finite difference of the whole trajectory with the fixed waypoints held at zero (a free
+    last waypoint is anchored by a virtual one at T, else a ramp would cost no
+    acceleration), scaled so that its largest eigenvalue is 1 (cached per shape)."""
+    if metric not in ("velocity", "acceleration"):
+        raise ValueError(f"metric must be 'velocity' or 'acceleration', got {metric!r}")
+    key = (horizon, metric, fixed_goal, str(device), dtype)
+    if key not in _METRICS:
+        T = horizon
+        free = torch.arange(1, T - 1 if fixed_goal else T)
+        n = T if fixed_goal else T + 1
+        D = torch.diff(torch.eye(n, dtype=torch.float64), dim=0)  # [n-1, n] velocity
+        if metric == "acceleration":
+            D = torch.diff(D, dim=0)  # [T-2, T]
+        K = D[:, free]
+        inv = torch.linalg.inv(K.T @ K)
+        inv = inv / torch.linalg.eigvalsh(inv).max()
+        _METRICS[key] = inv.to(device=device, dtype=dtype)
+    return _METRICS[key]
+
+
+def covariant_gradient(grad: torch.Tensor, metric: str, fixed_goal: bool) -> torch.Tensor:
+    """``grad [B, T, 6]`` (waypoint 0, and the last with ``fixed_goal``, ignored and returned
+    as 0) in the smoothness ``metric``: ``A^-1 grad`` over the free waypoints, rescaled to the
+    plain gradient's norm per trajectory; ``euclidean`` returns ``grad`` unchanged."""
+    if metric == "euclidean":
+        return grad
+    if grad.ndim != 3:
+        raise ValueError(f"grad must be [batch, horizon, dof], got {tuple(grad.shape)}")
+    T = grad.shape[1]
+    end = T - 1 if fixed_goal else T
+    g = grad[:, 1:end]
+    inv = metric_inverse(T, metric, fixed_goal, grad.device, grad.dtype)
+    smooth = torch.einsum("ij,bjd->bid", inv, g)
+    norm = g.flatten(1).norm(dim=1)
+    scale = norm / smooth.flatten(1).norm(dim=1).clamp_min(1e-30)
+    out = torch.zeros_like(grad)
+    out[:, 1:end] = smooth * scale[:, None, None]
+    return out
+
+
 def guidance_eta(cfg: GuidanceConfig, k: int, steps: int) -> float:
     """``eta_k = scale * (1 - k / K) ** power`` (``k = K - 1`` noisiest, 0 cleanest)."""
     return cfg.scale * (1.0 - k / steps) ** cfg.power
@@ -60,11 +124,13 @@ def guide_step(
     max_grad_norm: float,
     stats: dict[str, float] | None = None,
     fixed_goal: bool = False,
+    metric: str = "euclidean",
 ) -> torch.Tensor:
     """One guidance update ``x - eta * grad_x C(decode(x))`` on network-space ``x [B, T, 6]``
-    (``decode`` maps it to rad); the gradient is clipped per trajectory to
-    ``max_grad_norm``; waypoint 0 (and the last one with ``fixed_goal``) is not moved.
-    ``stats["guidance_s"]`` accumulates the wall time spent here (when given)."""
+    (``decode`` maps it to rad); the gradient is taken in ``metric``
+    (:func:`covariant_gradient`) and clipped per trajectory to ``max_grad_norm``; waypoint 0
+    (and the last one with ``fixed_goal``) is not moved. ``stats["guidance_s"]`` accumulates
+    the wall time spent here (when given)."""
     if eta <= 0:
         return x
     t0 = time.perf_counter() if stats is not None else 0.0
@@ -76,6 +142,7 @@ def guide_step(
     grad[:, 0] = 0
     if fixed_goal:
         grad[:, -1] = 0
+    grad = covariant_gradient(grad, metric, fixed_goal)
     if max_grad_norm > 0:
         norm = grad.flatten(1).norm(dim=1).clamp_min(1e-12)
         grad = grad * (max_grad_norm / norm).clamp(max=1.0)[:, None, None]
@@ -120,5 +187,12 @@ class Guide:
             return z
         eta = guidance_eta(self.cfg, k, self.diffusion_steps)
         return guide_step(
-            z, self.cost, self.decode, eta, self.cfg.max_grad_norm, self.stats, self.fixed_goal
+            z,
+            self.cost,
+            self.decode,
+            eta,
+            self.cfg.max_grad_norm,
+            self.stats,
+            self.fixed_goal,
+            self.cfg.metric,
         )

@@ -130,11 +130,13 @@ def sample(
     stats: dict[str, float] | None = None,
     smooth_modes: int = 0,
     timesteps: tuple[int, ...] | None = None,
+    precision: str = "32-true",
 ) -> SampleResult:
     """``n`` candidates per scene from a trained model, in eval mode on its device:
     guided DDPM for a :class:`DiffusionModel`, Algorithm 2 with the student at
     ``timesteps`` (default ``distill.sample_timesteps``) for a :class:`ConsistencyModel`.
-    ``trajectories [S, n, T, 6]`` rad."""
+    ``precision="bf16-mixed"`` runs the network under bfloat16 autocast (its output, the
+    steps, guidance and projections stay float32). ``trajectories [S, n, T, 6]`` rad."""
     if isinstance(model, ConsistencyModel):
         step: SamplerStep = ConsistencyStep(
             model.sched.to(model.device), timesteps or model.cfg.sample_timesteps
@@ -145,10 +147,20 @@ def sample(
         step = DDPMStep(model.sched.to(model.device))
     else:
         raise TypeError(f"model must be a DiffusionModel or ConsistencyModel, got {type(model)}")
+    if precision not in ("32-true", "bf16-mixed"):
+        raise ValueError(f"precision must be '32-true' or 'bf16-mixed', got {precision!r}")
+    eps_fn: EpsFn = model.predict_eps
+    if precision == "bf16-mixed":
+        device_type = model.device.type
+
+        def eps_fn(x: torch.Tensor, k: torch.Tensor, c: Condition) -> torch.Tensor:
+            with torch.autocast(device_type, dtype=torch.bfloat16):
+                return model.predict_eps(x, k, c).float()
+
     with eval_mode(model):
         return sample_loop(
             step,
-            eps_fn=model.predict_eps,
+            eps_fn=eps_fn,
             normalizer=model.normalizer,
             cond=cond.to(model.device),
             n=n,
