@@ -113,14 +113,32 @@ def log_rows(results: list[dict[str, Any]], command: str) -> None:
             log_metrics({k: v for k, v in r["summary"].items() if v is not None})
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+def add_row_arguments(ap: argparse.ArgumentParser, out: str) -> None:
+    """The options every row-based benchmark shares: sampler, scenes, rows, output stem."""
     ap.add_argument("--sampler", default="consistency", choices=("consistency", "diffusion"))
     ap.add_argument("--scenes", type=int, default=20, help="first N test scenes")
     ap.add_argument("--test", default="data/splits/test.parquet")
     ap.add_argument("--row", action="append", help="name=section.key=value,... (repeatable)")
-    ap.add_argument("--out", default="reports/ablation")
+    ap.add_argument("--out", default=out)
+
+
+def planned_rows(args: argparse.Namespace, standard: tuple[str, ...]):
+    """``(params, test scenes, [(row text, name, checkpoint or None, overrides, row params)])``
+    for the ``--row`` options (``standard`` without any), torch seeded."""
+    torch.manual_seed(0)
+    base = load_params()
+    scenes = load_test_scenes(args.test, args.scenes)
+    rows = []
+    for text in args.row or standard:
+        name, ckpt, over = parse_row(text)
+        rows.append((text, name, ckpt, over, apply_overrides(base, over)))
+    return base, scenes, rows
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    add_row_arguments(ap, "reports/ablation")
     ap.add_argument(
         "--log-json", default=None, help="only log the rows of this ablation JSON to MLflow"
     )
@@ -130,14 +148,10 @@ def main() -> None:
         log_rows(done["rows"], done["command"])
         print(f"logged {len(done['rows'])} rows of {args.log_json} to MLflow")
         return
-    torch.manual_seed(0)
-    base = load_params()
-    scenes = load_test_scenes(args.test, args.scenes)
+    base, scenes, planned = planned_rows(args, STANDARD_ROWS)
     results = []
-    for text in args.row or STANDARD_ROWS:
-        name, ckpt, over = parse_row(text)
+    for _, name, ckpt, over, params in planned:
         ckpt = ckpt or args.checkpoint
-        params = apply_overrides(base, over)
         planner = Planner.load(ckpt, device="cpu", params=params)
         t0 = time.perf_counter()
 

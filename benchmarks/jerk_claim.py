@@ -28,13 +28,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from hatraj.core.config import load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
-from hatraj.evaluation.evaluate import load_test_scenes, run_learned, smoother_share
+from hatraj.evaluation.evaluate import run_learned, smoother_share
 from hatraj.planner.planner import Planner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from ablation import apply_overrides, parse_row
+from ablation import add_row_arguments, planned_rows
 
 STANDARD_ROWS = (
     "default=",
@@ -53,21 +52,13 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--jerk", default="models/consistency-jerk.ckpt")
     ap.add_argument("--nojerk", default="models/consistency-nojerk.ckpt")
-    ap.add_argument("--sampler", default="consistency", choices=("consistency", "diffusion"))
-    ap.add_argument("--scenes", type=int, default=20, help="first N test scenes")
-    ap.add_argument("--test", default="data/splits/test.parquet")
-    ap.add_argument("--row", action="append", help="name=section.key=value,... (repeatable)")
-    ap.add_argument("--out", default="reports/jerk_claim")
+    add_row_arguments(ap, "reports/jerk_claim")
     args = ap.parse_args()
-    torch.manual_seed(0)
-    base = load_params()
-    scenes = load_test_scenes(args.test, args.scenes)
+    base, scenes, planned = planned_rows(args, STANDARD_ROWS)
     results = []
-    for text in args.row or STANDARD_ROWS:
-        name, ckpt, over = parse_row(text)
+    for text, name, ckpt, over, params in planned:
         if ckpt is not None:
             raise SystemExit(f"--row {text!r}: the checkpoints are --jerk and --nojerk")
-        params = apply_overrides(base, over)
         rows: list[dict[str, Any]] = []
         for variant, path in (("jerk", args.jerk), ("nojerk", args.nojerk)):
             planner = Planner.load(path, device="cpu", params=params)

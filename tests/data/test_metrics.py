@@ -142,3 +142,9 @@ def test_jerk_claims_paired_and_median() -> None:
     assert claims["consistency_joint_jerk_median_reduction_pct_strict"] == 50.0
     assert claims["consistency_jerk_joint_jerk_smoother_scenes_pct_strict"] == 75.0
     assert smoother_share(rows, "consistency_jerk", "missing", "joint_jerk_strict") is None
+    # the candidates' paired claim: absent without the per-scene candidate medians
+    assert claims["consistency_jerk_candidate_joint_jerk_smoother_scenes_pct"] is None
+    for r in rows:
+        r["candidate_joint_jerk_median"] = 10 * r["joint_jerk_strict"]
+    claims = relative_claims(summary, rows)
+    assert claims["consistency_jerk_candidate_joint_jerk_smoother_scenes_pct"] == 75.0

@@ -322,9 +322,16 @@ def smoother_share(rows: list[dict[str, Any]], a: str, b: str, key: str) -> floa
     """% of the scenes where both ``a`` and ``b`` succeeded on which ``a``'s ``key`` is lower.
 
     A paired comparison on the same scenes: unlike a ratio of means, a few rough scenes cannot
-    decide it (ties count half)."""
-    va = {r["scene_id"]: r[key] for r in rows if r["method"] == a and r[key] == r[key]}
-    vb = {r["scene_id"]: r[key] for r in rows if r["method"] == b and r[key] == r[key]}
+    decide it (ties count half); rows without ``key`` (or NaN there) take no part."""
+
+    def values(m: str) -> dict[str, float]:
+        return {
+            r["scene_id"]: r[key]
+            for r in rows
+            if r["method"] == m and r.get(key) is not None and r[key] == r[key]
+        }
+
+    va, vb = values(a), values(b)
     common = sorted(set(va) & set(vb))
     if not common:
         return None
