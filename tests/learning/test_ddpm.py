@@ -159,3 +159,19 @@ def test_jerk_term_on_low_modes_ignores_what_smoothing_removes(tiny_train_params
     p["jerk"]["modes"] = 0
     raw = float(jerk_term(_module(p, dm, robot, 1e-6), x0 + high, k, cond, {}))
     assert raw > 10 * float(term)
+
+
+def test_bf16_sampling_keeps_layout_and_ends_and_rejects_bad_precision(
+    tiny_train_params, dm, robot
+):
+    module = _module(tiny_train_params, dm, robot, 0.0)
+    cond = Condition.from_batch(collate_scenes([dm.val_ds[i] for i in range(2)]))
+    a = sample(module, cond, 3, generator=torch.Generator().manual_seed(0))
+    b = sample(module, cond, 3, generator=torch.Generator().manual_seed(0), precision="bf16-mixed")
+    assert b.trajectories.dtype == torch.float32
+    assert b.trajectories.shape == a.trajectories.shape
+    assert torch.isfinite(b.trajectories).all()
+    assert torch.equal(b.trajectories[:, :, 0], a.trajectories[:, :, 0])  # start bit-exact
+    assert not torch.equal(a.trajectories, b.trajectories)  # the network ran in bf16
+    with pytest.raises(ValueError, match="precision"):
+        sample(module, cond, 1, precision="fp16")
