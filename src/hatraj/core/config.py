@@ -404,8 +404,12 @@ class DiffusionConfig:
         _require(
             self.schedule in ("cosine", "linear"), f"{name}.schedule", "must be cosine or linear"
         )
+        _require(0 < self.beta_start < 1, f"{name}.beta_start", "must be in (0, 1)")
+        _require(0 < self.beta_end < 1, f"{name}.beta_end", "must be in (0, 1)")
         _require(
-            0 < self.beta_start < self.beta_end < 1, f"{name}.beta_start", "0 < start < end < 1"
+            self.beta_start < self.beta_end,
+            f"{name}.beta_start / {name}.beta_end",
+            "need beta_start < beta_end",
         )
 
 
