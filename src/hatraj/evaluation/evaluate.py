@@ -38,7 +38,7 @@ from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability
 from hatraj.data.scene import Scene
 from hatraj.planner.baselines import baseline_planner
 from hatraj.planner.planner import Planner, PlanResult
-from hatraj.planner.selection import Selection, check_and_select, min_clearance
+from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import CollisionModel
 
 __all__ = [
@@ -95,7 +95,7 @@ def _describe(
         "joint_jerk": float(joint_jerk_ms(q[None], dt)[0]),
         "ee_jerk": float(ee_jerk_ms(chain, q[None], dt)[0]),
         "ee_path": float(ee_path_length(chain, q[None])[0]),
-        "min_clearance": float(min_clearance(collision, dense, scene.capsules).min()),
+        "min_clearance": path_clearance(collision, dense, scene.capsules),
     }
 
 

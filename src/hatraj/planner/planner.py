@@ -41,7 +41,7 @@ from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
 from hatraj.planner.baselines import baseline_planner
 from hatraj.planner.refinement import refine_trajectories
-from hatraj.planner.selection import Selection, check_and_select, min_clearance
+from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import REASONS, CollisionModel
 from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import solve_ik
@@ -433,11 +433,13 @@ class Planner:
         sel = best if best >= 0 else chk.best_paper
         traj = cands[sel] if sel >= 0 else None
         clearance = float("nan")
-        if traj is not None:
+        t3 = time.perf_counter()
+        if traj is not None:  # reported with the plan: part of the call's checks
             dense = self.collision.densify(traj[None])[0]
-            clearance = float(min_clearance(self.collision, dense, scene.capsules).min())
+            clearance = path_clearance(self.collision, dense, scene.capsules)
+        t_clear = time.perf_counter() - t3
         timing = dict(timing)
-        timing["checks"] = 1e3 * (t1 - t0) + timing.pop("first_checks", 0.0)
+        timing["checks"] = 1e3 * (t1 - t0 + t_clear) + timing.pop("first_checks", 0.0)
         timing["checks_full"] = 1e3 * t_full
         timing["fallback"] = 1e3 * t_fb
         timing["total"] = (

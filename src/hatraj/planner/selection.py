@@ -23,7 +23,15 @@ from hatraj.core.config import EvaluateConfig
 from hatraj.data.metrics import final_manipulability, final_pose_errors, joint_jerk_ms
 from hatraj.robot.collision import CollisionModel
 
-__all__ = ["Selection", "check_and_select", "min_clearance", "selection_order"]
+__all__ = [
+    "Selection",
+    "check_and_select",
+    "min_clearance",
+    "path_clearance",
+    "selection_order",
+]
+
+_CLEARANCE_CHUNK = 16  # configurations of a path measured on the meshes at a time
 
 
 @dataclasses.dataclass
@@ -116,3 +124,41 @@ def min_clearance(
     obs = None if obstacles is None else np.asarray(obstacles, float)
     exact = collision.exact.check(q, obs, clearance=below).distance
     return np.where(exact < below, exact, np.maximum(collision.clearance(q, obs), below))
+
+
+def path_clearance(
+    collision: CollisionModel,
+    q: np.ndarray,
+    obstacles: np.ndarray | None = None,
+    below: float | None = None,
+) -> float:
+    """``min_clearance(collision, q, obstacles, below).min()`` for the configurations
+    ``q [M, 6]`` of one path (m), without measuring every close pair on the meshes: the
+    capsule distance of a configuration bounds its mesh distance from below, so the
+    configurations are visited in increasing capsule distance and the meshes measure only
+    those (and only the pairs) that can still undercut the smallest distance found so far.
+    The same value as the exhaustive minimum."""
+    q = np.atleast_2d(np.asarray(q, float))
+    cfg = collision.cfg
+    below = max(cfg.cost_margin, cfg.clearance) if below is None else float(below)
+    obs = None if obstacles is None else np.asarray(obstacles, float)
+    has_obs = obs is not None and len(obs) > 0
+    d = collision.distances(q, obs if has_obs else None)
+    parts = [d.self.min(-1), d.floor.min(-1)]
+    if d.env.shape[-1]:
+        parts.append(d.env.reshape(len(q), -1).min(-1))
+    lower = np.minimum.reduce(parts)  # [M] capsule lower bound of each configuration
+    best = math.inf  # smallest mesh distance found below ``below``
+    order = np.argsort(lower, kind="stable")
+    for c in range(0, len(order), _CLEARANCE_CHUNK):
+        tol = min(best, below)
+        idx = order[c : c + _CLEARANCE_CHUNK]
+        idx = idx[lower[idx] < tol]
+        if not len(idx):
+            break  # sorted: no later configuration can undercut ``tol`` either
+        sub = type(d)(env=d.env[idx], self=d.self[idx], floor=d.floor[idx])
+        dist = collision.exact.check(q[idx], obs, clearance=tol, capsule_distances=sub).distance
+        best = min(best, float(dist.min()))
+    if best < below:
+        return best
+    return max(float(lower.min()), below)
