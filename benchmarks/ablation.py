@@ -37,21 +37,23 @@ from hatraj.planner.planner import Planner
 from hatraj.tracking.runs import log_metrics, stage_run
 
 PAPER_CKPT = "build/paper-faithful/models/consistency-jerk.ckpt"  # train_paper_faithful.sh
+PAPER_STEPS = "steps=199 132 66 0"  # Algorithm 2 with the paper's M = 4
+PAPER_GUIDANCE = "consistency_guidance.scale=0.5,consistency_guidance.last_steps=-1"
+PAPER_INFERENCE = f"{PAPER_STEPS},{PAPER_GUIDANCE},smoothing.modes=0,refine.enabled=false"
 STANDARD_ROWS = (
     "default=",
     "no smoothing=smoothing.modes=0",
     "smoothing 8 modes=smoothing.modes=8",
     "smoothing in sampler=smoothing.in_sampler=true",
-    "guidance at every step (paper)=consistency_guidance.last_steps=-1",
-    "no guidance=consistency_guidance.scale=0",
+    "guided (eta 0.5)=consistency_guidance.scale=0.5",
+    f"4 steps (paper M)={PAPER_STEPS}",
+    f"4 steps, guided at every step (paper)={PAPER_STEPS},{PAPER_GUIDANCE}",
     "no refinement=refine.enabled=false",
-    "paper inference (no smoothing, no refinement, guidance every step)=smoothing.modes=0,"
-    "refine.enabled=false,consistency_guidance.last_steps=-1",
+    f"paper inference (4 guided steps, no smoothing, no refinement)={PAPER_INFERENCE}",
     "nojerk model=checkpoint=models/consistency-nojerk.ckpt",
     "nojerk model, no smoothing=checkpoint=models/consistency-nojerk.ckpt,smoothing.modes=0",
-    f"paper-faithful model + paper inference=checkpoint={PAPER_CKPT},"
-    "smoothing.modes=0,refine.enabled=false,consistency_guidance.last_steps=-1",
-    f"paper-faithful model + default inference=checkpoint={PAPER_CKPT}",
+    f"paper-faithful model + paper inference=checkpoint={PAPER_CKPT},{PAPER_INFERENCE}",
+    f"paper-faithful model + default inference=checkpoint={PAPER_CKPT},steps=199",
 )
 COLUMNS = (
     ("success_paper", "paper %", "{:.0f}"),
@@ -59,7 +61,9 @@ COLUMNS = (
     ("success_strict_unrefined", "strict before refine %", "{:.0f}"),
     ("success_strict_at_1", "strict@1 %", "{:.0f}"),
     ("joint_jerk_strict", "joint jerk (rad²/s⁶)", "{:.3g}"),
+    ("joint_jerk_median_strict", "joint jerk median", "{:.3g}"),
     ("ee_jerk_strict", "EE jerk (m²/s⁶)", "{:.3g}"),
+    ("ee_jerk_median_strict", "EE jerk median", "{:.3g}"),
     ("ee_path_strict", "EE path (m)", "{:.3f}"),
     ("manipulability_strict", "manip.", "{:.4f}"),
     ("min_clearance_strict", "min clearance (m)", "{:.3f}"),
@@ -186,7 +190,9 @@ def main() -> None:
         " are means over strictly successful scenes (the selected trajectory). The"
         f" paper-faithful checkpoint `{PAPER_CKPT}` is made by"
         " `benchmarks/train_paper_faithful.sh` (same data and trainer, pose condition only,"
-        " absolute parameterization, no goal inpainting).",
+        " absolute parameterization, no goal inpainting, the paper's raw jerk term with"
+        " lambda 1e-9, M = 4 guided steps by default). Jerk medians: over the successful"
+        " scenes, robust to the few rough ones that dominate the means.",
         "",
         "Rerun: `" + cmd + "`",
         "",

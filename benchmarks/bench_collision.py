@@ -12,7 +12,7 @@ import time
 import numpy as np
 import torch
 
-from hatraj.core.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.data.scene import sample_human
 from hatraj.robot.collision import interpolate_segment
 from hatraj.robot.factory import make_collision_model
@@ -30,10 +30,9 @@ def timeit(fn, n: int) -> float:
 
 def main() -> None:
     torch.set_num_threads(1)
-    params = load_params()
-    cm = make_collision_model(params)
-    scene_cfg = from_params(SceneConfig, params["scene"], "scene")
-    ik_cfg = from_params(IKConfig, params["ik"], "ik")
+    params = check_params(load_params())
+    cm = make_collision_model(params.robot, params.collision)
+    scene_cfg, ik_cfg = params.scene, params.ik
     rng = np.random.default_rng(0)
     scene = sample_human(scene_cfg, rng)
     obs = scene["capsules"]

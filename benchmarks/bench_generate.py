@@ -13,7 +13,7 @@ import platform
 import tempfile
 import time
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.data.generate import run_generate
 
 
@@ -31,7 +31,7 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         rep = run_generate(
-            params,
+            check_params(params),
             tmp,
             lambda st, d, n: print(f"  shard {d}/{n}: kept {st['kept']}/{st['scenes']}"),
         )

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from hatraj.core.config import SceneConfig, from_params, load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.data.dataset import read_table, trajectories
 from hatraj.data.scene import sample_human
 from hatraj.robot.collision import CollisionModel
@@ -32,8 +32,8 @@ def main() -> None:
     ap.add_argument("--dataset", default="data/splits")
     ap.add_argument("--params", default="params.yaml")
     args = ap.parse_args()
-    params = load_params(args.params)
-    cm = make_collision_model(params)
+    params = check_params(load_params(args.params))
+    cm = make_collision_model(params.robot, params.collision)
     caps_only = CollisionModel(cm.robot, dataclasses.replace(cm.cfg, exact_band=0.0), cm.caps)
     mesh = cm.exact
     tol = cm.cfg.clearance
@@ -42,7 +42,7 @@ def main() -> None:
         f"{cm.cfg.capsules_per_link}, padding {cm.cfg.capsule_padding} m, clearance {tol} m"
     )
     rng = np.random.default_rng(0)
-    obs = sample_human(from_params(SceneConfig, params["scene"], "scene"), rng)["capsules"]
+    obs = sample_human(params.scene, rng)["capsules"]
     for label, o in (("no obstacles", None), ("one human", obs)):
         q = rng.uniform(-np.pi, np.pi, (args.configs, 6))
         full = np.min(np.stack(list(mesh.pair_distances(q, o).values())), axis=0)

@@ -18,7 +18,7 @@ import time
 import numpy as np
 import torch
 
-from hatraj.core.config import ModelConfig, SceneConfig, from_params, load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.data.scene import Scene, sample_human
 from hatraj.learning.consistency import ConsistencyModel, consistency_distillation_loss
 from hatraj.learning.datamodule import FeatureNormalizer, collate_scenes
@@ -52,25 +52,26 @@ def main() -> None:
     args = ap.parse_args()
     dev = torch.device(args.device)
     params = load_params(args.params)
-    collision = make_collision_model(params)
-    T = params["generate"]["horizon"]
-    hp = {k: params[k] for k in HPARAM_SECTIONS}
+    typed = check_params(params)
+    collision = make_collision_model(typed.robot, typed.collision)
+    T = typed.generate.horizon
+    hp = typed.sections(HPARAM_SECTIONS)
     hp.update(
         horizon=T,
-        lambda_jerk=params["jerk"]["lambda_jerk"],
+        lambda_jerk=typed.jerk.lambda_jerk,
         variant="bench",
-        distill=params["distill"],
+        distill=typed.section("distill"),
     )
     torch.manual_seed(0)
-    net = build_unet(from_params(ModelConfig, params["model"], "model"), T)
+    net = build_unet(typed.model, T)
     norm = FeatureNormalizer()
     norm.joint_std.fill_(1.5)
     diff = DiffusionModel(net, norm, collision.chain, hp).to(dev)
     # its own copy: the consistency model freezes its teacher (the diffusion net trains here)
     cm = ConsistencyModel(copy.deepcopy(net), norm, collision.chain, hp).to(dev)
-    planner = Planner(cm, diff, collision, params)
+    planner = Planner(cm, diff, collision, typed)
     rng = np.random.default_rng(0)
-    scfg = from_params(SceneConfig, params["scene"], "scene")
+    scfg = typed.scene
     scenes = []
     while len(scenes) < args.scenes:
         s = sample_human(scfg, rng)

@@ -21,7 +21,7 @@ import time
 
 import numpy as np
 
-from hatraj.core.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.core.config import IKConfig, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.generate import draw_scenes
 from hatraj.evaluation.evaluate import load_test_scenes
@@ -62,16 +62,16 @@ def main() -> None:
     if len(args.n) != len(args.scenes):
         raise SystemExit("give one --n per --scenes")
     params = load_params()
-    collision = make_collision_model(params)
-    base = from_params(IKConfig, params["ik"], "ik")
+    typed = check_params(params)
+    collision = make_collision_model(typed.robot, typed.collision)
+    base = typed.ik
     longest = dataclasses.replace(base, max_iters=max(args.budgets))
     sets = []
     for path, n in zip(args.scenes, args.n):
         if path.endswith(".parquet"):
             scenes = load_test_scenes(path, n)
         else:
-            scene_cfg = from_params(SceneConfig, params["scene"], "scene")
-            scenes = draw_scenes(collision, scene_cfg, n, int(path.removeprefix("draw:")))
+            scenes = draw_scenes(collision, typed.scene, n, int(path.removeprefix("draw:")))
         its = np.concatenate(
             [convergence_iterations(collision, s, longest, args.seed) for s in scenes]
         )

@@ -29,7 +29,7 @@ import numpy as np
 import torch
 import yaml
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.metrics import ee_jerk_ms, joint_jerk_ms
 from hatraj.evaluation.evaluate import load_test_scenes
@@ -110,7 +110,9 @@ def main() -> None:
             if args.steps > 0:
                 p["train"].update(max_steps=args.steps, max_epochs=100_000)  # steps decide
             print(f"[lambda {lam:g}] training the teacher", flush=True)
-            train_diffusion(p, "jerk", splits, ckpt, Path(args.work) / f"train-{tag}")
+            train_diffusion(
+                check_params(p), "jerk", splits, ckpt, Path(args.work) / f"train-{tag}"
+            )
         planner = Planner.load(ckpt, device="cpu", params=base)
         teacher = planner.diffusion
         goals = [planner.solve_goal(s, base["evaluate"]["seed"]) for s in scenes]

@@ -33,7 +33,7 @@ from typing import Any
 import pyarrow.parquet as pq
 import torch
 
-from hatraj.core.config import load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.evaluation.evaluate import load_test_scenes, run_learned, summarize
 from hatraj.learning.distill import distill_consistency
@@ -115,12 +115,16 @@ def main() -> None:
             subset_splits(Path(args.splits), work / "splits", n)
             print(f"[{key}] training the teacher ({steps} steps on {n} trajectories)", flush=True)
             rep = train_diffusion(
-                params, "jerk", work / "splits", work / "diffusion-jerk.ckpt", work / "train"
+                check_params(params),
+                "jerk",
+                work / "splits",
+                work / "diffusion-jerk.ckpt",
+                work / "train",
             )
             train_s = rep["wall_s"]
             print(f"[{key}] distilling ({args.distill_steps} steps)", flush=True)
             rep = distill_consistency(
-                params,
+                check_params(params),
                 "jerk",
                 work / "diffusion-jerk.ckpt",
                 work / "splits",

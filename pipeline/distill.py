@@ -12,8 +12,8 @@ from hatraj.tracking.runs import finish_model_stage, log_sections, mlflow_logger
 
 def main() -> None:
     args = stage_parser(__doc__).parse_args()
-    params = load_params(args.params)
-    check_params(params)  # every section, so a bad value anywhere stops us before any work
+    # every section typed and checked, so a bad value anywhere stops us before any work
+    params = check_params(load_params(args.params))
     teacher = Path(args.models) / f"diffusion-{args.variant}.ckpt"
     ckpt = Path(args.models) / f"consistency-{args.variant}.ckpt"
     work = Path(args.work or Path("build") / f"distill-{args.variant}")

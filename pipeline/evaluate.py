@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 from pathlib import Path
 
 import numpy as np
@@ -12,14 +11,13 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import torch
 
-from hatraj.core.config import ViewerConfig, check_params, from_params, load_params
-from hatraj.core.io import write_json_atomic, write_text_atomic
+from hatraj.core.config import check_params, load_params
+from hatraj.core.io import atomic_path, write_json_atomic, write_text_atomic
 from hatraj.core.progress import StageProgress
 from hatraj.data.dataset import read_table, trajectories
 from hatraj.data.scene import scene_to_dict
 from hatraj.evaluation.evaluate import (
     METHOD_LABELS,
-    evaluation_context,
     run_evaluate,
     success_vs_candidates,
 )
@@ -54,7 +52,7 @@ SECTIONS = (
 def _viewers(run, params, collision, out: Path) -> list[Path]:
     """One interactive viewer per scene of the first ``viewer.scenes`` test scenes, with the
     strictly selected trajectory of every method (``reports/viewer/<scene_id>.html``)."""
-    cfg = from_params(ViewerConfig, params["viewer"], "viewer")
+    cfg = params.viewer
     for old in out.glob("*.html"):
         old.unlink()  # a shorter list this run must not leave last run's pages behind
     paths = []
@@ -66,13 +64,12 @@ def _viewers(run, params, collision, out: Path) -> list[Path]:
             for r in run.rows
             if r["scene_id"] == scene.scene_id
         }
-        html = viewer_html(collision, scene, plans, float(params["jerk"]["dt"]), cfg)
+        html = viewer_html(collision, scene, plans, params.jerk.dt, cfg)
         paths.append(write_viewer(html, out / f"{scene.scene_id}.html"))
     return paths
 
 
 def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
-    ctx = evaluation_context(params)
     scene = run.scenes[0]
     table = read_table(test_path)
     traj = trajectories(table)[0]
@@ -83,8 +80,14 @@ def _figures(run, params, collision, test_path: Path, out: Path) -> list[Path]:
     paths.append(save_figure(fig, out / "noise_injection.png"))
     # the guided x0 chain of each sampler on the first test scene
     for name, guide, panels, title, file in (
-        ("diffusion_jerk", ctx["guidance"], 6, "diffusion x̂0", "diffusion_chain.png"),
-        ("consistency_jerk", ctx["cm_guidance"], 0, "consistency", "consistency_steps.png"),
+        ("diffusion_jerk", params.guidance, 6, "diffusion x̂0", "diffusion_chain.png"),
+        (
+            "consistency_jerk",
+            params.consistency_guidance,
+            0,
+            "consistency",
+            "consistency_steps.png",
+        ),
     ):
         m = run.models[name]
         c = cond.to(m.device)
@@ -115,9 +118,9 @@ def main() -> None:
     ap.add_argument("--models", default="models")
     ap.add_argument("--reports", default="reports")
     args = ap.parse_args()
-    params = load_params(args.params)
-    check_params(params)  # every section, so a bad value anywhere stops us before any work
-    collision = make_collision_model(params)
+    # every section typed and checked, so a bad value anywhere stops us before any work
+    params = check_params(load_params(args.params))
+    collision = make_collision_model(params.robot, params.collision)
     test_path = Path(args.splits) / "test.parquet"
     reports = Path(args.reports)
     with StageProgress() as bar:
@@ -129,18 +132,14 @@ def main() -> None:
     metrics = flat_metrics(run.summary, run.claims)
     write_json_atomic(metrics, reports / "metrics.json")
     tables = markdown_tables(run.summary, run.claims, METHOD_LABELS, run.device)
-    tmp = reports / f".tables.md.tmp-{os.getpid()}"
-    tmp.write_text(tables)
-    os.replace(tmp, reports / "tables.md")
-    per_scene = pa.Table.from_pylist(run.rows)
-    tmp = reports / f".per_scene.parquet.tmp-{os.getpid()}"
-    pq.write_table(per_scene, tmp)
-    os.replace(tmp, reports / "per_scene.parquet")
+    write_text_atomic(tables, reports / "tables.md")
+    with atomic_path(reports / "per_scene.parquet") as tmp:
+        pq.write_table(pa.Table.from_pylist(run.rows), tmp)
     write_text_atomic(
         curve_csv(success_vs_candidates(run.summary)), reports / "success_vs_candidates.csv"
     )
     figures = []
-    if evaluation_context(params)["cfg"].figures:
+    if params.evaluate.figures:
         figures = _figures(run, params, collision, test_path, reports / "figures")
     viewers = _viewers(run, params, collision, reports / "viewer")
 
@@ -148,7 +147,7 @@ def main() -> None:
 
     from hatraj.tracking.runs import log_metrics, stage_run
 
-    with stage_run("evaluate", {k: params[k] for k in SECTIONS}):
+    with stage_run("evaluate", params.sections(SECTIONS)):
         log_metrics({k: v for k, v in metrics.items() if v is not None})
         for name in ("train-jerk", "train-nojerk", "distill-jerk", "distill-nojerk"):
             rep = reports / f"{name}.json"
@@ -181,7 +180,7 @@ def main() -> None:
         log_planner_model(
             Path(args.models) / "consistency-jerk.ckpt",
             args.params,
-            evaluation_context(params)["cfg"].n_candidates,
+            params.evaluate.n_candidates,
             scene_to_dict(run.scenes[0]),
         )
     print(tables)

@@ -18,8 +18,8 @@ def main() -> None:
     ap.add_argument("--out", default="data/generated")
     ap.add_argument("--report", default="reports/generate.json")
     args = ap.parse_args()
-    params = load_params(args.params)
-    check_params(params)  # every section, so a bad value anywhere stops us before any work
+    # every section typed and checked, so a bad value anywhere stops us before any work
+    params = check_params(load_params(args.params))
     totals = {"kept": 0, "scenes": 0}
     t0 = time.perf_counter()
     with StageProgress() as bar:
@@ -39,7 +39,7 @@ def main() -> None:
 
         report = run_generate(params, args.out, progress)
     write_json_atomic(report, args.report)
-    with stage_run("generate", {k: params[k] for k in SECTIONS}):
+    with stage_run("generate", params.sections(SECTIONS)):
         log_metrics(report)
     print(
         f"generate: {report['trajectories']} trajectories from {report['scenes']} scenes, "

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from hatraj.core.config import SplitConfig, check_params, from_params, load_params
+from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic
 from hatraj.data.dataset import write_table_atomic
 from hatraj.data.split import split_dataset
@@ -19,14 +19,14 @@ def main() -> None:
     ap.add_argument("--out", default="data/splits")
     ap.add_argument("--report", default="reports/split.json")
     args = ap.parse_args()
-    params = load_params(args.params)
-    check_params(params)  # every section, so a bad value anywhere stops us before any work
-    cfg = from_params(SplitConfig, params.get("split"), "split")
+    # every section typed and checked, so a bad value anywhere stops us before any work
+    params = check_params(load_params(args.params))
+    cfg = params.split
     tables, report = split_dataset(sorted(Path(args.data).glob("shard-*.parquet")), cfg)
     for name, table in tables.items():
         write_table_atomic(table.replace_schema_metadata(None), Path(args.out) / f"{name}.parquet")
     write_json_atomic(report, args.report)
-    with stage_run("split", {"split": params["split"]}):
+    with stage_run("split", params.sections(("split",))):
         log_metrics(report)
     print(f"split: train {report['train']}, val {report['val']}, test {report['test']}")
 

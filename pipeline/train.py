@@ -22,8 +22,8 @@ def _sha(path: Path) -> str:
 
 def main() -> None:
     args = stage_parser(__doc__).parse_args()
-    params = load_params(args.params)
-    check_params(params)  # every section, so a bad value anywhere stops us before any work
+    # every section typed and checked, so a bad value anywhere stops us before any work
+    params = check_params(load_params(args.params))
     splits = Path(args.splits)
     work = Path(args.work or Path("build") / f"train-{args.variant}")
     _, run_id = resume_point(work, train_fingerprint(params, args.variant, splits))

@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hatraj.core.config import IKConfig, SceneConfig, from_params, load_params
+from hatraj.core.config import IKConfig, SceneConfig, check_params, from_params, load_params
 from hatraj.robot.factory import make_collision_model
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -49,9 +49,15 @@ def params() -> dict:
     return shrink(load_params(ROOT / "params.yaml"))
 
 
+def _sections(params: dict):
+    """(robot, collision) typed sections of a params dict."""
+    typed = check_params(params)
+    return typed.robot, typed.collision
+
+
 @pytest.fixture(scope="session")
 def collision(params):
-    return make_collision_model(params)
+    return make_collision_model(*_sections(params))
 
 
 @pytest.fixture(scope="session")
@@ -143,9 +149,16 @@ def ckpts(tiny_train_params, tiny_splits, tmp_path_factory):
     p = copy.deepcopy(tiny_train_params)
     p["distill"].update(batch_size=8, max_epochs=1, sample_timesteps=[19, 13, 6, 0])
     d = tmp_path_factory.mktemp("models")
-    train_diffusion(p, "jerk", tiny_splits, d / "diffusion-jerk.ckpt", d / "w1", fast_dev_run=True)
+    train_diffusion(
+        check_params(p),
+        "jerk",
+        tiny_splits,
+        d / "diffusion-jerk.ckpt",
+        d / "w1",
+        fast_dev_run=True,
+    )
     distill_consistency(
-        p,
+        check_params(p),
         "jerk",
         d / "diffusion-jerk.ckpt",
         tiny_splits,

@@ -8,7 +8,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
 
@@ -21,6 +20,7 @@ def _err(msg: str) -> None:
 
 def _plan(args: argparse.Namespace) -> int:
     from hatraj.core.config import ConfigError
+    from hatraj.core.io import write_text_atomic
     from hatraj.data.scene import SceneError, load_scenes
     from hatraj.planner.planner import Planner
 
@@ -66,10 +66,7 @@ def _plan(args: argparse.Namespace) -> int:
         )
         lines.append(json.dumps(r.to_json()))
     out = Path(args.out)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = out.with_name(f".{out.name}.tmp-{os.getpid()}")
-    tmp.write_text("".join(line + "\n" for line in lines))
-    os.replace(tmp, out)
+    write_text_atomic("".join(line + "\n" for line in lines), out)
     print(f"hatraj plan: {len(lines)} scene(s) planned, {problems} rejected -> {out}")
     return 2 if problems else 0
 
@@ -77,7 +74,7 @@ def _plan(args: argparse.Namespace) -> int:
 def _show(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hatraj.core.config import ConfigError, ViewerConfig, from_params, load_params
+    from hatraj.core.config import ConfigError, check_params, load_params
     from hatraj.data.scene import SceneError, load_scenes
 
     try:
@@ -130,15 +127,14 @@ def _show(args: argparse.Namespace) -> int:
             _err(f"{args.result}: no trajectory for scene '{scene.scene_id}'")
             return 2
     try:
-        params = load_params(args.params)
-        viewer_cfg = from_params(ViewerConfig, params.get("viewer"), "viewer")
-        dt = float(params["jerk"]["dt"])
-    except (OSError, ConfigError, KeyError, TypeError, ValueError) as exc:
+        params = check_params(load_params(args.params))
+    except (OSError, ConfigError) as exc:
         _err(f"{args.params}: {exc}")
         return 2
+    viewer_cfg, dt = params.viewer, params.jerk.dt
     from hatraj.robot.factory import make_collision_model
 
-    collision = make_collision_model(params)
+    collision = make_collision_model(params.robot, params.collision)
     png = args.out if args.out is not None or args.html is None else "scene.png"
     if args.html is not None:
         from hatraj.evaluation.viewer import viewer_html, write_viewer
@@ -161,7 +157,7 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _scenes(args: argparse.Namespace) -> int:
-    from hatraj.core.config import ConfigError, SceneConfig, from_params, load_params
+    from hatraj.core.config import ConfigError, check_params, load_params
     from hatraj.core.io import write_text_atomic
     from hatraj.data.generate import draw_scenes
     from hatraj.data.scene import scene_to_dict
@@ -171,14 +167,13 @@ def _scenes(args: argparse.Namespace) -> int:
         _err("--n must be >= 1")
         return 2
     try:
-        params = load_params(args.params)
-        cfg = from_params(SceneConfig, params.get("scene"), "scene")
-        collision = make_collision_model(params)
+        params = check_params(load_params(args.params))
+        collision = make_collision_model(params.robot, params.collision)
     except (OSError, ConfigError) as exc:
         _err(str(exc))
         return 2
     try:
-        scenes = draw_scenes(collision, cfg, args.n, args.seed)
+        scenes = draw_scenes(collision, params.scene, args.n, args.seed)
     except ValueError as exc:
         _err(str(exc))
         return 2

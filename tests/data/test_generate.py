@@ -7,6 +7,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
+from hatraj.core.config import check_params
 from hatraj.data.dataset import SCHEMA, read_table, trajectories
 from hatraj.data.generate import run_generate, shard_path
 from hatraj.robot.kinematics import forward_kinematics, rotation_angle
@@ -22,7 +23,7 @@ def tiny(params):
 @pytest.fixture(scope="module")
 def generated(tiny, tmp_path_factory):
     out = tmp_path_factory.mktemp("gen1")
-    report = run_generate(tiny, out)
+    report = run_generate(check_params(tiny), out)
     return out, report
 
 
@@ -74,13 +75,13 @@ def test_same_dataset_with_two_workers_and_after_a_resume(generated, tiny, tmp_p
     p2 = copy.deepcopy(tiny)
     p2["generate"]["workers"] = 2
     out2 = tmp_path / "gen2"
-    run_generate(p2, out2)
+    run_generate(check_params(p2), out2)
     c1, c2 = _content(out1), _content(out2)
     assert len(c1) == len(c2) and all(a.equals(b) for a, b in zip(c1, c2))
     # a killed run: one shard missing, one half-written temp file left behind
     shard_path(out2, 1).unlink()
     (out2 / ".shard-00002.parquet.tmp-999").write_bytes(b"partial")
-    rep = run_generate(p2, out2)
+    rep = run_generate(check_params(p2), out2)
     assert rep["shards_resumed"] == 2 and rep["shards_run"] == 1
     assert not list(out2.glob(".shard-*"))
     c3 = _content(out2)
@@ -88,7 +89,7 @@ def test_same_dataset_with_two_workers_and_after_a_resume(generated, tiny, tmp_p
     # changed params invalidate old shards
     p3 = copy.deepcopy(p2)
     p3["generate"]["n_scenes"] = 4
-    rep = run_generate(p3, out2)
+    rep = run_generate(check_params(p3), out2)
     assert rep["shards"] == 1 and len(list(out2.glob("shard-*.parquet"))) == 1
 
 

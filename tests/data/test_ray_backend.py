@@ -14,7 +14,7 @@ from pathlib import Path
 import pyarrow.parquet as pq
 import pytest
 
-from hatraj.core.config import ConfigError
+from hatraj.core.config import ConfigError, check_params
 from hatraj.data.generate import run_generate
 
 pytestmark = pytest.mark.slow
@@ -38,7 +38,7 @@ def tiny(params):
 @pytest.fixture(scope="module")
 def local_dataset(tiny, tmp_path_factory):
     out = tmp_path_factory.mktemp("local")
-    run_generate(tiny, out)
+    run_generate(check_params(tiny), out)
     return _content(out)
 
 

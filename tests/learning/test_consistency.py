@@ -4,7 +4,7 @@ import math
 import pytest
 import torch
 
-from hatraj.core.config import ModelConfig, from_params
+from hatraj.core.config import ModelConfig, check_params, from_params
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel, consistency_distillation_loss, ema_update
 from hatraj.learning.datamodule import TrajectoryDataModule, collate_scenes
@@ -171,10 +171,12 @@ def test_distill_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, t
     p = copy.deepcopy(tiny_train_params)
     p["distill"].update(batch_size=8, max_epochs=1)
     teacher = tmp_path / "diffusion-jerk.ckpt"
-    train_diffusion(p, "jerk", tiny_splits, teacher, tmp_path / "w1", fast_dev_run=True)
+    train_diffusion(
+        check_params(p), "jerk", tiny_splits, teacher, tmp_path / "w1", fast_dev_run=True
+    )
     out = tmp_path / "consistency-jerk.ckpt"
     rep = distill_consistency(
-        p, "jerk", teacher, tiny_splits, out, tmp_path / "w2", fast_dev_run=True
+        check_params(p), "jerk", teacher, tiny_splits, out, tmp_path / "w2", fast_dev_run=True
     )
     assert out.is_file() and rep["lambda_jerk"] == p["jerk"]["lambda_jerk"]
     m = ConsistencyModel.from_checkpoint(out)

@@ -4,7 +4,7 @@ import math
 import pytest
 import torch
 
-from hatraj.core.config import GuidanceConfig, ModelConfig, from_params
+from hatraj.core.config import GuidanceConfig, ModelConfig, check_params, from_params
 from hatraj.learning.condition import Condition
 from hatraj.learning.datamodule import TrajectoryDataModule, collate_scenes
 from hatraj.learning.ddpm import DiffusionModel, build_unet
@@ -91,15 +91,17 @@ def test_guided_sampling_lowers_constraint_cost(tiny_train_params, dm, robot, co
 def test_train_stage_fast_dev_run_and_reload(tiny_train_params, tiny_splits, tmp_path):
     p = copy.deepcopy(tiny_train_params)
     ckpt = tmp_path / "models/diffusion-jerk.ckpt"
-    rep = train_diffusion(p, "jerk", tiny_splits, ckpt, tmp_path / "work", fast_dev_run=True)
+    rep = train_diffusion(
+        check_params(p), "jerk", tiny_splits, ckpt, tmp_path / "work", fast_dev_run=True
+    )
     assert ckpt.is_file() and rep["lambda_jerk"] == p["jerk"]["lambda_jerk"]
     assert rep["train_samples"] == 24 and rep["train_samples_per_s"] > 0
     model = DiffusionModel.from_checkpoint(ckpt)
     assert model.lambda_jerk == p["jerk"]["lambda_jerk"] and model.horizon == 16
     assert torch.any(model.normalizer.joint_std != 1)  # fitted stats travel in the checkpoint
-    assert lambda_for_variant(p, "nojerk") == 0.0
+    assert lambda_for_variant(check_params(p).jerk, "nojerk") == 0.0
     with pytest.raises(ValueError, match="variant"):
-        lambda_for_variant(p, "both")
+        lambda_for_variant(check_params(p).jerk, "both")
 
 
 def test_jerk_term_weights_each_sample_by_alpha_bar_to_the_power(tiny_train_params, dm, robot):

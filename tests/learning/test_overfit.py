@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 import torch
 
+from hatraj.core.config import check_params
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.datamodule import TrajectoryDataModule, collate_scenes
@@ -48,7 +49,7 @@ def test_teacher_and_student_reproduce_their_training_trajectories(params, tmp_p
         lr=2e-4,
         sample_timesteps=[199, 132, 66, 0],
     )
-    train_diffusion(p, "nojerk", splits, tmp_path / "d.ckpt", tmp_path / "w1")
+    train_diffusion(check_params(p), "nojerk", splits, tmp_path / "d.ckpt", tmp_path / "w1")
     teacher = DiffusionModel.from_checkpoint(tmp_path / "d.ckpt")
     dm = TrajectoryDataModule(splits, 8, 0, 0, residual=True)
     dm.setup()
@@ -64,7 +65,12 @@ def test_teacher_and_student_reproduce_their_training_trajectories(params, tmp_p
     ee_ref = forward_kinematics(chain, ref.double().numpy()).ee_pos[:, None]
     assert np.median(np.linalg.norm(ee[..., -1, :] - ee_ref[..., -1, :], axis=-1)) < 0.02
     distill_consistency(
-        p, "nojerk", tmp_path / "d.ckpt", splits, tmp_path / "c.ckpt", tmp_path / "w2"
+        check_params(p),
+        "nojerk",
+        tmp_path / "d.ckpt",
+        splits,
+        tmp_path / "c.ckpt",
+        tmp_path / "w2",
     )
     student = ConsistencyModel.from_checkpoint(tmp_path / "c.ckpt")
     qs = sample(student, cond, 4, generator=torch.Generator().manual_seed(0)).trajectories

@@ -5,6 +5,7 @@ import pickle
 import pytest
 import torch
 
+from hatraj.core.config import check_params
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel
 from hatraj.planner.planner import Planner
@@ -43,12 +44,17 @@ def test_checkpoint_for_another_format_or_robot_is_refused(
 
     good = tmp_path / "diffusion-jerk.ckpt"
     train_diffusion(
-        tiny_train_params, "jerk", tiny_splits, good, tmp_path / "w", fast_dev_run=True
+        check_params(tiny_train_params),
+        "jerk",
+        tiny_splits,
+        good,
+        tmp_path / "w",
+        fast_dev_run=True,
     )
     ckpt = torch.load(good, weights_only=True)
     hp = ckpt["hyper_parameters"]
     assert hp["checkpoint_format"] == CHECKPOINT_FORMAT
-    assert hp["robot_digest"] == make_robot(tiny_train_params).digest
+    assert hp["robot_digest"] == make_robot(check_params(tiny_train_params).robot).digest
     DiffusionModel.from_checkpoint(good)  # fits
     for key, value, message in (
         ("checkpoint_format", CHECKPOINT_FORMAT + 1, "checkpoint format"),

@@ -12,6 +12,7 @@ import textwrap
 import pytest
 import torch
 
+from hatraj.core.config import check_params
 from hatraj.learning.datamodule import EpochShuffle
 from hatraj.learning.train import fingerprint, resume_point, train_fingerprint
 
@@ -37,9 +38,9 @@ RUN = textwrap.dedent(
         DiffusionModel.training_step = killing_step
     logger = None
     if os.environ.get("MLFLOW_TRACKING_URI"):
-        _, run_id = resume_point(work, train_fingerprint(params, "jerk", splits))
+        _, run_id = resume_point(work, train_fingerprint(check_params(params), "jerk", splits))
         logger = mlflow_logger("train", "jerk", run_id=run_id)
-    report = train_diffusion(params, "jerk", splits, out, work, logger)
+    report = train_diffusion(check_params(params), "jerk", splits, out, work, logger)
     Path(out).with_suffix(".curve.json").write_text(json.dumps(report["loss_curve"]))
     if logger is not None:
         logger.finalize("success")
@@ -117,7 +118,7 @@ def test_sigkilled_training_resumes_to_the_same_weights_and_mlflow_run(
     killed = _run(script, [pfile, tiny_splits, out, work, 9], env, check=False)  # epoch 2
     assert killed.returncode == -9, killed.stderr[-2000:]
     assert not out.exists()
-    last, run_id = resume_point(work, train_fingerprint(p, "jerk", tiny_splits))
+    last, run_id = resume_point(work, train_fingerprint(check_params(p), "jerk", tiny_splits))
     assert last is not None and run_id
     assert torch.load(last, weights_only=True)["epoch"] == 0  # the first epoch's end
 
@@ -153,7 +154,7 @@ RUN_DDP = textwrap.dedent(
     params = json.loads(Path(sys.argv[1]).read_text())
     splits, out, work = sys.argv[2:5]
     logger = mlflow_logger("train", "jerk")
-    report = train_diffusion(params, "jerk", splits, out, work, logger)
+    report = train_diffusion(check_params(params), "jerk", splits, out, work, logger)
     rank = report.pop("global_rank")
     report.pop("loss_curve")
     Path(out).with_name(f"rank{rank}.json").write_text(json.dumps(report))

@@ -1,7 +1,6 @@
 """What a selected trajectory reports: its clearance on the meshes."""
 
 import numpy as np
-
 import pytest
 
 from hatraj.planner.selection import min_clearance, path_clearance

@@ -8,6 +8,7 @@ raises :class:`ConfigError` naming the ``section.key`` and what is expected.
 from __future__ import annotations
 
 import dataclasses
+import json
 import math
 import types
 import typing
@@ -642,6 +643,15 @@ class Params:
     refine: RefineConfig
     evaluate: EvaluateConfig
     viewer: ViewerConfig
+
+    def section(self, name: str) -> dict[str, Any]:
+        """Section ``name`` as plain JSON values (lists for tuples), e.g. what a checkpoint
+        stores, a dataset hash covers and MLflow logs."""
+        return json.loads(json.dumps(dataclasses.asdict(getattr(self, name))))
+
+    def sections(self, names: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
+        """``{name: self.section(name)}`` for each of ``names``."""
+        return {n: self.section(n) for n in names}
 
 
 def check_params(params: Mapping[str, Any]) -> Params:

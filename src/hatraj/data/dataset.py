@@ -27,13 +27,14 @@ raw_waypoints       int32                  waypoints of the planner's path
 from __future__ import annotations
 
 import json
-import os
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
+
+from hatraj.core.io import atomic_path
 
 __all__ = ["SCHEMA", "read_table", "rows_to_table", "trajectories", "write_table_atomic"]
 
@@ -70,11 +71,8 @@ def rows_to_table(rows: list[dict[str, Any]], metadata: dict[str, Any] | None = 
 
 def write_table_atomic(table: pa.Table, path: str | Path) -> None:
     """Write Parquet to ``path`` via a temp file and rename (no half-written files)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    pq.write_table(table, tmp, compression="zstd")
-    os.replace(tmp, path)
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
 
 
 def read_table(path: str | Path) -> pa.Table:

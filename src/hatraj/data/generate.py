@@ -21,14 +21,14 @@ import multiprocessing as mp
 import os
 import time
 from collections import Counter
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pyarrow.parquet as pq
 
-from hatraj.core.config import GenerateConfig, IKConfig, SceneConfig, from_params
+from hatraj.core.config import GenerateConfig, IKConfig, Params, SceneConfig
 from hatraj.core.imports import module_closure
 from hatraj.data.dataset import rows_to_table, write_table_atomic
 from hatraj.data.ompl_planning import plan_path, seed_ompl
@@ -50,12 +50,11 @@ __all__ = [
 SECTIONS = ("robot", "collision", "scene", "ik", "generate")
 
 
-def config_hash(params: Mapping[str, Any]) -> str:
+def config_hash(params: Params) -> str:
     """Hash of what determines the dataset: the params sections (workers excluded) and the
     source of the modules that generate it, so a resumed run never mixes in shards made by
     other params or other code."""
-    sub = {k: params[k] for k in SECTIONS}
-    sub = json.loads(json.dumps(sub))
+    sub = params.sections(SECTIONS)
     for key in ("workers", "backend", "max_retries"):  # where it runs, not what it makes
         sub["generate"].pop(key, None)
     h = hashlib.sha256(json.dumps(sub, sort_keys=True).encode())
@@ -179,18 +178,16 @@ def generate_scene(
 
 
 def generate_shard(
-    params: Mapping[str, Any], shard: int, out_dir: str, caps: RobotCapsules | None = None
+    params: Params, shard: int, out_dir: str, caps: RobotCapsules | None = None
 ) -> dict[str, Any]:
     """Generate shard ``shard`` (scenes ``shard * shard_size ...``) into ``out_dir``.
 
     Meant to run in a fresh process (OMPL seeds once per process); ``caps``: the robot
     capsules fitted once by the parent (fitted here when None). Returns the shard stats,
     also stored in the Parquet file's metadata."""
-    gen = from_params(GenerateConfig, params["generate"], "generate")
-    scene_cfg = from_params(SceneConfig, params["scene"], "scene")
-    ik_cfg = from_params(IKConfig, params["ik"], "ik")
+    gen, scene_cfg, ik_cfg = params.generate, params.scene, params.ik
     seed_ompl(int(np.random.SeedSequence([gen.seed, shard]).generate_state(1)[0]))
-    collision = make_collision_model(params, caps)
+    collision = make_collision_model(params.robot, params.collision, caps)
     t0 = time.perf_counter()
     first = shard * gen.shard_size
     n = min(gen.shard_size, gen.n_scenes - first)
@@ -225,12 +222,12 @@ def _shard_stats(path: Path) -> dict[str, Any] | None:
         return None
 
 
-def _worker(args: tuple[Mapping[str, Any], int, str, RobotCapsules]) -> dict[str, Any]:
+def _worker(args: tuple[Params, int, str, RobotCapsules]) -> dict[str, Any]:
     return generate_shard(*args)
 
 
 def _run_shards(
-    params: Mapping[str, Any],
+    params: Params,
     gen: GenerateConfig,
     todo: list[int],
     out_dir: Path,
@@ -245,20 +242,18 @@ def _run_shards(
         return
     ctx = mp.get_context("spawn")
     with ctx.Pool(workers, maxtasksperchild=1) as pool:
-        yield from pool.imap_unordered(
-            _worker, [(dict(params), s, str(out_dir), caps) for s in todo]
-        )
+        yield from pool.imap_unordered(_worker, [(params, s, str(out_dir), caps) for s in todo])
 
 
 def run_generate(
-    params: Mapping[str, Any],
+    params: Params,
     out_dir: str | Path,
     progress: Callable[[dict[str, Any], int, int], None] | None = None,
 ) -> dict[str, Any]:
     """Generate (or resume) every shard into ``out_dir``; returns the ``generate`` report.
 
     ``progress(stats, done, total)`` is called after each finished shard."""
-    gen = from_params(GenerateConfig, params["generate"], "generate")
+    gen = params.generate
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     n_shards = math.ceil(gen.n_scenes / gen.shard_size)
@@ -281,7 +276,8 @@ def run_generate(
     t0 = time.perf_counter()
     resumed = len(done)
     if todo:
-        caps = make_collision_model(params).caps  # fitted once, not once per shard
+        # fitted once, not once per shard
+        caps = make_collision_model(params.robot, params.collision).caps
         try:
             for st in _run_shards(params, gen, todo, out_dir, caps, workers):
                 done[st["shard"]] = st

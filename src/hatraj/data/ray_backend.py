@@ -16,7 +16,7 @@ import os
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
-from hatraj.core.config import ConfigError
+from hatraj.core.config import ConfigError, Params
 from hatraj.robot.collision import RobotCapsules
 
 __all__ = ["ShardFailedError", "ray_shards"]
@@ -47,14 +47,14 @@ def _import_ray():
     return ray
 
 
-def _shard_task(params: Mapping[str, Any], shard: int, out_dir: str, caps: RobotCapsules):
+def _shard_task(params: Params, shard: int, out_dir: str, caps: RobotCapsules):
     from hatraj.data.generate import generate_shard
 
     return generate_shard(params, shard, out_dir, caps)
 
 
 def ray_shards(
-    params: Mapping[str, Any],
+    params: Params,
     shards: list[int],
     out_dir: str,
     caps: RobotCapsules,

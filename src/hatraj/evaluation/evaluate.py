@@ -24,20 +24,12 @@ from typing import Any
 import numpy as np
 import torch
 
-from hatraj.core.config import (
-    EvaluateConfig,
-    GenerateConfig,
-    GuidanceConfig,
-    IKConfig,
-    JerkConfig,
-    RefineConfig,
-    from_params,
-)
+from hatraj.core.config import EvaluateConfig, Params
 from hatraj.data.dataset import read_table
 from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
 from hatraj.data.scene import Scene
 from hatraj.planner.baselines import baseline_planner
-from hatraj.planner.planner import Planner, PlanResult
+from hatraj.planner.planner import Planner, PlanResult, resolve_device
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import CollisionModel
 
@@ -382,29 +374,6 @@ def relative_claims(
     return out
 
 
-def evaluation_context(params: Mapping[str, Any]) -> dict[str, Any]:
-    """Typed configs the evaluation needs, from params."""
-    return {
-        "cfg": from_params(EvaluateConfig, params.get("evaluate"), "evaluate"),
-        "jerk": from_params(JerkConfig, params.get("jerk"), "jerk"),
-        "guidance": from_params(GuidanceConfig, params.get("guidance"), "guidance"),
-        "cm_guidance": from_params(
-            GuidanceConfig, params.get("consistency_guidance"), "consistency_guidance"
-        ),
-        "ik": from_params(IKConfig, params.get("ik"), "ik"),
-        "refine": from_params(RefineConfig, params.get("refine"), "refine"),
-        "generate": from_params(GenerateConfig, params.get("generate"), "generate"),
-    }
-
-
-def _device(cfg: EvaluateConfig) -> torch.device:
-    if cfg.device == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
-    if cfg.device == "cuda" and not torch.cuda.is_available():
-        raise RuntimeError("params.yaml: evaluate.device = cuda but no CUDA device is available")
-    return torch.device(cfg.device)
-
-
 @dataclasses.dataclass
 class EvaluationRun:
     """Everything the evaluate stage writes: per-method summaries, relative claims, per-scene
@@ -419,7 +388,7 @@ class EvaluationRun:
 
 
 def run_evaluate(
-    params: Mapping[str, Any],
+    params: Params,
     collision: CollisionModel,
     test_path: str | Path,
     models_dir: str | Path,
@@ -428,10 +397,9 @@ def run_evaluate(
     """Evaluate the four learned models and the baselines on the test split."""
     from hatraj.data.ompl_planning import seed_ompl
 
-    ctx = evaluation_context(params)
-    cfg: EvaluateConfig = ctx["cfg"]
-    dt = ctx["jerk"].dt
-    device = _device(cfg)
+    cfg = params.evaluate
+    dt = params.jerk.dt
+    device = resolve_device(cfg.device, "params.yaml: evaluate.device")
     sync = torch.cuda.synchronize if device.type == "cuda" else None
     scenes = load_test_scenes(test_path, cfg.test_scenes)
     n_diff = len(scenes) if cfg.diffusion_scenes < 0 else min(cfg.diffusion_scenes, len(scenes))
@@ -453,11 +421,11 @@ def run_evaluate(
         plan = baseline_planner(
             b,
             collision,
-            ctx["ik"],
-            ctx["generate"],
+            params.ik,
+            params.generate,
             cfg.rrtconnect_iterations,
             cfg.seed,
-            ctx["refine"],
+            params.refine,
         )
         rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress)
     summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}

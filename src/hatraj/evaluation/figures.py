@@ -3,7 +3,6 @@ x0 chain, consistency steps, and a jerk / time comparison chart."""
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -15,6 +14,7 @@ import matplotlib.pyplot as plt
 import numpy as np
 import torch
 
+from hatraj.core.io import atomic_path
 from hatraj.data.scene import Scene
 from hatraj.learning.diffusion import add_noise
 from hatraj.robot.collision import CollisionModel
@@ -68,11 +68,11 @@ def _draw_scene(ax, collision: CollisionModel, scene: Scene, q_robot: np.ndarray
 def save_figure(fig, path: str | Path) -> Path:
     """Save as PNG via a temp file and rename."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.stem}.tmp-{os.getpid()}.png")
-    fig.savefig(tmp, dpi=130, bbox_inches="tight")
-    plt.close(fig)
-    os.replace(tmp, path)
+    try:
+        with atomic_path(path, ".png") as tmp:
+            fig.savefig(tmp, dpi=130, bbox_inches="tight")
+    finally:
+        plt.close(fig)
     return path
 
 

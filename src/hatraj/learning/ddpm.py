@@ -20,6 +20,7 @@ from hatraj.core.config import (
     DiffusionConfig,
     JerkConfig,
     ModelConfig,
+    RobotConfig,
     TrainConfig,
     from_params,
 )
@@ -85,7 +86,7 @@ def load_checkpoint_module(cls, path: str | Path, stage: str, map_location: Any 
         raise FileNotFoundError(f"{path}: checkpoint not found (run `dvc repro {stage}`)")
     ckpt = safe_load_checkpoint(path, map_location)
     hp = ckpt["hyper_parameters"]
-    robot = make_robot({"robot": hp["robot"]})
+    robot = make_robot(from_params(RobotConfig, hp["robot"], "robot"))
     check_checkpoint_fits(hp, robot.digest, path)
     net = build_unet(from_params(ModelConfig, hp["model"], "model"), int(hp["horizon"]))
     model = cls(net, FeatureNormalizer(), robot.chain, hp)

@@ -2,13 +2,12 @@
 
 from __future__ import annotations
 
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
 import lightning as L
 
-from hatraj.core.config import DistillConfig, TrainerConfig, from_params
+from hatraj.core.config import Params
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.datamodule import TrajectoryDataModule
 from hatraj.learning.ddpm import DiffusionModel
@@ -18,20 +17,20 @@ __all__ = ["distill_consistency", "distill_fingerprint"]
 
 
 def distill_fingerprint(
-    params: Mapping[str, Any], variant: str, teacher_ckpt: str | Path, split_dir: str | Path
+    params: Params, variant: str, teacher_ckpt: str | Path, split_dir: str | Path
 ) -> str:
     """The fingerprint of a ``distill@variant`` run: its params sections, teacher, splits."""
     config = {
         "stage": "distill",
         "variant": variant,
-        **{k: params[k] for k in ("distill", "jerk", "trainer")},
+        **params.sections(("distill", "jerk", "trainer")),
     }
     files = [Path(teacher_ckpt)] + [Path(split_dir) / f"{n}.parquet" for n in ("train", "val")]
     return fingerprint(config, files)
 
 
 def distill_consistency(
-    params: Mapping[str, Any],
+    params: Params,
     variant: str,
     teacher_ckpt: str | Path,
     split_dir: str | Path,
@@ -44,9 +43,8 @@ def distill_consistency(
     the variant's lambda (``jerk``: ``jerk.lambda_jerk``, ``nojerk``: 0). The teacher's
     model, schedule, robot and normalizer are kept; ``distill`` and ``jerk`` come from
     ``params``."""
-    cfg = from_params(DistillConfig, params.get("distill"), "distill")
-    trainer_cfg = from_params(TrainerConfig, params.get("trainer"), "trainer")
-    lam = lambda_for_variant(params, variant)
+    cfg, trainer_cfg = params.distill, params.trainer
+    lam = lambda_for_variant(params.jerk, variant)
     teacher = DiffusionModel.from_checkpoint(teacher_ckpt)
     L.seed_everything(cfg.seed, workers=True)
     dm = TrajectoryDataModule(split_dir, cfg.batch_size, trainer_cfg.num_workers, cfg.seed)
@@ -57,8 +55,8 @@ def distill_consistency(
         )
     hp = dict(teacher.hparams)
     hp.update(
-        distill=dict(params["distill"]),
-        jerk=dict(params["jerk"]),
+        distill=params.section("distill"),
+        jerk=params.section("jerk"),
         lambda_jerk=lam,
         variant=variant,
         teacher=str(teacher_ckpt),

@@ -19,13 +19,11 @@ from lightning.pytorch.callbacks import Callback, ModelCheckpoint
 
 from hatraj.core.config import (
     ConfigError,
-    DiffusionConfig,
     DistillConfig,
     JerkConfig,
-    ModelConfig,
+    Params,
     TrainConfig,
     TrainerConfig,
-    from_params,
 )
 from hatraj.core.progress import LineProgress
 from hatraj.learning.datamodule import TrajectoryDataModule
@@ -53,11 +51,10 @@ VARIANTS = ("jerk", "nojerk")
 HPARAM_SECTIONS = ("model", "diffusion", "jerk", "train", "robot", "collision")
 
 
-def lambda_for_variant(params: Mapping[str, Any], variant: str) -> float:
+def lambda_for_variant(jerk: JerkConfig, variant: str) -> float:
     """``jerk`` -> ``jerk.lambda_jerk``; ``nojerk`` -> 0 (same everything else)."""
     if variant not in VARIANTS:
         raise ConfigError(f"variant must be one of {VARIANTS}, got {variant!r}")
-    jerk = from_params(JerkConfig, params.get("jerk"), "jerk")
     return jerk.lambda_jerk if variant == "jerk" else 0.0
 
 
@@ -251,15 +248,15 @@ def fit_and_save(
     return trainer, speed, wall
 
 
-def train_fingerprint(params: Mapping[str, Any], variant: str, split_dir: str | Path) -> str:
+def train_fingerprint(params: Params, variant: str, split_dir: str | Path) -> str:
     """The :func:`fingerprint` of a ``train@variant`` run: its params sections and splits."""
     sections = (*HPARAM_SECTIONS, "trainer")
-    config = {"stage": "train", "variant": variant, **{k: params[k] for k in sections}}
+    config = {"stage": "train", "variant": variant, **params.sections(sections)}
     return fingerprint(config, [Path(split_dir) / f"{n}.parquet" for n in ("train", "val")])
 
 
 def train_diffusion(
-    params: Mapping[str, Any],
+    params: Params,
     variant: str,
     split_dir: str | Path,
     ckpt_out: str | Path,
@@ -269,12 +266,10 @@ def train_diffusion(
 ) -> dict[str, Any]:
     """Fit the ``variant`` diffusion model on ``split_dir``; write the final checkpoint to
     ``ckpt_out`` (atomically) and return the report (final losses, throughput)."""
-    cfg = from_params(TrainConfig, params.get("train"), "train")
-    trainer_cfg = from_params(TrainerConfig, params.get("trainer"), "trainer")
-    model_cfg = from_params(ModelConfig, params.get("model"), "model")
-    lam = lambda_for_variant(params, variant)
+    cfg, trainer_cfg, model_cfg = params.train, params.trainer, params.model
+    lam = lambda_for_variant(params.jerk, variant)
     L.seed_everything(cfg.seed, workers=True)
-    diff_cfg = from_params(DiffusionConfig, params.get("diffusion"), "diffusion")
+    diff_cfg = params.diffusion
     dm = TrajectoryDataModule(
         split_dir,
         cfg.batch_size,
@@ -285,8 +280,8 @@ def train_diffusion(
     )
     dm.setup()
     horizon = dm.horizon
-    robot = make_robot(params)
-    hp = {k: params[k] for k in HPARAM_SECTIONS}
+    robot = make_robot(params.robot)
+    hp: dict[str, Any] = params.sections(HPARAM_SECTIONS)
     hp.update(
         horizon=horizon,
         lambda_jerk=lam,

@@ -24,14 +24,10 @@ import numpy as np
 import torch
 
 from hatraj.core.config import (
-    ConfigError,
-    EvaluateConfig,
-    GenerateConfig,
-    GuidanceConfig,
-    IKConfig,
-    JerkConfig,
-    RefineConfig,
-    SmoothingConfig,
+    CollisionConfig,
+    Params,
+    RobotConfig,
+    check_params,
     from_params,
     load_params,
 )
@@ -47,7 +43,7 @@ from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import solve_ik
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
-__all__ = ["PlanResult", "Planner"]
+__all__ = ["PlanResult", "Planner", "resolve_device"]
 
 
 @dataclasses.dataclass
@@ -97,11 +93,13 @@ def _num(v: float) -> float | None:
     return None if v != v else float(v)
 
 
-def _device(device: str) -> torch.device:
+def resolve_device(device: str, where: str = "device") -> torch.device:
+    """``auto`` (CUDA when available, else CPU), ``cpu``, ``cuda`` or ``cuda:N``; a CUDA
+    request without CUDA is a ``ValueError`` naming ``where``."""
     if device == "auto":
         return torch.device("cuda" if torch.cuda.is_available() else "cpu")
     if device.startswith("cuda") and not torch.cuda.is_available():
-        raise ValueError(f"device {device!r} requested but CUDA is not available")
+        raise ValueError(f"{where} = {device!r} requested but no CUDA device is available")
     return torch.device(device)
 
 
@@ -118,22 +116,22 @@ class Planner:
         consistency: ConsistencyModel | None,
         diffusion: DiffusionModel,
         collision: CollisionModel,
-        params: Mapping[str, Any],
+        params: Params,
     ) -> None:
+        if not isinstance(params, Params):
+            raise TypeError("Planner takes typed Params (check_params of params.yaml)")
         self.consistency = consistency
         self.diffusion = diffusion
         self.collision = collision
         self.params = params
-        self.eval_cfg = from_params(EvaluateConfig, params.get("evaluate"), "evaluate")
-        self.guidance = from_params(GuidanceConfig, params.get("guidance"), "guidance")
-        self.cm_guidance = from_params(
-            GuidanceConfig, params.get("consistency_guidance"), "consistency_guidance"
-        )
-        self.refine_cfg = from_params(RefineConfig, params.get("refine"), "refine")
-        self.smooth_cfg = from_params(SmoothingConfig, params.get("smoothing"), "smoothing")
-        self.ik_cfg = from_params(IKConfig, params.get("ik"), "ik")
-        self.gen_cfg = from_params(GenerateConfig, params.get("generate"), "generate")
-        self.dt = from_params(JerkConfig, params.get("jerk"), "jerk").dt
+        self.eval_cfg = params.evaluate
+        self.guidance = params.guidance
+        self.cm_guidance = params.consistency_guidance
+        self.refine_cfg = params.refine
+        self.smooth_cfg = params.smoothing
+        self.ik_cfg = params.ik
+        self.gen_cfg = params.generate
+        self.dt = params.jerk.dt
         self._fallback = None
 
     @property
@@ -145,10 +143,12 @@ class Planner:
         cls,
         checkpoint: str | Path,
         device: str = "auto",
-        params: str | Path | Mapping[str, Any] = "params.yaml",
+        params: str | Path | Mapping[str, Any] | Params = "params.yaml",
     ) -> Planner:
         """Load a ``.ckpt`` (consistency or diffusion) or an MLflow URI (``runs:/...``,
-        ``models:/...``) whose artifacts hold one."""
+        ``models:/...``) whose artifacts hold one; ``params``: a params file, its loaded
+        mapping or typed :class:`Params` (every section checked; ``robot`` and
+        ``collision`` are the checkpoint's own)."""
         checkpoint = str(checkpoint)
         if "://" in checkpoint or checkpoint.startswith(("runs:/", "models:/")):
             import mlflow
@@ -163,29 +163,25 @@ class Planner:
             raise FileNotFoundError(
                 f"{path}: checkpoint not found (train with `dvc repro`, or pass --checkpoint)"
             )
-        p = params if isinstance(params, Mapping) else load_params(params)
-        dev = _device(device)
+        if isinstance(params, Params):
+            p = params
+        else:
+            p = check_params(params if isinstance(params, Mapping) else load_params(params))
+        dev = resolve_device(device)
         hp = safe_load_checkpoint(path)["hyper_parameters"]
-        for key in (
-            "guidance",
-            "consistency_guidance",
-            "evaluate",
-            "jerk",
-            "refine",
-            "smoothing",
-            "ik",
-        ):
-            if key not in p:
-                raise ConfigError(f"params: section '{key}' is needed by the planner")
-        ip = dict(p)
-        ip.update(robot=hp["robot"], collision=stored_section(hp, "collision"))
-        collision = make_collision_model(ip)
+        # the robot and collision geometry the model was trained with
+        p = dataclasses.replace(
+            p,
+            robot=from_params(RobotConfig, hp["robot"], "robot"),
+            collision=from_params(CollisionConfig, stored_section(hp, "collision"), "collision"),
+        )
+        collision = make_collision_model(p.robot, p.collision)
         if "distill" in hp:
             cm = ConsistencyModel.from_checkpoint(path).to(dev)
-            teacher = DiffusionModel(cm.teacher, cm.normalizer, cm.chain, _teacher_hp(hp))
-            return cls(cm, teacher.to(dev), collision, ip)
+            teacher = DiffusionModel(cm.teacher, cm.normalizer, cm.chain, dict(hp))
+            return cls(cm, teacher.to(dev), collision, p)
         if "train" in hp:
-            return cls(None, DiffusionModel.from_checkpoint(path).to(dev), collision, ip)
+            return cls(None, DiffusionModel.from_checkpoint(path).to(dev), collision, p)
         raise ValueError(f"{path}: not a hatraj diffusion or consistency checkpoint")
 
     # ---- planning ------------------------------------------------------------------------
@@ -490,10 +486,3 @@ class Planner:
             self.dt,
             full=full,
         )
-
-
-def _teacher_hp(hp: Mapping[str, Any]) -> dict[str, Any]:
-    """Hyper-parameters of the teacher inside a consistency checkpoint."""
-    out = dict(hp)
-    out["lambda_jerk"] = hp.get("lambda_jerk", 0.0)
-    return out

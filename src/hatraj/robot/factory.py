@@ -1,11 +1,8 @@
-"""Build the shared components (robot, collision model) from a ``params.yaml`` dict."""
+"""Build the shared components (robot, collision model) from their typed params sections."""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import Any
-
-from hatraj.core.config import CollisionConfig, RobotConfig, from_params
+from hatraj.core.config import CollisionConfig, RobotConfig
 from hatraj.robot.collision import CollisionModel, RobotCapsules
 from hatraj.robot.ur5 import UR5
 
@@ -14,21 +11,23 @@ __all__ = ["make_collision_model", "make_robot"]
 _ROBOTS: dict[RobotConfig, UR5] = {}
 
 
-def make_robot(params: Mapping[str, Any]) -> UR5:
-    """The UR5 for ``params['robot']`` (cached per config: model loading reads meshes)."""
-    cfg = from_params(RobotConfig, params.get("robot"), "robot")
-    if cfg not in _ROBOTS:
-        _ROBOTS[cfg] = UR5(cfg)
-    return _ROBOTS[cfg]
+def make_robot(robot: RobotConfig) -> UR5:
+    """The UR5 for ``robot:`` (cached per config: model loading reads meshes)."""
+    if not isinstance(robot, RobotConfig):
+        raise TypeError(f"make_robot takes a RobotConfig (params.robot), got {type(robot)}")
+    if robot not in _ROBOTS:
+        _ROBOTS[robot] = UR5(robot)
+    return _ROBOTS[robot]
 
 
 def make_collision_model(
-    params: Mapping[str, Any], caps: RobotCapsules | None = None
+    robot: RobotConfig, collision: CollisionConfig, caps: RobotCapsules | None = None
 ) -> CollisionModel:
-    """The collision model for ``params['robot']`` and ``params['collision']`` (``caps``:
-    its capsules, fitted before, e.g. in a parent process; see :class:`CollisionModel`)."""
-    return CollisionModel(
-        make_robot(params),
-        from_params(CollisionConfig, params.get("collision"), "collision"),
-        caps,
-    )
+    """The collision model for ``robot:`` and ``collision:`` (``caps``: its capsules,
+    fitted before, e.g. in a parent process; see :class:`CollisionModel`)."""
+    if not isinstance(collision, CollisionConfig):
+        raise TypeError(
+            f"make_collision_model takes a CollisionConfig (params.collision), "
+            f"got {type(collision)}"
+        )
+    return CollisionModel(make_robot(robot), collision, caps)

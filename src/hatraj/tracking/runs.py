@@ -14,6 +14,8 @@ from collections.abc import Iterator, Mapping
 from pathlib import Path
 from typing import Any
 
+from hatraj.core.config import Params
+
 __all__ = [
     "experiment_name",
     "flatten",
@@ -101,9 +103,9 @@ def mlflow_logger(stage: str, variant: str, root: str | Path = ".", run_id: str 
     return logger
 
 
-def log_sections(logger: Any, params: Mapping[str, Any], sections: tuple[str, ...]) -> None:
+def log_sections(logger: Any, params: Params, sections: tuple[str, ...]) -> None:
     """Log the given params sections (flattened, values as strings) on a Lightning logger."""
-    flat = flatten({k: params[k] for k in sections})
+    flat = flatten(params.sections(sections))
     logger.log_hyperparams({k: str(v)[:6000] for k, v in flat.items()})
 
 
