@@ -500,7 +500,14 @@ class CollisionModel:
             out = m.minimum(out, p)
         return out
 
-    # ---- validity (numpy) --------------------------------------------------------------
+    # ---- validity (numpy, compiled) ------------------------------------------------------
+    @functools.cached_property
+    def fast(self):
+        """The compiled verdicts (:class:`hatraj.robot.fast_check.FastCheck`) of this model."""
+        from hatraj.robot.fast_check import FastCheck
+
+        return FastCheck(self)
+
     def invalid_reason(
         self, q: np.ndarray, obstacles: np.ndarray | None = None, first_only: bool = False
     ) -> np.ndarray:
@@ -510,72 +517,84 @@ class CollisionModel:
         The capsules decide, except where every capsule distance is at least
         ``clearance - collision.exact_band`` and every failing one is a fitted link capsule's
         (not the tool's, nor the tabulated upper-arm height): such a near miss may be a
-        capsule's own excess
-        over its mesh, so the meshes re-decide it (:meth:`MeshChecker.check`; only with
-        ``collision.exact_check``). A verdict is never "valid" where the meshes are within
-        the clearance (the capsules enclose them). ``first_only``: only the first failure in
-        (flattened) order must be exact, as for a path; later entries may stay conservative."""
+        capsule's own excess over its mesh, so the meshes re-decide it
+        (:meth:`MeshChecker.check`; only with ``collision.exact_check``). A verdict is never
+        "valid" where the meshes are within the clearance (the capsules enclose them).
+        ``first_only``: only the first failure in (flattened) order must be exact, as for a
+        path; later entries may stay conservative (never "valid" where unchecked).
+
+        One obstacle set ``[N, 7]`` (or none): the compiled per-configuration verdicts
+        (:mod:`hatraj.robot.fast_check`); per-configuration obstacle sets ``[..., N, 7]``:
+        the batched numpy code (:meth:`reference_reason`), the same definition."""
         q = np.asarray(q, dtype=float)
-        reason = np.full(q.shape[:-1], -1, dtype=np.int64)
+        if q.shape[-1] != DOF:
+            raise ValueError(f"q must be [..., {DOF}], got {q.shape}")
+        lead = q.shape[:-1]
+        qf = q.reshape(-1, DOF)
+        if obstacles is None or np.ndim(obstacles) <= 2:
+            reason, near = self.fast.reasons(qf, obstacles, first_only)
+        else:
+            reason, near = self.reference_reason(q, obstacles)
+        if self.cfg.exact_check and self.cfg.exact_band > 0 and near.any():
+            reason = self._resolve_near_misses(qf, obstacles, lead, reason, near, first_only)
+        return reason.reshape(lead)
+
+    def reference_reason(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The capsules' verdicts, batched in numpy, flattened: ``(reason [M], near [M])``
+        for ``q [..., 6]`` (``near``: a failure the meshes must re-decide, see
+        :meth:`invalid_reason`)."""
+        q = np.asarray(q, dtype=float)
+        lead = q.shape[:-1]
         lim = ~np.all((q >= self.lower) & (q <= self.upper), axis=-1)
         d = self.distances(q, obstacles)
         tol = self.cfg.clearance
         env = (d.env < tol).any(axis=(-1, -2)) if d.env.shape[-1] else np.zeros_like(lim)
         slf = (d.self < tol).any(-1)
         flr = (d.floor < tol).any(-1)
+        reason = np.full(lead, -1, dtype=np.int64)
         for k, bad in reversed(list(enumerate((lim, env, slf, flr)))):
             reason = np.where(bad, k, reason)
-        if self.cfg.exact_check and self.cfg.exact_band > 0:
-            reason = self._resolve_near_misses(q, obstacles, d, reason, first_only)
-        return reason
-
-    def _resolve_near_misses(
-        self,
-        q: np.ndarray,
-        obstacles: np.ndarray | None,
-        d: Distances,
-        reason: np.ndarray,
-        first_only: bool = False,
-    ) -> np.ndarray:
-        """``reason`` with the capsule failures that lie within ``collision.exact_band`` of
-        the clearance (and inside the joint limits) replaced by the meshes' verdict; with
-        ``first_only`` only those before the first certain failure, in chunks, stopping at
-        the first that the meshes confirm."""
-        lead = q.shape[:-1]
-        tol = self.cfg.clearance
         low = np.minimum(d.self.min(-1), d.floor.min(-1))
         exact_fail = (d.floor < tol)[..., self._exact_floor].any(-1)
         if d.env.shape[-1]:
             low = np.minimum(low, d.env.reshape(*lead, -1).min(-1))
             exact_fail |= (d.env < tol)[..., self._exact_env, :].any((-1, -2))
         near = (reason > 0) & (low >= tol - self.cfg.exact_band) & ~exact_fail
-        if not near.any():
-            return reason
-        out = reason.reshape(-1).copy()
-        nf = near.reshape(-1)
-        idx = np.nonzero(nf)[0]
-        qf = q.reshape(-1, DOF)
+        return reason.reshape(-1), near.reshape(-1)
+
+    def _resolve_near_misses(
+        self,
+        qf: np.ndarray,
+        obstacles: np.ndarray | None,
+        lead: tuple[int, ...],
+        reason: np.ndarray,
+        near: np.ndarray,
+        first_only: bool = False,
+    ) -> np.ndarray:
+        """``reason [M]`` with the near misses ``near [M]`` of ``qf [M, 6]`` replaced by the
+        meshes' verdict; with ``first_only`` only those before the first certain failure,
+        in chunks, stopping at the first that the meshes confirm."""
+        out = reason.copy()
+        idx = np.nonzero(near)[0]
         if first_only:
-            certain = np.nonzero((out >= 0) & ~nf)[0]
+            certain = np.nonzero((out >= 0) & ~near)[0]
             if len(certain):
                 idx = idx[idx < certain[0]]
         if obstacles is None or np.ndim(obstacles) <= 2:
-            n = len(qf)
-            env = d.env.reshape(n, *d.env.shape[-2:])
-            slf, flr = d.self.reshape(n, -1), d.floor.reshape(n, -1)
             chunk = _PATH_CHUNK if first_only else max(len(idx), 1)
             for c in range(0, len(idx), chunk):
                 i = idx[c : c + chunk]
-                sub = Distances(env=env[i], self=slf[i], floor=flr[i])
-                out[i] = self.exact.check(qf[i], obstacles, capsule_distances=sub).reason
+                out[i] = self.exact.check(qf[i], obstacles).reason
                 if first_only and (out[i] >= 0).any():
                     break
-            return out.reshape(lead)
+            return out
         obs = np.broadcast_to(obstacles, (*lead, *np.shape(obstacles)[-2:]))
         obs = obs.reshape(-1, *obs.shape[-2:])
         for i in idx:  # per-configuration obstacle sets
             out[i] = self.exact.check(qf[i][None], obs[i]).reason[0]
-        return out.reshape(lead)
+        return out
 
     def is_valid(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray | bool:
         """Valid configuration(s): bool for ``q [6]``, bool array ``[...]`` for ``[..., 6]``."""

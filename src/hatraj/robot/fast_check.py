@@ -1,0 +1,310 @@
+"""Compiled validity verdicts of the capsule model (numba), for one configuration at a time.
+
+The same definition as :meth:`hatraj.robot.collision.CollisionModel.invalid_reason` (joint
+limits, then environment, self and table at ``collision.clearance``; the broad phase of one
+mesh-enclosing capsule per link, then the fitted capsules where it is below the clearance),
+written as scalar loops so that one configuration costs microseconds instead of the hundred
+numpy calls of the batched code: OMPL's validity callback, its motion validator and IK
+filtering check configurations one by one. Each configuration gets its reason and whether it
+is a *near miss* (every failing capsule distance within ``collision.exact_band`` of the
+clearance, none of them exact), which the caller re-decides on the meshes exactly as the
+batched code does. ``tests/robot/test_fast_check.py`` checks the verdicts against the
+batched numpy code on random and near-contact configurations.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = ["FastCheck"]
+
+
+@njit(cache=True, inline="always")
+def _segment_distance(p1, q1, p2, q2) -> float:
+    """Scalar port of :func:`hatraj.robot.geometry.segment_distance` (same clamps)."""
+    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
+    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
+    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
+    a = d1x * d1x + d1y * d1y + d1z * d1z
+    e = d2x * d2x + d2y * d2y + d2z * d2z
+    b = d1x * d2x + d1y * d2y + d1z * d2z
+    c = d1x * rx + d1y * ry + d1z * rz
+    f = d2x * rx + d2y * ry + d2z * rz
+    eps = 1e-12
+    a_ok, e_ok = a > eps, e > eps
+    a_s = a if a_ok else 1.0
+    e_s = e if e_ok else 1.0
+    denom = a * e - b * b
+    den_ok = denom > 1e-9 * a_s * e_s
+    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if den_ok else 0.0
+    t = (b * s + f) / e_s
+    if t < 0.0:
+        s = min(max(-c / a_s, 0.0), 1.0)
+    elif t > 1.0:
+        s = min(max((b - c) / a_s, 0.0), 1.0)
+    t = min(max(t, 0.0), 1.0)
+    if not a_ok:
+        s = 0.0
+    if e_ok:
+        if not a_ok:
+            t = min(max(f / e_s, 0.0), 1.0)
+    else:
+        t = 0.0
+    if a_ok and not e_ok:
+        s = min(max(-c / a_s, 0.0), 1.0)
+    dx = (p1[0] + d1x * s) - (p2[0] + d2x * t)
+    dy = (p1[1] + d1y * s) - (p2[1] + d2y * t)
+    dz = (p1[2] + d1z * s) - (p2[2] + d2z * t)
+    return math.sqrt(max(dx * dx + dy * dy + dz * dz, 1e-18))
+
+
+@njit(cache=True)
+def _frames(q, A, B, C, p0, rot, pos) -> None:
+    """World frames of the base and joints 1..6 into ``rot [7, 3, 3]``, ``pos [7, 3]``
+    (the recursion of :func:`hatraj.robot.kinematics.forward_kinematics`)."""
+    for i in range(3):
+        for j in range(3):
+            rot[0, i, j] = 1.0 if i == j else 0.0
+        pos[0, i] = 0.0
+    local = np.empty((3, 3))
+    for k in range(6):
+        s = math.sin(q[k])
+        c1 = 1.0 - math.cos(q[k])
+        for i in range(3):
+            for j in range(3):
+                local[i, j] = A[k, i, j] + s * B[k, i, j] + c1 * C[k, i, j]
+        for i in range(3):
+            acc = 0.0
+            for j in range(3):
+                acc += rot[k, i, j] * p0[k, j]
+            pos[k + 1, i] = pos[k, i] + acc
+        for i in range(3):
+            for j in range(3):
+                acc = 0.0
+                for m in range(3):
+                    acc += rot[k, i, m] * local[m, j]
+                rot[k + 1, i, j] = acc
+
+
+@njit(cache=True)
+def _place(rot, pos, joint, local, out) -> None:
+    """World points ``out [n, 3]`` of the joint-frame points ``local [n, 3]``."""
+    for n in range(local.shape[0]):
+        j = joint[n]
+        for i in range(3):
+            out[n, i] = (
+                rot[j, i, 0] * local[n, 0]
+                + rot[j, i, 1] * local[n, 1]
+                + rot[j, i, 2] * local[n, 2]
+                + pos[j, i]
+            )
+
+
+@njit(cache=True)
+def _reasons(
+    qs,
+    lower,
+    upper,
+    A,
+    B,
+    C,
+    p0,
+    joint,
+    p1,
+    p2,
+    radius,
+    link,
+    exact_env,
+    cjoint,
+    cp1,
+    cp2,
+    cradius,
+    cpairs,
+    sp_i,
+    sp_j,
+    sp_lp,
+    r_self,
+    floor_p1,
+    floor_p2,
+    r_floor,
+    exact_floor,
+    lift,
+    obstacles,
+    tol,
+    band,
+    first_only,
+    reason,
+    near,
+) -> int:
+    """Fill ``reason [M]`` (-1 valid, else index into REASONS) and ``near [M]`` for the
+    configurations ``qs [M, 6]``; with ``first_only`` stop after the first configuration
+    that fails for certain (not a near miss) and return its index (else ``M``)."""
+    nC, nL, nO = p1.shape[0], cp1.shape[0], obstacles.shape[0]
+    rot = np.empty((7, 3, 3))
+    pos = np.empty((7, 3))
+    w1 = np.empty((nC, 3))
+    w2 = np.empty((nC, 3))
+    c1 = np.empty((nL, 3))
+    c2 = np.empty((nL, 3))
+    coarse_env = np.empty((nL, nO))
+    coarse_self = np.empty(cpairs.shape[0])
+    G = lift.shape[0] - 1
+    nF1 = floor_p1.shape[0]
+    for m in range(qs.shape[0]):
+        reason[m] = -1
+        near[m] = False
+    for m in range(qs.shape[0]):
+        q = qs[m]
+        lim = False
+        for k in range(6):
+            if q[k] < lower[k] or q[k] > upper[k]:
+                lim = True
+        _frames(q, A, B, C, p0, rot, pos)
+        _place(rot, pos, joint, p1, w1)
+        _place(rot, pos, joint, p2, w2)
+        _place(rot, pos, cjoint, cp1, c1)
+        _place(rot, pos, cjoint, cp2, c2)
+        low = np.inf
+        env = False
+        slf = False
+        flr = False
+        exact_fail = False
+        # environment: coarse link capsule, then each fitted capsule of a close link
+        for li in range(nL):
+            for n in range(nO):
+                coarse_env[li, n] = (
+                    _segment_distance(c1[li], c2[li], obstacles[n, 0:3], obstacles[n, 3:6])
+                    - cradius[li]
+                    - obstacles[n, 6]
+                )
+        for ci in range(nC):
+            for n in range(nO):
+                d = coarse_env[link[ci], n]
+                if d < tol:
+                    fine = (
+                        _segment_distance(w1[ci], w2[ci], obstacles[n, 0:3], obstacles[n, 3:6])
+                        - radius[ci]
+                        - obstacles[n, 6]
+                    )
+                    d = max(fine, d)
+                    if d < tol:
+                        env = True
+                        if exact_env[ci]:
+                            exact_fail = True
+                low = min(low, d)
+        # self: coarse link pairs, then the capsule pairs of the close ones
+        for k in range(cpairs.shape[0]):
+            a, b = cpairs[k, 0], cpairs[k, 1]
+            coarse_self[k] = (
+                _segment_distance(c1[a], c2[a], c1[b], c2[b]) - cradius[a] - cradius[b]
+            )
+        for k in range(sp_i.shape[0]):
+            d = coarse_self[sp_lp[k]]
+            if d < tol:
+                fine = _segment_distance(w1[sp_i[k]], w2[sp_i[k]], w1[sp_j[k]], w2[sp_j[k]])
+                d = max(fine - r_self[k], d)
+                if d < tol:
+                    slf = True
+            low = min(low, d)
+        # table: checked endpoints, then the tabulated upper arm
+        for k in range(nF1):
+            d = w1[floor_p1[k], 2] - r_floor[k]
+            if d < tol:
+                flr = True
+                if exact_floor[k]:
+                    exact_fail = True
+            low = min(low, d)
+        for k in range(floor_p2.shape[0]):
+            d = w2[floor_p2[k], 2] - r_floor[nF1 + k]
+            if d < tol:
+                flr = True
+                if exact_floor[nF1 + k]:
+                    exact_fail = True
+            low = min(low, d)
+        u = (min(max(q[1], -math.pi), math.pi) + math.pi) * (G / (2 * math.pi))
+        i0 = min(max(math.floor(u), 0.0), G - 1.0)
+        w = u - i0
+        i = int(i0)
+        d = lift[i] * (1 - w) + lift[i + 1] * w
+        if d < tol:
+            flr = True
+            exact_fail = True  # the upper arm's mesh height, not a bound
+        low = min(low, d)
+        if lim:
+            reason[m] = 0
+        elif env:
+            reason[m] = 1
+        elif slf:
+            reason[m] = 2
+        elif flr:
+            reason[m] = 3
+        near[m] = reason[m] > 0 and low >= tol - band and not exact_fail
+        if first_only and reason[m] >= 0 and not near[m]:
+            return m
+    return qs.shape[0]
+
+
+def _f64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.float64)
+
+
+def _i64(a) -> np.ndarray:
+    return np.ascontiguousarray(a, dtype=np.int64)
+
+
+class FastCheck:
+    """The compiled verdicts for one :class:`hatraj.robot.collision.CollisionModel`."""
+
+    def __init__(self, collision) -> None:
+        c, ch = collision.caps, collision.chain
+        self.clearance = float(collision.cfg.clearance)
+        self.band = float(collision.cfg.exact_band)
+        self._static = (
+            _f64(ch.lower),
+            _f64(ch.upper),
+            _f64(ch.A),
+            _f64(ch.B),
+            _f64(ch.C),
+            _f64(ch.p0),
+            _i64(c.joint),
+            _f64(c.p1),
+            _f64(c.p2),
+            _f64(c.radius),
+            _i64(c.link),
+            np.ascontiguousarray(collision._exact_env, dtype=np.bool_),
+            _i64(c.coarse_joint),
+            _f64(c.coarse_p1),
+            _f64(c.coarse_p2),
+            _f64(c.coarse_radius),
+            _i64(c.coarse_pairs).reshape(-1, 2),
+            _i64(collision._sp_i),
+            _i64(collision._sp_j),
+            _i64(c.self_pair_link_pair),
+            _f64(collision._r_self),
+            _i64(collision._floor_p1),
+            _i64(collision._floor_p2),
+            _f64(collision._r_floor),
+            np.ascontiguousarray(collision._exact_floor, dtype=np.bool_),
+            _f64(c.lift_floor),
+        )
+        self._no_obstacles = np.zeros((0, 7))
+
+    def reasons(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None, first_only: bool = False
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(reason [M], near [M])`` for ``q [M, 6]`` against one obstacle set ``[N, 7]``;
+        with ``first_only`` the configurations after the first certain failure are not
+        checked and get its reason (conservative: never "valid" unchecked)."""
+        qs = _f64(q).reshape(-1, 6)
+        obs = self._no_obstacles if obstacles is None else _f64(obstacles).reshape(-1, 7)
+        reason = np.empty(len(qs), dtype=np.int64)
+        near = np.empty(len(qs), dtype=np.bool_)
+        band = self.band
+        stop = _reasons(qs, *self._static, obs, self.clearance, band, first_only, reason, near)
+        if stop < len(qs) - 1:
+            reason[stop + 1 :] = reason[stop]
+            near[stop + 1 :] = False
+        return reason, near

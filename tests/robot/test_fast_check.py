@@ -1,0 +1,54 @@
+"""The compiled per-configuration verdicts equal the batched numpy ones."""
+
+import numpy as np
+
+from hatraj.data.scene import sample_human
+from hatraj.robot.kinematics import forward_kinematics
+from tests.robot.test_mesh_check import _near_contact
+
+
+def _configurations(collision, rng):
+    q = rng.uniform(-np.pi, np.pi, (600, 6))
+    q[:50] *= 1.05  # some beyond the joint limits
+    return np.concatenate([q, _near_contact(collision, collision.exact, rng, 40)])
+
+
+def test_fast_verdicts_equal_the_numpy_verdicts(collision, scene_cfg, rng):
+    q = _configurations(collision, rng)
+    fk = forward_kinematics(collision.chain, q[-1:])
+    wrist = fk.joint_pos[0, 5]
+    grazing = np.array([[*(wrist + [0.06, 0, 0]), *(wrist + [0.06, 0.2, 0.1]), 0.03]])
+    seen = set()
+    for obs in (None, grazing, sample_human(scene_cfg, rng)["capsules"]):
+        fast, fast_near = collision.fast.reasons(q, obs)
+        ref, ref_near = collision.reference_reason(q, obs)
+        np.testing.assert_array_equal(fast, ref)
+        np.testing.assert_array_equal(fast_near, ref_near)
+        seen |= set(ref.tolist())
+        seen |= {"near"} if ref_near.any() else set()
+    assert seen == {-1, 0, 1, 2, 3, "near"}  # every verdict, and near misses, exercised
+
+
+def test_first_failure_along_a_path_is_the_batched_one(collision, rng):
+    """``first_only``: the first failing configuration and its reason match the full
+    verdict; nothing after it is reported valid."""
+    q = _configurations(collision, rng)
+    failing = 0
+    for k in range(0, 40, 2):
+        a, b = q[-40 + k], q[-39 + k]
+        path = np.linspace(a, b, 25)
+        full = collision.invalid_reason(path)
+        first = collision.invalid_reason(path, first_only=True)
+        bad_full, bad_first = np.nonzero(full >= 0)[0], np.nonzero(first >= 0)[0]
+        assert (len(bad_full) > 0) == (len(bad_first) > 0)
+        if len(bad_full):
+            assert bad_first[0] == bad_full[0] and first[bad_first[0]] == full[bad_full[0]]
+            assert (first[bad_first[0] :] >= 0).all()
+            failing += 1
+    assert 0 < failing < 20  # paths that fail and paths that do not
+
+
+def test_single_configuration_validity_matches_the_batch(collision, rng):
+    q = _configurations(collision, rng)[:200]
+    batch = collision.is_valid(q)
+    assert [collision.is_valid(x) for x in q] == batch.tolist()
