@@ -37,20 +37,32 @@ def main() -> None:
     scene = sample_human(scene_cfg, rng)
     obs = scene["capsules"]
     q = rng.uniform(-np.pi, np.pi, 6)
+    while not cm.is_valid(q, obs):  # a valid start: segments checked to the end
+        q = rng.uniform(-np.pi, np.pi, 6)
     print(
         f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
         f"torch threads 1, obstacles {len(obs)}, robot capsules {len(cm.caps.names)}, "
         f"self pairs {len(cm.caps.self_pairs)}"
     )
-    t = timeit(lambda: cm.is_valid(q, obs), 2000)
-    print(f"validity, one configuration:           {t * 1e6:8.1f} us")
-    for span in (0.5, 1.5, 3.0):
-        q2 = q + span * rng.choice([-1, 1], 6)
+    cm.is_valid(q, obs)  # compiled verdicts: loaded (or compiled) on first use
+    t = timeit(lambda: cm.is_valid(q, obs), 20000)
+    print(f"validity, one valid configuration:     {t * 1e6:8.1f} us (target <= 20)")
+    bad = rng.uniform(-np.pi, np.pi, (200, 6))
+    bad = bad[~cm.is_valid(bad, obs)][0]
+    t = timeit(lambda: cm.is_valid(bad, obs), 20000)
+    print(f"validity, one invalid configuration:   {t * 1e6:8.1f} us")
+    t = timeit(lambda: cm.reference_reason(q[None], obs), 500)
+    print(f"  the batched numpy verdict, one config: {t * 1e6:8.1f} us (reference)")
+    for span in (0.5, 1.5):
+        for _ in range(1000):  # a valid segment of this span
+            q2 = q + span * rng.uniform(-1, 1, 6)
+            if cm.is_segment_valid(q, q2, obs):
+                break
         n = len(interpolate_segment(q, q2, cm.cfg.resolution))
-        t = timeit(lambda q2=q2: cm.segment_reason(q, q2, obs), 500)
+        t = timeit(lambda q2=q2: cm.segment_reason(q, q2, obs), 2000)
         print(
-            f"segment, max step {span:.1f} rad ({n:3d} configs): {t * 1e6:8.1f} us "
-            f"= {t / n * 1e6:5.1f} us per configuration (target <= 20)"
+            f"valid segment, max step {np.abs(q2 - q).max():.2f} rad ({n:3d} configs): "
+            f"{t * 1e6:8.1f} us = {t / n * 1e6:5.2f} us per configuration (target <= 10)"
         )
     qt = torch.tensor(rng.uniform(-np.pi, np.pi, (150, 64, 6)), dtype=torch.float32)
     ob = torch.tensor(obs, dtype=torch.float32)[None, None]

@@ -49,8 +49,8 @@ scene:
 ik:
   damping: 0.001                # lambda of the damped least-squares step
   attempts: 32                  # random restarts, solved as one batch
-  max_iters: 50                 # every goal of 750 scenes as with 150, 2.5-3x faster
-                                #   (reports/ik_iterations.md)
+  max_iters: 150                # per attempt (compiled: ~3 ms a goal; 50 would lose 1 % of
+                                #   random FK goals, reports/ik_iterations.md)
   step_limit: 0.5               # rad per joint per iteration
   position_tol: 1.0e-4          # m
   orientation_tol: 1.0e-3       # rad

@@ -51,7 +51,7 @@ def _ray_params(tiny):
 def test_without_ray_the_backend_names_the_install(tiny, tmp_path, monkeypatch):
     monkeypatch.setitem(sys.modules, "ray", None)  # import ray -> ImportError
     with pytest.raises(ConfigError, match=r"generate\.backend.*pip install"):
-        run_generate(_ray_params(tiny), tmp_path)
+        run_generate(check_params(_ray_params(tiny)), tmp_path)
     assert not list(tmp_path.glob("*.parquet"))
 
 
@@ -74,7 +74,7 @@ def test_ray_matches_the_local_pool_even_when_a_worker_is_killed(tiny, local_dat
     monkey_env = os.environ.pop("RAY_ADDRESS", None)  # a local instance, never a real cluster
     try:
         out = tmp_path / "ray"
-        rep = run_generate(_ray_params(tiny), out)
+        rep = run_generate(check_params(_ray_params(tiny)), out)
         assert rep["shards_run"] == 3
         got = _content(out)
         assert len(got) == len(local_dataset) and all(
@@ -99,7 +99,7 @@ def test_ray_matches_the_local_pool_even_when_a_worker_is_killed(tiny, local_dat
         th.start()
         out2 = tmp_path / "ray-killed"
         try:
-            rep = run_generate(_ray_params(tiny), out2)
+            rep = run_generate(check_params(_ray_params(tiny)), out2)
         finally:
             stop.set()
             th.join(5)

@@ -20,6 +20,7 @@ RUN = textwrap.dedent(
     """
     import json, os, signal, sys
     from pathlib import Path
+    from hatraj.core.config import check_params
     from hatraj.learning.train import resume_point, train_diffusion, train_fingerprint
     from hatraj.tracking.runs import mlflow_logger
 
@@ -148,6 +149,7 @@ RUN_DDP = textwrap.dedent(
     """
     import json, sys
     from pathlib import Path
+    from hatraj.core.config import check_params
     from hatraj.learning.train import train_diffusion
     from hatraj.tracking.runs import mlflow_logger
 

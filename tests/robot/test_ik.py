@@ -2,7 +2,7 @@ import dataclasses
 
 import numpy as np
 
-from hatraj.robot.ik import solve_ik
+from hatraj.robot.ik import dls_iterations, dls_iterations_reference, solve_ik
 from hatraj.robot.kinematics import ee_jacobian, forward_kinematics, manipulability, rotation_angle
 
 
@@ -46,3 +46,28 @@ def test_ik_unreachable_goal_reports_reason(collision, ik_cfg, rng):
     obs = np.array([[*fk.ee_pos, *(fk.ee_pos + 0.01), 0.1]])
     res = solve_ik(collision, fk.ee_pos, fk.ee_rot, ik_cfg, rng, obs)
     assert not res.success and res.reason == "no_valid_solution" and res.n_converged > 0
+
+
+def test_compiled_dls_iterations_equal_the_batched_numpy_ones(collision, ik_cfg, rng):
+    """Same converged attempts, the same solutions (to rounding, amplified along the
+    iteration), the same errors where converged; near-pi orientation errors included."""
+    qs = rng.uniform(-np.pi, np.pi, (40, 6))
+    fk = forward_kinematics(collision.chain, qs)
+    converged = 0
+    for i in range(len(qs)):
+        goal_rot = fk.ee_rot[i]
+        if i % 4 == 0:  # a goal rotated by ~pi from where most attempts start
+            goal_rot = goal_rot @ np.diag([1.0, -1.0, -1.0])
+        xi0 = rng.uniform(collision.lower, collision.upper, (16, 6))
+        a, ea = dls_iterations(collision, fk.ee_pos[i], goal_rot, xi0, ik_cfg)
+        b, eb = dls_iterations_reference(collision, fk.ee_pos[i], goal_rot, xi0, ik_cfg)
+
+        def conv(e):
+            pos = np.linalg.norm(e[:, :3], axis=1) < ik_cfg.position_tol
+            return pos & (np.linalg.norm(e[:, 3:], axis=1) < ik_cfg.orientation_tol)
+
+        np.testing.assert_array_equal(conv(ea), conv(eb))
+        np.testing.assert_allclose(a[conv(ea)], b[conv(eb)], atol=1e-6)
+        np.testing.assert_allclose(ea[conv(ea)], eb[conv(eb)], atol=1e-9)
+        converged += int(conv(ea).sum())
+    assert converged > 100  # most attempts converge: the comparison has substance

@@ -79,7 +79,7 @@ def ray_shards(
         started = True
     try:
         task = ray.remote(num_cpus=1, max_calls=1, max_retries=max_retries)(task_fn or _shard_task)
-        p_ref, c_ref = ray.put(dict(params)), ray.put(caps)
+        p_ref, c_ref = ray.put(params), ray.put(caps)
         pending = {task.remote(p_ref, s, str(out_dir), c_ref): s for s in shards}
         failed: dict[int, str] = {}
         while pending:

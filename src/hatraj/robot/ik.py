@@ -10,11 +10,14 @@ manipulability ``sqrt(det(J J^T))`` is returned.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import numpy as np
+from numba import njit
 
 from hatraj.core.config import IKConfig
 from hatraj.robot.collision import CollisionModel
+from hatraj.robot.fast_check import _frames
 from hatraj.robot.kinematics import (
     ee_jacobian,
     forward_kinematics,
@@ -44,6 +47,117 @@ class IKResult:
         return self.q is not None
 
 
+@njit(cache=True)
+def _log3(R, out) -> None:
+    """Scalar port of :func:`hatraj.robot.kinematics.log3` into ``out [3]``."""
+    tr = R[0, 0] + R[1, 1] + R[2, 2]
+    cos = min(max((tr - 1.0) * 0.5, -1.0), 1.0)
+    theta = math.acos(cos)
+    v0, v1, v2 = R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]
+    if theta > math.pi - 1e-3:  # axis from the symmetric part (R + R^T)/2 - cos I
+        d0, d1, d2 = R[0, 0] - cos, R[1, 1] - cos, R[2, 2] - cos
+        if d0 >= d1 and d0 >= d2:
+            k = 0
+        elif d1 >= d2:
+            k = 1
+        else:
+            k = 2
+        c0 = 0.5 * (R[0, k] + R[k, 0]) - (cos if k == 0 else 0.0)
+        c1 = 0.5 * (R[1, k] + R[k, 1]) - (cos if k == 1 else 0.0)
+        c2 = 0.5 * (R[2, k] + R[k, 2]) - (cos if k == 2 else 0.0)
+        norm = math.sqrt(c0 * c0 + c1 * c1 + c2 * c2)
+        if norm <= 1e-12:
+            norm = 1.0
+        sign = -1.0 if (c0 * v0 + c1 * v1 + c2 * v2) / norm < 0 else 1.0
+        out[0], out[1], out[2] = (
+            sign * c0 / norm * theta,
+            sign * c1 / norm * theta,
+            sign * c2 / norm * theta,
+        )
+        return
+    factor = 0.5 + theta * theta / 12.0 if theta < 1e-4 else theta / (2.0 * math.sin(theta))
+    out[0], out[1], out[2] = factor * v0, factor * v1, factor * v2
+
+
+@njit(cache=True)
+def _dls(xi, A, B, C, p0, axis, ee_R, ee_p, goal_p, goal_R, damping, ptol, otol, step, iters, err):
+    """The DLS iterations of :func:`dls_iterations`, one attempt at a time, in place: each
+    row of ``xi [A, 6]`` iterates until its error meets the tolerances (then it is frozen)
+    or ``iters`` updates; ``err [A, 6]`` gets the last evaluated error of each row."""
+    rot = np.empty((7, 3, 3))
+    pos = np.empty((7, 3))
+    Ree = np.empty((3, 3))
+    Rrel = np.empty((3, 3))
+    J = np.empty((6, 6))
+    H = np.empty((6, 6))
+    g = np.empty(6)
+    e = np.empty(6)
+    w = np.empty(3)
+    for a in range(xi.shape[0]):
+        q = xi[a]
+        for _ in range(iters):
+            _frames(q, A, B, C, p0, rot, pos)
+            for i in range(3):
+                acc = pos[6, i]
+                for j in range(3):
+                    acc += rot[6, i, j] * ee_p[j]
+                    s = 0.0
+                    for m in range(3):
+                        s += rot[6, i, m] * ee_R[m, j]
+                    Ree[i, j] = s
+                e[i] = goal_p[i] - acc
+                w[i] = acc  # EE position
+            for i in range(3):  # R_g R_ee^T
+                for j in range(3):
+                    s = 0.0
+                    for m in range(3):
+                        s += goal_R[i, m] * Ree[j, m]
+                    Rrel[i, j] = s
+            _log3(Rrel, e[3:])
+            if (
+                math.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2) < ptol
+                and math.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2) < otol
+            ):
+                break
+            for k in range(6):  # column k: [z x (p_ee - o_k); z], z = R_k axis_k
+                z0 = (
+                    rot[k + 1, 0, 0] * axis[k, 0]
+                    + rot[k + 1, 0, 1] * axis[k, 1]
+                    + rot[k + 1, 0, 2] * axis[k, 2]
+                )
+                z1 = (
+                    rot[k + 1, 1, 0] * axis[k, 0]
+                    + rot[k + 1, 1, 1] * axis[k, 1]
+                    + rot[k + 1, 1, 2] * axis[k, 2]
+                )
+                z2 = (
+                    rot[k + 1, 2, 0] * axis[k, 0]
+                    + rot[k + 1, 2, 1] * axis[k, 1]
+                    + rot[k + 1, 2, 2] * axis[k, 2]
+                )
+                r0, r1, r2 = w[0] - pos[k + 1, 0], w[1] - pos[k + 1, 1], w[2] - pos[k + 1, 2]
+                J[0, k] = z1 * r2 - z2 * r1
+                J[1, k] = z2 * r0 - z0 * r2
+                J[2, k] = z0 * r1 - z1 * r0
+                J[3, k], J[4, k], J[5, k] = z0, z1, z2
+            for i in range(6):
+                s = 0.0
+                for m in range(6):
+                    s += J[m, i] * e[m]
+                g[i] = s
+                for j in range(6):
+                    s = 0.0
+                    for m in range(6):
+                        s += J[m, i] * J[m, j]
+                    H[i, j] = s + (damping if i == j else 0.0)
+            dx = np.linalg.solve(H, g)
+            for k in range(6):
+                d = min(max(dx[k], -step), step)
+                q[k] = (q[k] + d + math.pi) % (2 * math.pi) - math.pi
+        for k in range(6):
+            err[a, k] = e[k]
+
+
 def dls_iterations(
     collision: CollisionModel,
     goal_pos: np.ndarray,
@@ -51,7 +165,42 @@ def dls_iterations(
     xi: np.ndarray,
     cfg: IKConfig,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Run DLS from ``xi [A, 6]``; returns final ``xi [A, 6]`` and final errors ``[A, 6]``."""
+    """Run DLS from ``xi [A, 6]``; returns final ``xi [A, 6]`` and the last evaluated
+    errors ``[A, 6]`` (an attempt stops, frozen, once its error meets the tolerances).
+    Compiled, one attempt at a time; the batched numpy form is
+    :func:`dls_iterations_reference` (the same iteration)."""
+    ch = collision.chain
+    out = np.array(xi, dtype=np.float64, order="C", copy=True)
+    err = np.zeros((len(out), DOF))
+    _dls(
+        out,
+        ch.A,
+        ch.B,
+        ch.C,
+        ch.p0,
+        ch.axis,
+        ch.ee_R,
+        ch.ee_p,
+        np.ascontiguousarray(goal_pos, dtype=np.float64),
+        np.ascontiguousarray(goal_rot, dtype=np.float64),
+        float(cfg.damping),
+        float(cfg.position_tol),
+        float(cfg.orientation_tol),
+        float(cfg.step_limit),
+        int(cfg.max_iters),
+        err,
+    )
+    return out, err
+
+
+def dls_iterations_reference(
+    collision: CollisionModel,
+    goal_pos: np.ndarray,
+    goal_rot: np.ndarray,
+    xi: np.ndarray,
+    cfg: IKConfig,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`dls_iterations` batched in numpy over the attempts (the reference)."""
     chain = collision.chain
     eye = np.eye(DOF) * cfg.damping
     done = np.zeros(len(xi), dtype=bool)
