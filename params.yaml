@@ -102,7 +102,9 @@ diffusion:
   norm_eps: 1.0e-3              # smallest std of a normalized feature
 
 jerk:
-  lambda_jerk: 1.0e-5           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units);
+  lambda_jerk: 1.0e-4           # weight of L_jerk for the `jerk` variants (rad^2/s^6 units);
+                                #   1e-4: teacher -25 % jerk at +5 % MSE, 1e-5 no effect,
+                                #   1e-3 MSE +59 % (reports/jerk_weight.md);
                                 #   paper: 1e-9 with modes 0 (reports/jerk_claim.md)
   dt: 0.04                      # s between waypoints (paper: 40 ms)
   time_gain: 1.0                # w_time = 1 + gain * (t/(T-4))^power
@@ -180,7 +182,7 @@ refine:                         # trajectory optimisation of the sampled candida
 evaluate:
   n_candidates: 150             # per scene per learned method (paper: 150)
   test_scenes: -1               # consistency rows and baselines; -1 = all test scenes
-  diffusion_scenes: 3           # 200-step diffusion rows (slow on CPU); -1 = all
+  diffusion_scenes: 8           # 200-step diffusion rows (~1 min a scene on CPU); -1 = all
   position_tol: 0.05            # m (paper: 5 cm)
   orientation_tol_deg: 10.0     # deg (paper: 10 deg)
   seed: 0

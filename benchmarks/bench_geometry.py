@@ -6,6 +6,11 @@ Reports, on random configurations (and on every row of the dataset splits when p
 the fraction of mesh-valid configurations that the fast model accepts (target >= 95 %),
 false "valid" verdicts (target 0), agreement of the exact check with a full coal
 computation, and the time of the exact check of one selected trajectory (target <= 20 ms).
+
+Two lines bound what any enclosing approximation can reach: the capsules alone at several
+``collision.capsules_per_link`` (``--counts``), and the *inflation ceiling*: the share of
+mesh-valid configurations whose mesh distance is at least the clearance + delta, i.e. what
+an approximation that over-estimates the meshes by a uniform delta everywhere would accept.
 """
 
 from __future__ import annotations
@@ -31,6 +36,7 @@ def main() -> None:
     ap.add_argument("--configs", type=int, default=2000)
     ap.add_argument("--dataset", default="data/splits")
     ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--counts", default="2,4,8", help="capsules_per_link for the capsule sweep")
     args = ap.parse_args()
     params = check_params(load_params(args.params))
     cm = make_collision_model(params.robot, params.collision)
@@ -56,6 +62,19 @@ def main() -> None:
                 f"of mesh-valid (target >= 95 %), false valid {(ok & ~mesh_ok).sum()}"
             )
         print(f"{label:13s}: exact check agrees {np.mean((v.reason < 0) == mesh_ok):6.1%}")
+        ceiling = ", ".join(
+            f"{d * 1e3:g} mm {(full >= tol + d).sum() / max(mesh_ok.sum(), 1):6.1%}"
+            for d in (0.001, 0.002, 0.005, 0.01)
+        )
+        print(f"{label:13s}: inflation ceiling (meshes + delta accept, of mesh-valid): {ceiling}")
+        for count in (int(c) for c in args.counts.split(",") if c):
+            cfg = dataclasses.replace(cm.cfg, capsules_per_link=count, exact_band=0.0)
+            ok = make_collision_model(params.robot, cfg).is_valid(q, o)
+            print(
+                f"{label:13s}: capsules alone, {count} per link, accept "
+                f"{(ok & mesh_ok).sum() / max(mesh_ok.sum(), 1):6.1%} of mesh-valid, "
+                f"false valid {(ok & ~mesh_ok).sum()}"
+            )
     t = time.perf_counter()
     caps_only.is_valid(q, obs)
     t_caps = (time.perf_counter() - t) / len(q)
@@ -90,21 +109,23 @@ def main() -> None:
             t2 = read_table(split / f"{name}.parquet")
             tr2 = trajectories(t2)
             c2 = [np.asarray(c, float).reshape(-1, 7) for c in t2.column("capsules").to_pylist()]
-            qs = np.concatenate([x for x in tr2])
-            cs = np.repeat(np.arange(len(tr2)), tr2.shape[1])
+            n_wp = tr2.shape[0] * tr2.shape[1]
             fails = sum(
                 int((cm.exact.check(tr2[i], c2[i]).reason >= 0).any()) for i in range(len(tr2))
             )
-            acc = [
-                float(np.mean([m.is_valid(tr2[i], c2[i]).all() for i in range(len(tr2))]))
-                for m in (caps_only, cm)
-            ]
+            ok = {
+                m: np.stack([model.is_valid(tr2[i], c2[i]) for i in range(len(tr2))])
+                for m, model in (("capsules alone", caps_only), ("validity check", cm))
+            }
             print(
-                f"{name}: {len(tr2)} rows, {len(qs)} waypoints; rows with a mesh-invalid "
-                f"waypoint: {fails} (target 0); rows whose every waypoint is accepted by the "
-                f"capsules alone {acc[0]:.1%}, by the validity check {acc[1]:.1%}"
+                f"{name}: {len(tr2)} rows, {n_wp} waypoints; rows with a mesh-invalid "
+                f"waypoint: {fails} (target 0); "
+                + "; ".join(
+                    f"{m} accepts {v.mean():.1%} of the waypoints, every waypoint of "
+                    f"{v.all(1).mean():.1%} of the rows"
+                    for m, v in ok.items()
+                )
             )
-            del cs
 
 
 if __name__ == "__main__":

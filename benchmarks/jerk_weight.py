@@ -157,6 +157,10 @@ def main() -> None:
         "",
         "Rerun (in order): " + "; ".join(f"`{c}`" for c in cmds),
         "",
+        "Rows are in the order they were run; each command's rows used the params.yaml and the "
+        "data of the commit that ran it (the last command's: this commit's), so compare rows "
+        "of one command with each other.",
+        "",
         "| lambda_jerk | other params | teacher steps | checkpoint | val MSE | "
         "raw joint jerk (median) | smoothed joint jerk (median) | smoothed joint jerk (p10) | "
         "smoothed EE jerk (median) |",
