@@ -173,7 +173,8 @@ refine:                         # trajectory optimisation of the sampled candida
   candidates: 16                # lowest-cost candidates per scene that are refined (-1 = all)
   iterations: 30                # L-BFGS iterations on the interior waypoints (ends fixed)
   lr: 1.0                       # L-BFGS initial step (strong-Wolfe line search)
-  smooth_weight: 0.01           # sum of squared second differences (rad^2) vs C (m^2)
+  smooth_weight: 0.1            # sum of squared second differences (rad^2) vs C (m^2);
+                                #   0.01 leaves kinks of 1e5-1e6 rad^2/s^6 (results-2026-12-15d.md)
   upsample: 2                   # cost on every segment at this many sub-steps
 
 evaluate:
