@@ -178,7 +178,12 @@ refine:                         # trajectory optimisation of the sampled candida
   lr: 1.0                       # L-BFGS initial step (strong-Wolfe line search)
   smooth_weight: 0.1            # sum of squared second differences (rad^2) vs C (m^2);
                                 #   0.01 leaves kinks of 1e5-1e6 rad^2/s^6 (results-2026-12-15d.md)
+  jerk_weight: 0.0              # sum of squared third differences (rad^2, jerk * dt^3) vs C
   upsample: 2                   # cost on every segment at this many sub-steps
+  modes: 8                      # 0: the interior waypoints are the variables; K > 0: a
+                                #   correction in the lowest K sine modes (smooth by design;
+                                #   8: both students 100 % strict, refined paths 5-10x
+                                #   smoother than 0; reports/refine_basis.md)
 
 evaluate:
   n_candidates: 150             # per scene per learned method (paper: 150)

@@ -148,3 +148,8 @@ def test_jerk_claims_paired_and_median() -> None:
         r["candidate_joint_jerk_median"] = 10 * r["joint_jerk_strict"]
     claims = relative_claims(summary, rows)
     assert claims["consistency_jerk_candidate_joint_jerk_smoother_scenes_pct"] == 75.0
+    assert claims["consistency_jerk_valid_joint_jerk_smoother_scenes_pct"] is None
+    for r in rows:
+        r["valid_joint_jerk_median"] = -r["joint_jerk_strict"]  # reversed order
+    claims = relative_claims(summary, rows)
+    assert claims["consistency_jerk_valid_joint_jerk_smoother_scenes_pct"] == 25.0

@@ -231,6 +231,12 @@ def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_
         [cli["position_error_m"], cli["manipulability"]],
         equal_nan=True,
     )
+    full = planner.plan(scene, full_check=True).selection
+    valid = full.jerk[full.strict]
+    if valid.size:  # the paper-rule statistic: the median over every valid candidate
+        assert row["valid_joint_jerk_median"] == pytest.approx(float(np.median(valid)))
+    else:
+        assert np.isnan(row["valid_joint_jerk_median"])
     if api.trajectory is None:
         assert cli["trajectory"] is None
     else:

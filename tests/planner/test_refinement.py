@@ -69,3 +69,42 @@ def test_refinement_with_zero_iterations_is_the_identity(collision, params):
     assert torch.equal(refine_trajectories(line, cost, _cfg(params, iterations=0)), line)
     with pytest.raises(ValueError, match="horizon"):
         refine_trajectories(line[0], cost, _cfg(params))
+
+
+def test_sine_mode_refinement_clears_collisions_with_a_smooth_correction(collision, params):
+    """``refine.modes`` K: the same blocked line is cleared, the ends are kept, and the
+    correction is a combination of the lowest K sine modes (nothing outside their span)."""
+    from hatraj.learning.sine_modes import sine_basis
+
+    scene, a, b = _blocked_line(collision)
+    line = straight_line(torch.tensor(a)[None].double(), torch.tensor(b)[None].double(), 32)
+    cost = constraint_cost(collision, Condition.from_scenes([scene], b[None]))
+    out = refine_trajectories(line, cost, _cfg(params, iterations=100, modes=6))
+    assert torch.equal(out[:, 0], line[:, 0]) and torch.equal(out[:, -1], line[:, -1])
+    assert collision.trajectories_verdict(out.numpy(), scene.capsules)[0] == -1
+    corr = (out - line)[0, 1:-1]  # [T-2, 6]
+    basis = sine_basis(32, 6)
+    assert float(corr.abs().max()) > 1e-3  # it moved
+    torch.testing.assert_close(basis @ (basis.T @ corr), corr, rtol=0, atol=1e-9)
+    # waypoint-space refinement of the same line is rougher (a local push, not a mode)
+    wp = refine_trajectories(line, cost, _cfg(params, iterations=100, modes=0))
+    assert float(second_difference_cost(out)) < float(second_difference_cost(wp))
+    # a free goal moves the last waypoint along a ramp, the start still fixed
+    free = refine_trajectories(line, cost, _cfg(params, iterations=100, modes=6), False)
+    assert torch.equal(free[:, 0], line[:, 0])
+
+
+def test_sine_basis_is_orthonormal_and_zero_at_the_ends():
+    from hatraj.learning.sine_modes import sine_basis
+
+    basis = sine_basis(16, 5)
+    assert basis.shape == (14, 5)
+    torch.testing.assert_close(basis.T @ basis, torch.eye(5, dtype=basis.dtype))
+    full = torch.cat([torch.zeros(1, 5, dtype=basis.dtype), basis, torch.zeros(1, 5)], 0)
+    # each mode extended by its zero ends is a sine of the whole horizon
+    k = torch.arange(1, 6, dtype=torch.float64)
+    j = torch.arange(16, dtype=torch.float64)
+    want = torch.sin(math.pi * j[:, None] * k / 15) * math.sqrt(2 / 15)
+    torch.testing.assert_close(full, want)
+    with pytest.raises(ValueError, match="modes"):
+        sine_basis(16, 15)

@@ -591,7 +591,9 @@ class RefineConfig:
     iterations: int  # L-BFGS iterations on the interior waypoints
     lr: float  # L-BFGS initial step (1 = the quasi-Newton step)
     smooth_weight: float  # weight of sum ||q_{t+1} - 2 q_t + q_{t-1}||^2 (rad^2) vs C (m^2)
+    jerk_weight: float  # weight of sum ||third difference of q||^2 (rad^2) vs C (m^2)
     upsample: int  # the cost is evaluated on every segment at this many sub-steps
+    modes: int  # 0: every interior waypoint is free; K > 0: a correction in K sine modes
 
     def check(self, name: str) -> None:
         _require(
@@ -602,7 +604,9 @@ class RefineConfig:
         _require(self.iterations >= 0, f"{name}.iterations", "must be >= 0")
         _require(self.lr > 0, f"{name}.lr", "must be > 0")
         _require(self.smooth_weight >= 0, f"{name}.smooth_weight", "must be >= 0")
+        _require(self.jerk_weight >= 0, f"{name}.jerk_weight", "must be >= 0")
         _require(self.upsample >= 1, f"{name}.upsample", "must be >= 1")
+        _require(self.modes >= 0, f"{name}.modes", "must be >= 0 (0 = waypoint space)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -116,6 +116,12 @@ def _row(
         else float("nan"),
         # the prior's own smoothness: every candidate, before the checks and the selection
         "candidate_joint_jerk_median": float(np.median(chk.jerk)) if chk.n else float("nan"),
+        # what the paper's rule returns when manipulability ties (all candidates end at the
+        # inpainted goal): any valid candidate, so their median (the product takes the
+        # smoothest); needs the full checks (``full_check``), else NaN
+        "valid_joint_jerk_median": float(np.median(chk.jerk[chk.strict]))
+        if chk.n and chk.checked.all() and chk.strict.any()
+        else float("nan"),
     }
     for crit in ("paper", "strict"):
         b = getattr(chk, f"best_{crit}")
@@ -269,6 +275,7 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "raw_position_error_median",
         "raw_orientation_error_deg_median",
         "candidate_joint_jerk_median",
+        "valid_joint_jerk_median",
     ):
         vals = [r[k] for r in rows if k in r and r[k] == r[k]]
         out[k] = float(np.median(vals)) if vals else None
@@ -365,9 +372,10 @@ def relative_claims(
                     )
     if rows is not None:  # the prior itself: each scene's median candidate, paired
         for fam in ("diffusion", "consistency"):
-            out[f"{fam}_jerk_candidate_joint_jerk_smoother_scenes_pct"] = smoother_share(
-                rows, f"{fam}_jerk", f"{fam}_nojerk", "candidate_joint_jerk_median"
-            )
+            for k in ("candidate", "valid"):
+                out[f"{fam}_jerk_{k}_joint_jerk_smoother_scenes_pct"] = smoother_share(
+                    rows, f"{fam}_jerk", f"{fam}_nojerk", f"{k}_joint_jerk_median"
+                )
     for v in ("jerk", "nojerk"):
         red = _pct(val(f"consistency_{v}", "time_ms_mean"), val(f"diffusion_{v}", "time_ms_mean"))
         out[f"inference_time_reduction_pct_{v}"] = None if red is None else -red

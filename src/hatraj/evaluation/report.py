@@ -152,6 +152,7 @@ def markdown_tables(
         ("raw_position_error_median", "Raw final pos. error (m)"),
         ("raw_orientation_error_deg_median", "Raw final orient. error (deg)"),
         ("candidate_joint_jerk_median", "Candidate joint jerk, median (rad²/s⁶)"),
+        ("valid_joint_jerk_median", "Valid-candidate joint jerk, median (rad²/s⁶)"),
         ("timing_ik_ms", "IK (ms)"),
         ("timing_sampling_ms", "Sampling (ms)"),
         ("timing_guidance_ms", "of which guidance (ms)"),
@@ -190,7 +191,9 @@ def markdown_tables(
         "of the scenes both variants solved on which the jerk variant is the smoother one "
         "(paired; 50 = no difference); `*_candidate_joint_jerk_smoother_scenes_pct`: the "
         "same on each scene's median candidate (the network's own smoothness, before checks "
-        "and selection).",
+        "and selection); `*_valid_joint_jerk_smoother_scenes_pct`: on each scene's median "
+        "strictly valid candidate (what the paper's max-manipulability rule returns when "
+        "every candidate ends at the same inpainted goal; the product takes the smoothest).",
     ]
     out.append("")
     return "\n".join(out)

@@ -11,21 +11,30 @@ import torch
 
 from hatraj.learning.datamodule import straight_line
 
-__all__ = ["smoothing_projection"]
+__all__ = ["sine_basis", "smoothing_projection"]
 
 _SINE_BASES: dict[tuple[int, int, str, torch.dtype], torch.Tensor] = {}
 
 
+def sine_basis(horizon: int, modes: int, device=None, dtype=torch.float64) -> torch.Tensor:
+    """``S [T-2, modes]``: the lowest ``modes`` sine modes ``sin(pi k j / (T-1))`` on the
+    interior waypoints ``j = 1 .. T-2`` (DST-I), orthonormal columns; every mode is 0 at
+    both ends. They are the eigenvectors of the second-difference operator with fixed ends,
+    ordered from the smoothest."""
+    if not 1 <= modes <= horizon - 2:
+        raise ValueError(f"modes must be in [1, horizon - 2 = {horizon - 2}], got {modes}")
+    j = torch.arange(1, horizon - 1, dtype=torch.float64)
+    k = torch.arange(1, modes + 1, dtype=torch.float64)
+    basis = torch.sin(math.pi * j[:, None] * k[None, :] / (horizon - 1))
+    return (basis * math.sqrt(2.0 / (horizon - 1))).to(device, dtype)
+
+
 def _sine_projector(horizon: int, modes: int, device, dtype) -> torch.Tensor:
     """``P = S S^T [T-2, T-2]``: orthogonal projection of the interior waypoints onto the
-    lowest ``modes`` sine modes ``sin(pi k j / (T-1))`` (DST-I; every mode is 0 at both
-    ends)."""
+    lowest ``modes`` sine modes (:func:`sine_basis`)."""
     key = (horizon, modes, str(device), dtype)
     if key not in _SINE_BASES:
-        j = torch.arange(1, horizon - 1, dtype=torch.float64)
-        k = torch.arange(1, modes + 1, dtype=torch.float64)
-        basis = torch.sin(math.pi * j[:, None] * k[None, :] / (horizon - 1))
-        basis = basis * math.sqrt(2.0 / (horizon - 1))  # orthonormal columns
+        basis = sine_basis(horizon, modes)
         _SINE_BASES[key] = (basis @ basis.T).to(device, dtype)
     return _SINE_BASES[key]
 

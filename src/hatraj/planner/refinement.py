@@ -3,9 +3,14 @@
 As DiffusionSeeder and PRESTO refine diffusion seeds, the planner can take the most promising
 candidates (lowest constraint cost) and run L-BFGS on their interior waypoints against the
 collision model's cost ``C`` (:func:`hatraj.sampling.constraint_cost`, summed over the
-horizon) plus ``refine.smooth_weight`` times the sum of squared second differences; the start
+horizon) plus ``refine.smooth_weight`` times the sum of squared second differences and
+``refine.jerk_weight`` times the sum of squared third differences; the start
 (and, for goal-inpainted trajectories, the goal) waypoint stays fixed and the joints stay
-within [-pi, pi]. Shapes: ``q [B, T, 6]`` rad.
+within [-pi, pi]. With ``refine.modes`` K > 0 the variables are not the waypoints but the
+coefficients of a correction made of the lowest K sine modes (zero at both ends; plus a
+linear ramp carrying the last waypoint's correction when the goal is free), so a collision
+gradient acting on a few waypoints moves a smooth stretch of the path instead of raising a
+kink (the covariant-gradient idea of CHOMP, truncated). Shapes: ``q [B, T, 6]`` rad.
 """
 
 from __future__ import annotations
@@ -15,15 +20,23 @@ import math
 import torch
 
 from hatraj.core.config import RefineConfig
+from hatraj.learning.sine_modes import sine_basis
 from hatraj.sampling import CostFn
 
-__all__ = ["refine_trajectories", "second_difference_cost", "upsample"]
+__all__ = ["refine_trajectories", "second_difference_cost", "third_difference_cost", "upsample"]
 
 
 def second_difference_cost(q: torch.Tensor) -> torch.Tensor:
     """``sum_t ||q_{t+1} - 2 q_t + q_{t-1}||^2`` per trajectory ``[B]`` (rad^2)."""
     d2 = q[:, 2:] - 2 * q[:, 1:-1] + q[:, :-2]
     return (d2 * d2).sum((1, 2))
+
+
+def third_difference_cost(q: torch.Tensor) -> torch.Tensor:
+    """``sum_t ||q_{t+2} - 3 q_{t+1} + 3 q_t - q_{t-1}||^2`` per trajectory ``[B]`` (rad^2):
+    the squared jerk times ``dt^6``, summed."""
+    d3 = q[:, 3:] - 3 * q[:, 2:-1] + 3 * q[:, 1:-2] - q[:, :-3]
+    return (d3 * d3).sum((1, 2))
 
 
 def upsample(q: torch.Tensor, factor: int) -> torch.Tensor:
@@ -42,32 +55,62 @@ def refine_trajectories(
 ) -> torch.Tensor:
     """Refined copies of ``q [B, T, 6]`` (rad): at most ``cfg.iterations`` L-BFGS iterations
     (initial step ``cfg.lr``, strong-Wolfe line search) on
-    ``C(upsample(q, cfg.upsample)) + smooth_weight * second_difference_cost(q)``; waypoint 0
-    (and the last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi]."""
+    ``C(upsample(q, cfg.upsample)) + smooth_weight * second_difference_cost(q)
+    + jerk_weight * third_difference_cost(q)``; waypoint 0
+    (and the last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi]. The free
+    variables are the interior waypoints (``cfg.modes`` 0, or ``>= T - 2``) or the
+    coefficients of a correction in the lowest ``cfg.modes`` sine modes."""
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
     if cfg.iterations == 0 or len(q) == 0:
         return q.clone()
-    end = q.shape[1] - 1 if fixed_goal else q.shape[1]
-    head, tail = q[:, :1].detach(), q[:, end:].detach()
-    inner = q[:, 1:end].detach().clone().requires_grad_(True)
+    T = q.shape[1]
+    base = q.detach()
+    if 0 < cfg.modes < T - 2:
+        basis = sine_basis(T, cfg.modes, q.device, q.dtype)  # [T-2, K]
+        ramp = torch.linspace(0.0, 1.0, T, device=q.device, dtype=q.dtype)[:, None]
+        coef = torch.zeros(len(q), cfg.modes, 6, device=q.device, dtype=q.dtype)
+        end = torch.zeros(len(q), 1, 6, device=q.device, dtype=q.dtype)
+        variables = [coef.requires_grad_(True)]
+        if not fixed_goal:
+            variables.append(end.requires_grad_(True))
+
+        def compose() -> torch.Tensor:
+            inner = torch.einsum("jk,bkd->bjd", basis, coef)
+            corr = torch.cat([torch.zeros_like(end), inner, torch.zeros_like(end)], dim=1)
+            if not fixed_goal:
+                corr = corr + ramp * end
+            full = base + corr
+            return torch.cat([base[:, :1], full[:, 1:].clamp(-math.pi, math.pi)], dim=1)
+
+    else:
+        stop = T - 1 if fixed_goal else T
+        head, tail = base[:, :1], base[:, stop:]
+        inner_wp = base[:, 1:stop].clone().requires_grad_(True)
+        variables = [inner_wp]
+
+        def compose() -> torch.Tensor:
+            return torch.cat([head, inner_wp.clamp(-math.pi, math.pi), tail], dim=1)
+
     # L-BFGS with a strong-Wolfe line search: the objective never goes up, whatever the
     # scale of C's gradient (Adam's per-coordinate normalisation turns tiny gradients into
     # full-size random steps and roughens smooth inputs)
     opt = torch.optim.LBFGS(
-        [inner], lr=cfg.lr, max_iter=cfg.iterations, line_search_fn="strong_wolfe"
+        variables, lr=cfg.lr, max_iter=cfg.iterations, line_search_fn="strong_wolfe"
     )
 
     def closure() -> torch.Tensor:
         opt.zero_grad(set_to_none=True)
-        full = torch.cat([head, inner.clamp(-math.pi, math.pi), tail], dim=1)
+        full = compose()
         loss = cost(upsample(full, cfg.upsample))
-        loss = (loss + cfg.smooth_weight * second_difference_cost(full)).sum()
+        loss = loss + cfg.smooth_weight * second_difference_cost(full)
+        if cfg.jerk_weight > 0:
+            loss = loss + cfg.jerk_weight * third_difference_cost(full)
+        loss = loss.sum()
         loss.backward()
         return loss
 
     with torch.enable_grad():
         opt.step(closure)
     with torch.no_grad():
-        inner.clamp_(-math.pi, math.pi)
-    return torch.cat([head, inner.detach(), tail], dim=1)
+        return compose().detach()
