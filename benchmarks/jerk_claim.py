@@ -73,9 +73,15 @@ def main() -> None:
                 "joint_jerk_median": _med(rv, "joint_jerk_strict"),
                 "ee_jerk_median": _med(rv, "ee_jerk_strict"),
                 "candidate_joint_jerk_median": _med(rv, "candidate_joint_jerk_median"),
+                "valid_joint_jerk_median": _med(rv, "valid_joint_jerk_median"),
                 "time_ms_median": _med(rv, "time_ms"),
             }
-        for key in ("joint_jerk_strict", "ee_jerk_strict", "candidate_joint_jerk_median"):
+        for key in (
+            "joint_jerk_strict",
+            "ee_jerk_strict",
+            "candidate_joint_jerk_median",
+            "valid_joint_jerk_median",
+        ):
             out[f"smoother_pct_{key}"] = smoother_share(rows, "jerk", "nojerk", key)
         results.append(out)
         print(name, out, flush=True)
@@ -89,14 +95,17 @@ def main() -> None:
         f" test scenes of `{args.test}`, seed `evaluate.seed` = {base['evaluate']['seed']},"
         f" {base['evaluate']['n_candidates']} candidates; machine: {machine}. Jerk columns:"
         " medians over scenes (rad²/s⁶, m²/s⁶); candidates = each scene's median over all"
-        " its candidates; smoother % = paired share of scenes where the jerk model is lower.",
+        " its candidates; valid = each scene's median over its strictly valid candidates (what"
+        " the paper's max-manipulability rule returns when all end at the inpainted goal);"
+        " smoother % = paired share of scenes where the jerk model is lower.",
         "",
         "Rerun: `" + cmd + "`",
         "",
         "| row | params overrides | strict % (jerk / nojerk) | selected joint jerk | "
         "selected EE jerk | candidate joint jerk | smoother % selected joint | "
-        "smoother % selected EE | smoother % candidates |",
-        "|---|---|---|---|---|---|---:|---:|---:|",
+        "smoother % selected EE | smoother % candidates | valid joint jerk | "
+        "smoother % valid |",
+        "|---|---|---|---|---|---|---:|---:|---:|---|---:|",
     ]
     for r in results:
         over = ", ".join(f"`{k}={v}`" for k, v in r["overrides"].items()) or "(params.yaml)"
@@ -114,7 +123,8 @@ def main() -> None:
             f"| {r['row']} | {over} | {j['success_strict']:.0f} / {n['success_strict']:.0f} | "
             f"{pair('joint_jerk_median')} | {pair('ee_jerk_median')} | "
             f"{pair('candidate_joint_jerk_median')} | {pct('joint_jerk_strict')} | "
-            f"{pct('ee_jerk_strict')} | {pct('candidate_joint_jerk_median')} |"
+            f"{pct('ee_jerk_strict')} | {pct('candidate_joint_jerk_median')} | "
+            f"{pair('valid_joint_jerk_median')} | {pct('valid_joint_jerk_median')} |"
         )
     out_p = Path(args.out)
     out_p.parent.mkdir(parents=True, exist_ok=True)

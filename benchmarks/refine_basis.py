@@ -29,8 +29,7 @@ import numpy as np
 from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.metrics import joint_jerk_ms
-from hatraj.evaluation.evaluate import load_test_scenes, run_baseline
-from hatraj.planner.baselines import baseline_planner
+from hatraj.evaluation.evaluate import load_test_scenes, params_baseline, run_baseline
 from hatraj.planner.planner import Planner
 
 
@@ -83,15 +82,7 @@ def _control(params, scenes, dt: float) -> dict[str, Any]:
     cfg = params.evaluate
     collision = make_collision_model(params.robot, params.collision)
     seed_ompl(cfg.seed)
-    plan = baseline_planner(
-        "ik_line_refined",
-        collision,
-        params.ik,
-        params.generate,
-        cfg.rrtconnect_iterations,
-        cfg.seed,
-        params.refine,
-    )
+    plan = params_baseline("ik_line_refined", collision, params)
     t0 = time.perf_counter()
     rows = run_baseline("ik_line_refined", plan, scenes, collision, cfg, dt)
     ms = 1e3 * (time.perf_counter() - t0) / len(scenes)

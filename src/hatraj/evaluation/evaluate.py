@@ -28,7 +28,7 @@ from hatraj.core.config import EvaluateConfig, Params
 from hatraj.data.dataset import read_table
 from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
 from hatraj.data.scene import Scene
-from hatraj.planner.baselines import baseline_planner
+from hatraj.planner.baselines import BaselinePlanner, baseline_planner
 from hatraj.planner.planner import Planner, PlanResult, resolve_device
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import CollisionModel
@@ -37,6 +37,7 @@ __all__ = [
     "METHOD_LABELS",
     "EvaluationRun",
     "load_test_scenes",
+    "params_baseline",
     "relative_claims",
     "run_baseline",
     "run_evaluate",
@@ -395,6 +396,21 @@ class EvaluationRun:
     device: str
 
 
+def params_baseline(name: str, collision: CollisionModel, params: Params) -> BaselinePlanner:
+    """The baseline ``name`` configured as the evaluate stage runs it (``ik``, ``generate``,
+    ``evaluate.rrtconnect_iterations`` / ``seed``, ``refine`` for the control)."""
+    cfg = params.evaluate
+    return baseline_planner(
+        name,
+        collision,
+        params.ik,
+        params.generate,
+        cfg.rrtconnect_iterations,
+        cfg.seed,
+        params.refine,
+    )
+
+
 def run_evaluate(
     params: Params,
     collision: CollisionModel,
@@ -426,15 +442,7 @@ def run_evaluate(
     if cfg.baselines:
         seed_ompl(cfg.seed)
     for b in cfg.baselines:
-        plan = baseline_planner(
-            b,
-            collision,
-            params.ik,
-            params.generate,
-            cfg.rrtconnect_iterations,
-            cfg.seed,
-            params.refine,
-        )
+        plan = params_baseline(b, collision, params)
         rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress)
     summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}
     summary = {m: s for m, s in summary.items() if s.get("scenes", 0) > 0}
