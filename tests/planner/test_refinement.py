@@ -108,3 +108,21 @@ def test_sine_basis_is_orthonormal_and_zero_at_the_ends():
     torch.testing.assert_close(full, want)
     with pytest.raises(ValueError, match="modes"):
         sine_basis(16, 15)
+
+
+def test_third_difference_cost_is_the_squared_jerk_and_its_weight_smooths(params):
+    """``third_difference_cost`` vanishes on a quadratic, equals sum (jerk dt^3)^2 on a
+    cubic; with ``refine.jerk_weight`` and nothing to avoid, refinement lowers it."""
+    from hatraj.planner.refinement import third_difference_cost
+
+    t = torch.linspace(0, 1, 16, dtype=torch.float64)[:, None]
+    quad = (t**2).expand(16, 6)[None]
+    assert float(third_difference_cost(quad)) == pytest.approx(0.0, abs=1e-20)
+    h = float(t[1] - t[0])
+    cubic = (t**3).expand(16, 6)[None]
+    assert float(third_difference_cost(cubic)) == pytest.approx(13 * 6 * (6 * h**3) ** 2)
+    rough = torch.sin(9 * math.pi * t).expand(16, 6)[None] * 0.01 + t
+    cfg = _cfg(params, iterations=50, smooth_weight=0.0, jerk_weight=1.0, modes=0)
+    out = refine_trajectories(rough, lambda x: 0.0 * x.sum((1, 2)), cfg)
+    assert float(third_difference_cost(out)) < 0.5 * float(third_difference_cost(rough))
+    assert torch.equal(out[:, 0], rough[:, 0]) and torch.equal(out[:, -1], rough[:, -1])
