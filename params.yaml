@@ -7,7 +7,10 @@ robot:
   urdf: ur5_robot.urdf          # from the example-robot-data wheel (never copied here)
   srdf: ur5.srdf
   tool_length: 0.05             # F/T sensor + contact plate along tool0 z: EE frame offset
-  tool_radius: 0.045            # capsule radius of F/T sensor + plate
+  tool_radius: 0.04             # F/T sensor + plate: a cylinder of this radius and tool_length
+  tool_cover_face: 0.004        # fast model: a capsule cover of that cylinder reaching at most
+  tool_cover_back: 0.006        #   this far in front of the plate / behind the flange (m)
+  tool_cover_rim: 6             #   with this many capsules along each rim (15 in all)
 
 collision:
   resolution: 0.05              # rad per joint between interpolated configurations
@@ -54,6 +57,8 @@ ik:
   position_tol: 1.0e-4          # m
   orientation_tol: 1.0e-3       # rad
   dedup_tol: 0.01               # rad
+  retry_attempts: 96            # a second batch, only when the first finds no valid solution
+  retry_max_iters: 400          #   (slowly converging goals; reports/ik_reach.md)
 
 generate:
   n_scenes: 4000                # scenes attempted (paper: enough for 51,000 trajectories)
@@ -205,3 +210,21 @@ viewer:                         # interactive 3-D viewer: hatraj show --html, re
   scenes: 2                     # test scenes evaluate writes a viewer for (every method in each)
   mesh_cell: 0.01               # m: visual meshes simplified by vertex clustering to this cell
   capsule_segments: 16          # facets around each drawn capsule
+
+execution:                      # time law: the selected path re-timed to run on the robot
+  velocity_limits: [3.15, 3.15, 3.15, 3.2, 3.2, 3.2]   # rad/s (UR5 URDF)
+  acceleration_limits: [15.0, 15.0, 15.0, 15.0, 15.0, 15.0]  # rad/s^2 (cuRobo's UR5e;
+                                #   UR's movej default 1.4)
+  jerk_limits: [500.0, 500.0, 500.0, 500.0, 500.0, 500.0]    # rad/s^3 (cuRobo's UR5e)
+  rate_hz: 125.0                # controller rate: 125 (CB3 servoj, 8 ms) | 500 (e-Series)
+  gridpoints: 100               # TOPP-RA discretization of the path
+  human_speed: 2.0              # m/s (ISO 13855 hand speed)
+  reaction_time: 0.1            # s, T_r (ISO/TS 15066 speed and separation monitoring)
+  stopping_time: 0.3            # s, T_s
+  intrusion: 0.0                # m, C
+  uncertainty: 0.02             # m, Z_d + Z_r
+  collaborative_speed: 0.25     # m/s toward the human always allowed (ISO 10218 reduced
+                                #   speed); 0 = the strict SSM bound (a handover then stalls)
+  separation: true              # the SSM bound as a state-dependent velocity constraint
+  servoj_lookahead: 0.1         # s (URScript servoj, 0.03-0.2)
+  servoj_gain: 300              # (URScript servoj, 100-2000)

@@ -37,13 +37,76 @@ def test_capsules_enclose_ur5_collision_meshes(robot, collision, rng):
             assert d.max() <= -collision.cfg.capsule_padding + 1e-9, (link, d.max())
 
 
-def test_tool_capsule_spans_ft_sensor_and_plate(robot, collision):
-    q = np.array([0.2, -1.0, 0.8, 0.1, 0.5, -0.3])
-    p1, p2 = collision.capsules_world(q)
-    i = collision.caps.names.index("tool")
+def _tool_world(robot, q):
+    """World points of the F/T sensor + plate cylinder at q (tool0 frame, +z), and the
+    plate face's centre and normal."""
+    from hatraj.robot.geometry import cylinder_points
+
+    pts = cylinder_points(robot.cfg.tool_radius, robot.cfg.tool_length, 1e-3)
+    fid = robot.model.getFrameId("tool0")
+    M = robot.joint_placements(q)[robot.model.frames[fid].parentJoint]
+    M = M * robot.model.frames[fid].placement
     ee, _ = robot.fk(q)
-    np.testing.assert_allclose(p2[i], ee, atol=1e-12)
-    assert np.linalg.norm(p2[i] - p1[i]) == pytest.approx(robot.cfg.tool_length)
+    return pts @ M.rotation.T + M.translation, ee, M.rotation[:, 2]
+
+
+def test_tool_cover_contains_the_cylinder(robot, collision, rng):
+    """Every point of the F/T sensor + plate cylinder lies inside its fast cover, and the
+    cover reaches no further than about robot.tool_cover_face in front of the plate."""
+    caps = collision.caps
+    idx = [i for i, n in enumerate(caps.names) if n == "tool"]
+    assert len(idx) == 3 + 2 * robot.cfg.tool_cover_rim
+    for q in rng.uniform(-np.pi, np.pi, (5, 6)):
+        pts, ee, z = _tool_world(robot, q)
+        p1, p2 = collision.capsules_world(q)
+        d = np.min([point_capsule_distance(pts, p1[i], p2[i], caps.radius[i]) for i in idx], 0)
+        assert d.max() <= 0.0, d.max()
+        front = max(
+            float(((e - ee) @ z) + caps.radius[i]) for i in idx for e in (p1[i], p2[i])
+        )
+        assert 0.0 < front <= robot.cfg.tool_cover_face + 1e-3, front
+
+
+def test_tool_cover_distances_bound_the_cylinder(collision, rng):
+    """Cover distances never exceed the exact cylinder's separation (no false "valid"); an
+    obstacle that penetrates the cylinder penetrates the cover."""
+    caps = collision.caps
+    idx = np.array([i for i, n in enumerate(caps.names) if n == "tool"])
+    checked = 0
+    for q in rng.uniform(-np.pi, np.pi, (40, 6)):
+        fk = forward_kinematics(collision.chain, q[None])
+        ee = fk.ee_pos[0]
+        c = ee + rng.normal(scale=0.06, size=3)
+        obs = np.r_[c, c + rng.normal(scale=0.05, size=3), 0.03][None]
+        exact = collision.exact.pair_distances(q[None], obs)["tool|obstacle 0"][0]
+        d = collision.distances(q[None], obs, threshold=1.0).env[0, idx, 0]
+        assert d.min() <= max(exact, 0.0) + 1e-9, (d.min(), exact)
+        checked += exact < 0.03
+    assert checked >= 5  # the obstacles came close
+
+
+@pytest.mark.parametrize(("gap", "valid"), [(0.015, True), (0.005, False)])
+def test_plate_face_clearance_is_decided_on_the_cylinder(robot, collision, rng, gap, valid):
+    """An obstacle gap in front of the flat plate: 1.5 cm is valid, 0.5 cm is not (the
+    clearance is 1 cm); the old capsule tool's cap refused both."""
+    found = 0
+    for q in rng.uniform(-np.pi, np.pi, (200, 6)):
+        if not collision.is_valid(q):
+            continue
+        _, ee, z = _tool_world(robot, q)
+        x = np.cross(z, [1.0, 0.0, 0.0] if abs(z[0]) < 0.9 else [0.0, 1.0, 0.0])
+        x /= np.linalg.norm(x)
+        c = ee + z * (gap + 0.03)
+        obs = np.r_[c - 0.02 * x, c + 0.02 * x, 0.03][None]
+        pd = collision.exact.pair_distances(q[None], obs)
+        if min(v[0] for k, v in pd.items() if "obstacle" in k) < pd["tool|obstacle 0"][0]:
+            continue  # another link is closer than the plate
+        assert pd["tool|obstacle 0"][0] == pytest.approx(gap, abs=1e-6)
+        assert bool(collision.is_valid(q, obs)) is valid
+        found += 1
+        if found == 3:
+            break
+    assert found == 3
 
 
 def test_self_pairs_are_non_adjacent_and_respect_srdf(robot, collision):

@@ -157,11 +157,17 @@ class RobotConfig:
     urdf: str  # file name inside example-robot-data's ur_description/urdf
     srdf: str  # file name inside ur_description/srdf (self-collision pairs)
     tool_length: float  # EE frame = tool0 translated this far along tool0's z (F/T + plate)
-    tool_radius: float  # radius of the F/T sensor + plate capsule
+    tool_radius: float  # radius of the F/T sensor + plate cylinder (tool0 -> EE)
+    tool_cover_face: float  # m the fast model's cover may reach in front of the plate face
+    tool_cover_back: float  # m it may reach behind the flange face (z = 0 of tool0)
+    tool_cover_rim: int  # capsules along each rim circle of the cover
 
     def check(self, name: str) -> None:
         _require(self.tool_length >= 0, f"{name}.tool_length", "must be >= 0")
         _require(self.tool_radius > 0, f"{name}.tool_radius", "must be > 0")
+        for key in ("tool_cover_face", "tool_cover_back"):
+            _require(getattr(self, key) > 0, f"{name}.{key}", "must be > 0 (m)")
+        _require(self.tool_cover_rim >= 3, f"{name}.tool_cover_rim", "must be >= 3")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -260,9 +266,13 @@ class IKConfig:
     position_tol: float  # m
     orientation_tol: float  # rad
     dedup_tol: float  # rad, max joint difference for two solutions to be the same
+    retry_attempts: int  # restarts of a second batch when the first finds no valid solution
+    retry_max_iters: int  # iterations per attempt of that batch
 
     def check(self, name: str) -> None:
         _require(self.damping > 0, f"{name}.damping", "must be > 0")
+        _require(self.retry_attempts >= 0, f"{name}.retry_attempts", "must be >= 0")
+        _require(self.retry_max_iters >= 1, f"{name}.retry_max_iters", "must be >= 1")
         _require(self.attempts >= 1, f"{name}.attempts", "must be >= 1")
         _require(self.max_iters >= 1, f"{name}.max_iters", "must be >= 1")
         _require(self.step_limit > 0, f"{name}.step_limit", "must be > 0")
@@ -624,6 +634,42 @@ class ViewerConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class ExecutionConfig:
+    """``execution:`` the time law that makes a planned path a motion the robot can run."""
+
+    velocity_limits: tuple[float, ...]  # rad/s per joint (UR5 URDF)
+    acceleration_limits: tuple[float, ...]  # rad/s^2 per joint
+    jerk_limits: tuple[float, ...]  # rad/s^3 per joint (reported against; TOPP-RA has none)
+    rate_hz: float  # controller rate the motion is sampled at (125 CB3, 500 e-Series)
+    gridpoints: int  # TOPP-RA discretization points along the path
+    human_speed: float  # m/s, approach speed of the human (ISO 13855 hand: 2.0)
+    reaction_time: float  # s, robot reaction time T_r (ISO/TS 15066)
+    stopping_time: float  # s, robot stopping time T_s
+    intrusion: float  # m, intrusion distance C
+    uncertainty: float  # m, position uncertainties of human and robot, Z_d + Z_r
+    collaborative_speed: float  # m/s a point may always move toward the human (0 = strict SSM)
+    separation: bool  # apply the speed-and-separation bound as a velocity constraint
+    servoj_lookahead: float  # s, URScript servoj lookahead_time (0.03 - 0.2)
+    servoj_gain: float  # URScript servoj gain (100 - 2000)
+
+    def check(self, name: str) -> None:
+        for key in ("velocity_limits", "acceleration_limits", "jerk_limits"):
+            v = getattr(self, key)
+            _require(len(v) == 6, f"{name}.{key}", "must list 6 values (one per joint)")
+            _require(all(x > 0 for x in v), f"{name}.{key}", "must be > 0")
+        _require(self.rate_hz > 0, f"{name}.rate_hz", "must be > 0 (Hz)")
+        _require(self.gridpoints >= 2, f"{name}.gridpoints", "must be >= 2")
+        for key in ("human_speed", "reaction_time", "stopping_time", "intrusion"):
+            _require(getattr(self, key) >= 0, f"{name}.{key}", "must be >= 0")
+        _require(self.uncertainty >= 0, f"{name}.uncertainty", "must be >= 0")
+        _require(self.collaborative_speed >= 0, f"{name}.collaborative_speed", "must be >= 0")
+        _require(
+            0.03 <= self.servoj_lookahead <= 0.2, f"{name}.servoj_lookahead", "must be 0.03-0.2 s"
+        )
+        _require(100 <= self.servoj_gain <= 2000, f"{name}.servoj_gain", "must be 100-2000")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole ``params.yaml``: one typed section per component (the root model). Built by
     :func:`check_params`; every stage validates all of it first, so a bad value anywhere is
@@ -647,6 +693,7 @@ class Params:
     refine: RefineConfig
     evaluate: EvaluateConfig
     viewer: ViewerConfig
+    execution: ExecutionConfig
 
     def section(self, name: str) -> dict[str, Any]:
         """Section ``name`` as plain JSON values (lists for tuples), e.g. what a checkpoint

@@ -85,34 +85,52 @@ def draw_scene(
 
 
 def draw_scenes(
-    collision: CollisionModel, scene_cfg: SceneConfig, n: int, seed: int, prefix: str = "scene"
+    collision: CollisionModel,
+    scene_cfg: SceneConfig,
+    n: int,
+    seed: int,
+    prefix: str = "scene",
+    ik_cfg: IKConfig | None = None,
+    discarded: dict[str, int] | None = None,
 ) -> list[Scene]:
     """``n`` scenes drawn as the dataset draws them (human, goal near the hand, valid start),
     from ``SeedSequence([seed, i])``: with a seed other than ``generate.seed`` they are new
-    to the model. Scenes without a valid start are skipped and redrawn, at most ``10 n``
-    draws in all (then a ``ValueError`` names the params that make starts that rare)."""
+    to the model. Scenes without a valid start are skipped and redrawn; with ``ik_cfg``, so
+    are scenes whose goal has no valid IK solution (what the dataset keeps: ``solve_ik``
+    seeded by the draw). At most ``10 n`` draws in all (then a ``ValueError`` names the
+    params that make such scenes that rare). ``discarded``, when given, counts the skipped
+    draws by reason (``start_invalid``, ``ik_not_converged``, ``ik_no_valid_solution``)."""
     out: list[Scene] = []
     i = 0
     while len(out) < n:
         if i >= 10 * n:
             raise ValueError(
-                f"only {len(out)} of {n} scenes got a valid start in {i} draws: raise "
+                f"only {len(out)} of {n} scenes kept in {i} draws: raise "
                 "scene.max_start_tries or make the human (scene.*) leave the robot more room"
             )
         rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
         d, q = draw_scene(collision, scene_cfg, rng)
-        if q is not None:
-            out.append(
-                Scene(
-                    scene_id=f"{prefix}-{seed}-{i:05d}",
-                    q_start=q,
-                    goal_position=d["goal_position"],
-                    goal_rotation=d["goal_rotation"],
-                    capsules=d["capsules"],
-                    capsule_names=list(d["capsule_names"]),
-                )
-            )
         i += 1
+        why = "start_invalid" if q is None else ""
+        if not why and ik_cfg is not None:
+            ik = solve_ik(
+                collision, d["goal_position"], d["goal_rotation"], ik_cfg, rng, d["capsules"]
+            )
+            why = "" if ik.success else f"ik_{ik.reason}"
+        if why:
+            if discarded is not None:
+                discarded[why] = discarded.get(why, 0) + 1
+            continue
+        out.append(
+            Scene(
+                scene_id=f"{prefix}-{seed}-{i - 1:05d}",
+                q_start=q,
+                goal_position=d["goal_position"],
+                goal_rotation=d["goal_rotation"],
+                capsules=d["capsules"],
+                capsule_names=list(d["capsule_names"]),
+            )
+        )
     return out
 
 

@@ -21,7 +21,12 @@ import numpy as np
 
 from hatraj.core.arrays import Array, const, xp
 from hatraj.core.config import CollisionConfig
-from hatraj.robot.geometry import capsule_distance, fit_capsule_set, fit_enclosing_capsule
+from hatraj.robot.geometry import (
+    capsule_distance,
+    cylinder_cover,
+    fit_capsule_set,
+    fit_enclosing_capsule,
+)
 from hatraj.robot.kinematics import FK, forward_kinematics
 from hatraj.robot.ur5 import DOF, UR5, KinematicChain
 
@@ -33,6 +38,7 @@ __all__ = [
     "build_robot_capsules",
     "interpolate_segment",
     "self_collision_link_pairs",
+    "tool_cover",
 ]
 
 # links resting on / just above the table: exempt from the table check
@@ -106,9 +112,36 @@ def _fitted_link_capsules(
     return tuple(out)
 
 
+@functools.lru_cache(maxsize=8)
+def _tool_cover(
+    robot: UR5, radius: float, length: float, face: float, back: float, rim: int
+) -> tuple[int, tuple[tuple[np.ndarray, np.ndarray, float], ...]]:
+    """The F/T sensor + plate cylinder's capsule cover in its parent joint's frame:
+    ``(joint, ((p1 [3], p2 [3], r), ...))`` (:func:`cylinder_cover` placed at ``tool0``)."""
+    tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
+    R, p = tool0.placement.rotation, tool0.placement.translation
+    caps = cylinder_cover(radius, length, face, back, rim)
+    return int(tool0.parentJoint), tuple((R @ a + p, R @ b + p, r) for a, b, r in caps)
+
+
+def tool_cover(robot: UR5) -> tuple[int, tuple[tuple[np.ndarray, np.ndarray, float], ...]]:
+    """:func:`_tool_cover` of ``robot.cfg`` (``robot.tool_*``)."""
+    c = robot.cfg
+    return _tool_cover(
+        robot,
+        c.tool_radius,
+        c.tool_length,
+        c.tool_cover_face,
+        c.tool_cover_back,
+        c.tool_cover_rim,
+    )
+
+
 def _fit_source(robot: UR5, cfg: CollisionConfig) -> tuple:
+    t = robot.cfg
     return (
         robot.digest,
+        (t.tool_radius, t.tool_length, t.tool_cover_face, t.tool_cover_back, t.tool_cover_rim),
         cfg.capsules_per_link,
         cfg.capsule_padding,
         cfg.mesh_max_edge,
@@ -118,8 +151,9 @@ def _fit_source(robot: UR5, cfg: CollisionConfig) -> tuple:
 
 def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
     """``collision.capsules_per_link`` capsules per UR5 link fitted to its collision mesh
-    (their union contains every mesh triangle, + ``collision.capsule_padding``), and one for
-    the F/T sensor + plate (tool0 -> EE, radius ``robot.tool_radius``).
+    (their union contains every mesh triangle, + ``collision.capsule_padding``), and the
+    cover of the F/T sensor + plate cylinder (tool0 -> EE, radius ``robot.tool_radius``;
+    :func:`tool_cover`), all named ``"tool"``.
 
     Table check: every capsule endpoint but those of the base and shoulder links, and but
     the upper-arm endpoints that can never come within the clearance of the table (the
@@ -139,13 +173,13 @@ def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
     p1s = [f[2] for f in fitted]
     p2s = [f[3] for f in fitted]
     radii = [f[4] for f in fitted]
-    tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
-    ee = robot.model.frames[robot.ee_frame]
-    names.append("tool")
-    joints.append(tool0.parentJoint)
-    p1s.append(tool0.placement.translation.copy())
-    p2s.append(ee.placement.translation.copy())
-    radii.append(robot.cfg.tool_radius)
+    tool_joint, cover = tool_cover(robot)
+    for a, b, r in cover:
+        names.append("tool")
+        joints.append(tool_joint)
+        p1s.append(a)
+        p2s.append(b)
+        radii.append(r)
 
     link_pairs = {frozenset(p) for p in self_collision_link_pairs(robot)}
     pairs = [
@@ -179,19 +213,20 @@ def build_robot_capsules(robot: UR5, cfg: CollisionConfig) -> RobotCapsules:
 def _coarse(
     robot: UR5, names: list[str], pairs: list[tuple[int, int]], cfg: CollisionConfig
 ) -> dict[str, object]:
-    """The broad phase: one capsule per link around its whole collision mesh (the tool's
-    own capsule for the tool), link pairs, and the capsule -> link maps."""
+    """The broad phase: one capsule per link around its whole collision mesh (for the tool,
+    around its whole cover), link pairs, and the capsule -> link maps."""
     link_names = tuple(dict.fromkeys(names))
     index = {n: i for i, n in enumerate(link_names)}
     joints, p1s, p2s, radii = [], [], [], []
     for n in link_names:
-        if n == "tool":
-            tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
-            ee = robot.model.frames[robot.ee_frame]
-            joints.append(tool0.parentJoint)
-            p1s.append(tool0.placement.translation.copy())
-            p2s.append(ee.placement.translation.copy())
-            radii.append(robot.cfg.tool_radius)
+        if n == "tool":  # encloses every cover segment, then grows by the largest radius
+            tool_joint, cover = tool_cover(robot)
+            ends = np.concatenate([np.stack([a, b]) for a, b, _ in cover])
+            a, b, r = fit_enclosing_capsule(ends, max(c[2] for c in cover))
+            joints.append(tool_joint)
+            p1s.append(a)
+            p2s.append(b)
+            radii.append(r)
             continue
         joint, verts, _ = robot.link_meshes[n]
         a, b, r = fit_enclosing_capsule(verts, cfg.capsule_padding)
@@ -335,12 +370,12 @@ class CollisionModel:
         self._floor_p1 = c.floor_idx[c.floor_end == 0].copy()
         self._floor_p2 = c.floor_idx[c.floor_end == 1].copy()
         self._r_floor = np.concatenate([c.radius[self._floor_p1], c.radius[self._floor_p2]])
-        # entries that are exact, not a fitted capsule's bound: a failure there is certain
-        # (the tool capsule is the tool; the tabulated upper-arm height is its mesh's)
-        tool = np.array([n == "tool" for n in c.names])
-        self._exact_env = tool  # [C]
+        # entries that are exact, not a capsule's bound: a failure there is certain (only the
+        # tabulated upper-arm height; the tool's cover is a bound of its cylinder, like the
+        # links' capsules of their meshes, so its near misses are re-decided exactly)
+        self._exact_env = np.zeros(len(c.names), dtype=bool)  # [C]
         self._exact_floor = np.append(
-            np.concatenate([tool[self._floor_p1], tool[self._floor_p2]]), True
+            np.zeros(len(self._floor_p1) + len(self._floor_p2), dtype=bool), True
         )  # [F]
 
     @property

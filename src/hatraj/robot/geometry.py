@@ -14,6 +14,8 @@ __all__ = [
     "capsule_distance",
     "capsule_mesh",
     "cluster_vertices",
+    "cylinder_cover",
+    "cylinder_points",
     "fit_capsule_set",
     "fit_enclosing_capsule",
     "point_capsule_distance",
@@ -22,6 +24,13 @@ __all__ = [
 ]
 
 _EPS = 1e-12
+# the cover's inner face ring (a shape of the construction, not a tolerance: the verification
+# of :func:`cylinder_cover` inflates the cover wherever these leave a point uncovered)
+_INNER_CHORDS = 3
+_INNER_RADIUS = 0.75  # x the cylinder radius (capped by the length)
+_INNER_OFFSET = 0.35  # x the cylinder radius: the chords' distance from the axis
+_RIM_FRONT = 3.2  # front rim capsules' radius / face tolerance (a corner needs < 2 + sqrt 2)
+_RIM_BACK = 2.5  # back rim capsules' radius / back tolerance
 
 
 def _dot(a: Array, b: Array) -> Array:
@@ -257,3 +266,86 @@ def capsule_mesh(
     c, d = a + segments, b + segments
     tris = np.concatenate([np.stack([a, b, d], -1), np.stack([a, d, c], -1)]).reshape(-1, 3)
     return verts, tris
+
+
+def _chord_ring(
+    n: int, rho: float, r: float, z: float, half: float, phase: float = 0.0
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """``n`` capsules of radius ``r`` along the sides of a regular polygon of apothem ``rho``
+    in the plane ``z`` (each segment ``2 * half`` long, centred on its side)."""
+    out = []
+    for k in range(n):
+        th = phase + 2.0 * np.pi * k / n
+        c = np.array([rho * np.cos(th), rho * np.sin(th), z])
+        t = np.array([-np.sin(th), np.cos(th), 0.0])
+        out.append((c - half * t, c + half * t, float(r)))
+    return out
+
+
+def cylinder_points(radius: float, length: float, spacing: float) -> np.ndarray:
+    """Points ``[P, 3]`` of the solid cylinder ``x^2 + y^2 <= radius^2, 0 <= z <= length``:
+    its two rim circles, both faces and the side on a grid of about ``spacing`` (m), and the
+    interior on a grid of ``4 * spacing``."""
+    if radius <= 0 or length < 0 or spacing <= 0:
+        raise ValueError("radius and spacing must be > 0, length >= 0")
+    n_th = max(8, int(np.ceil(2 * np.pi * radius / spacing)))
+    th = np.linspace(0.0, 2 * np.pi, n_th, endpoint=False)
+    zs = np.linspace(0.0, length, max(2, int(np.ceil(length / spacing)) + 1))
+    rs = np.linspace(0.0, radius, max(2, int(np.ceil(radius / spacing)) + 1))
+    ring = np.stack([np.cos(th), np.sin(th)], 1)
+    side = np.concatenate([np.c_[radius * ring, np.full(n_th, z)] for z in zs])
+    disc = np.concatenate([np.c_[r * ring, np.zeros(n_th)] for r in rs])
+    faces = np.concatenate([disc, disc + [0.0, 0.0, length]])
+    ri = np.linspace(0.0, radius, max(2, int(np.ceil(radius / (4 * spacing))) + 1))
+    zi = np.linspace(0.0, length, max(2, int(np.ceil(length / (4 * spacing))) + 1))
+    th_i = np.linspace(0.0, 2 * np.pi, max(8, n_th // 4), endpoint=False)
+    ring_i = np.stack([np.cos(th_i), np.sin(th_i)], 1)
+    inner = np.concatenate([np.c_[r * ring_i, np.full(len(th_i), z)] for r in ri for z in zi])
+    return np.concatenate([side, faces, inner])
+
+
+def cylinder_cover(
+    radius: float,
+    length: float,
+    face_tolerance: float,
+    back_tolerance: float,
+    rim_capsules: int,
+    spacing: float = 5e-4,
+) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """Capsules ``[(p1 [3], p2 [3], r)]`` whose union contains the solid cylinder of
+    ``radius`` and ``length`` along +z from the origin (the F/T sensor + plate in ``tool0``),
+    keeping its front face (z = length) flat: nothing of the cover lies more than about
+    ``face_tolerance`` in front of it, nor more than ``back_tolerance`` behind z = 0.
+
+    A right-angle rim is covered by a capsule lying along it with protrusion ``e`` on both
+    sides when its radius is below (2 + sqrt 2) e, so the cover is: ``rim_capsules``
+    capsules along the front rim (radius 3.2 x ``face_tolerance``), as many along the back
+    rim (2.5 x ``back_tolerance``), and a ring of 3 wide capsules just behind the front face
+    for its middle. Containment is then verified on :func:`cylinder_points` at ``spacing``;
+    where a point is less than ``spacing`` inside (the grid's gap), every radius grows by
+    the deficit, so the result always contains the cylinder (conservative, never "valid"
+    where the cylinder is not).
+    """
+    if rim_capsules < 3:
+        raise ValueError("rim_capsules must be >= 3")
+    if face_tolerance <= 0 or back_tolerance <= 0:
+        raise ValueError("face_tolerance and back_tolerance must be > 0")
+    R, L, ef, eb = float(radius), float(length), float(face_tolerance), float(back_tolerance)
+    n = int(rim_capsules)
+    half = R * np.sin(np.pi / n)  # reaches the rim point at each polygon vertex
+    rf = _RIM_FRONT * ef
+    rb = _RIM_BACK * eb
+    af = np.sqrt(max(rf * rf - (rf - ef) ** 2, 0.0))
+    ab = np.sqrt(max(rb * rb - (rb - eb) ** 2, 0.0))
+    caps = _chord_ring(n, max(R - af, 0.0), rf, L + ef - rf, half)
+    caps += _chord_ring(n, max(R - ab, 0.0), rb, rb - eb, half)
+    ri = min(_INNER_RADIUS * R, 0.5 * (L + ef + eb))
+    rho = _INNER_OFFSET * R
+    k = _INNER_CHORDS
+    caps += _chord_ring(k, rho, ri, L + ef - ri, 0.5 * rho * np.tan(np.pi / k), np.pi / k)
+    pts = cylinder_points(R, L, spacing)
+    d = np.min(
+        [point_capsule_distance(pts, a, b, np.asarray(r)) for a, b, r in caps], axis=0
+    )  # [P] signed distance of each point to the union (< 0: inside)
+    grow = max(float(d.max()) + spacing, 0.0)
+    return [(a, b, r + grow) for a, b, r in caps]

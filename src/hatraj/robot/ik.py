@@ -2,9 +2,12 @@
 
 The paper's ``errorIK`` (6-D error: position, ``log(R_g R_ee^T)^vee``) and DLS step
 ``dxi = (J^T J + lambda I)^-1 J^T e``, run for ``ik.attempts`` random restarts at once (one
-batch), each wrapped to [-pi, pi] after every update. Converged attempts are checked for
-validity (the project's collision model), deduplicated, and the one with the largest
-manipulability ``sqrt(det(J J^T))`` is returned.
+batch), each wrapped to [-pi, pi] after every update; when none of them gives a valid
+solution, a second batch of ``ik.retry_attempts`` restarts runs ``ik.retry_max_iters``
+iterations (goals near singular postures converge slowly). Converged attempts are checked
+for validity (the project's collision model), deduplicated, and the one with the largest
+manipulability ``sqrt(det(J J^T))`` is returned; when there is none, ``detail`` says why
+(out of reach, or which pair blocks the solutions), so a user can move the goal.
 """
 
 from __future__ import annotations
@@ -41,6 +44,7 @@ class IKResult:
     position_error: float  # m, of q
     orientation_error: float  # rad, of q
     reason: str  # "ok", "not_converged" or "no_valid_solution"
+    detail: str = ""  # why not, for a user: the closest miss, or the pairs that block
 
     @property
     def success(self) -> bool:
@@ -221,6 +225,41 @@ def dls_iterations_reference(
     return xi, e
 
 
+def _converge(
+    collision: CollisionModel,
+    goal_pos: np.ndarray,
+    goal_rot: np.ndarray,
+    cfg: IKConfig,
+    rng: np.random.Generator,
+    attempts: int,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``attempts`` random restarts: ``(xi [A, 6], position error [A] m, rotation [A] rad)``."""
+    xi0 = rng.uniform(collision.lower, collision.upper, size=(attempts, DOF))
+    xi, e = dls_iterations(collision, goal_pos, goal_rot, xi0, cfg)
+    return xi, np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
+
+
+def _blocked_detail(
+    collision: CollisionModel, cand: np.ndarray, obstacles: np.ndarray | None
+) -> str:
+    """Which pairs block the converged (invalid) solutions ``cand [S, 6]``, on the meshes."""
+    from hatraj.robot.collision import REASONS
+
+    lim = ~np.all((cand >= collision.lower) & (cand <= collision.upper), axis=-1)
+    v = collision.exact.check(cand[~lim], obstacles)
+    pairs: dict[str, float] = {}
+    for name, d in zip(v.closest, v.distance):
+        if name:
+            pairs[name] = min(pairs.get(name, np.inf), float(d))
+    parts = [f"{k} at {1e3 * d:.1f} mm" for k, d in sorted(pairs.items(), key=lambda x: x[1])]
+    if lim.any():
+        parts.append(f"{REASONS[0]} ({int(lim.sum())})")
+    return (
+        f"all {len(cand)} IK solutions blocked (clearance {1e3 * collision.cfg.clearance:.0f} mm): "
+        + ", ".join(parts[:4])
+    )
+
+
 def solve_ik(
     collision: CollisionModel,
     goal_pos: np.ndarray,
@@ -230,23 +269,55 @@ def solve_ik(
     obstacles: np.ndarray | None = None,
 ) -> IKResult:
     """Max-manipulability valid IK solution of the EE goal pose (position [3] m, rotation
-    [3, 3]) among ``cfg.attempts`` random restarts; obstacles ``[N, 7]``."""
+    [3, 3]) among ``cfg.attempts`` random restarts (then ``cfg.retry_attempts`` more, with
+    ``cfg.retry_max_iters``, when none is valid); obstacles ``[N, 7]``."""
     goal_pos = np.asarray(goal_pos, dtype=float)
     goal_rot = np.asarray(goal_rot, dtype=float)
-    xi0 = rng.uniform(collision.lower, collision.upper, size=(cfg.attempts, DOF))
-    xi, e = dls_iterations(collision, goal_pos, goal_rot, xi0, cfg)
-    pe = np.linalg.norm(e[:, :3], axis=1)
-    oe = np.linalg.norm(e[:, 3:], axis=1)
-    conv = (pe < cfg.position_tol) & (oe < cfg.orientation_tol)
-    n_conv = int(conv.sum())
+    batches = [(cfg.attempts, cfg)]
+    if cfg.retry_attempts > 0:
+        batches.append(
+            (cfg.retry_attempts, dataclasses.replace(cfg, max_iters=cfg.retry_max_iters))
+        )
+    cand_l, pe_l, oe_l, closest = [], [], [], (np.inf, np.inf)
+    n_conv = 0
+    for attempts, bcfg in batches:
+        xi, pe, oe = _converge(collision, goal_pos, goal_rot, bcfg, rng, attempts)
+        k = int(np.argmin(pe + oe))
+        closest = min(closest, (float(pe[k]), float(oe[k])))
+        conv = (pe < cfg.position_tol) & (oe < cfg.orientation_tol)
+        n_conv += int(conv.sum())
+        if conv.any():
+            valid = collision.is_valid(xi[conv], obstacles)
+            cand_l.append(xi[conv])
+            pe_l.append(pe[conv])
+            oe_l.append(oe[conv])
+            if np.any(valid):
+                break
     empty = np.zeros((0, DOF))
     if n_conv == 0:
-        return IKResult(None, 0.0, empty, 0, float(pe.min()), float(oe.min()), "not_converged")
-    cand, cpe, coe = xi[conv], pe[conv], oe[conv]
-    valid = collision.is_valid(cand, obstacles)
+        return IKResult(
+            None,
+            0.0,
+            empty,
+            0,
+            closest[0],
+            closest[1],
+            "not_converged",
+            f"out of reach: the closest of {sum(b[0] for b in batches)} attempts ends "
+            f"{1e2 * closest[0]:.1f} cm / {np.degrees(closest[1]):.1f} deg from the goal",
+        )
+    cand, cpe, coe = np.concatenate(cand_l), np.concatenate(pe_l), np.concatenate(oe_l)
+    valid = np.atleast_1d(collision.is_valid(cand, obstacles))
     if not valid.any():
         return IKResult(
-            None, 0.0, empty, n_conv, float(cpe.min()), float(coe.min()), "no_valid_solution"
+            None,
+            0.0,
+            empty,
+            n_conv,
+            float(cpe.min()),
+            float(coe.min()),
+            "no_valid_solution",
+            _blocked_detail(collision, _dedup(cand, cfg.dedup_tol), obstacles),
         )
     cand, cpe, coe = cand[valid], cpe[valid], coe[valid]
     man = manipulability(ee_jacobian(collision.chain, cand))
@@ -265,3 +336,12 @@ def solve_ik(
         orientation_error=float(coe[best]),
         reason="ok",
     )
+
+
+def _dedup(q: np.ndarray, tol: float) -> np.ndarray:
+    """Rows of ``q [S, 6]`` that differ from every earlier kept row by more than ``tol``."""
+    keep: list[int] = []
+    for i in range(len(q)):
+        if all(np.abs(q[i] - q[j]).max() > tol for j in keep):
+            keep.append(i)
+    return q[keep]

@@ -5,7 +5,7 @@ distance is a lower bound of the mesh distance of the same link pair. A verdict 
 mesh verdict: a (configuration, pair) whose capsule distance already meets the clearance is
 accepted without coal; only the remaining pairs are measured on the meshes with
 ``coal.distance`` (BVH of each link's collision STL from ``example-robot-data``; the F/T
-sensor + plate as a coal capsule; obstacles as coal capsules; the table as the half-space
+sensor + plate as a coal cylinder, flat face and all; obstacles as coal capsules; the table as the half-space
 z <= 0). Pairs: robot links vs every obstacle, the self-collision link pairs of
 :func:`hatraj.robot.collision.self_collision_link_pairs`, every link but the base and shoulder vs
 the table.
@@ -69,15 +69,16 @@ class MeshChecker:
             self.joints.append(int(go.parentJoint))
             self.geoms.append(go.geometry)
             self.local.append((go.placement.rotation.copy(), go.placement.translation.copy()))
-        # F/T sensor + plate: coal capsules lie along their local z, centred at the origin
+        # F/T sensor + plate: a cylinder along tool0's z from the flange (coal cylinders lie
+        # along their local z, centred at the origin)
         caps = collision.caps
-        t = caps.names.index("tool")
-        a, b = caps.p1[t], caps.p2[t]
-        axis = (b - a) / max(np.linalg.norm(b - a), 1e-12)
+        tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
+        length = max(float(robot.cfg.tool_length), 1e-6)
+        R0, p0 = tool0.placement.rotation, tool0.placement.translation
         self.links.append("tool")
-        self.joints.append(int(caps.joint[t]))
-        self.geoms.append(coal.Capsule(float(caps.radius[t]), float(np.linalg.norm(b - a))))
-        self.local.append((_rotation_to(axis), 0.5 * (a + b)))
+        self.joints.append(int(tool0.parentJoint))
+        self.geoms.append(coal.Cylinder(float(robot.cfg.tool_radius), length))
+        self.local.append((R0.copy(), p0 + R0 @ np.array([0.0, 0.0, 0.5 * length])))
         index = {n: i for i, n in enumerate(self.links)}
         self.self_pairs = [(index[a], index[b]) for a, b in self_collision_link_pairs(robot)]
         self.floor_links = [i for i, n in enumerate(self.links) if n not in _FLOOR_EXEMPT]
