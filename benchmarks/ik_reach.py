@@ -84,7 +84,9 @@ def main() -> None:
         rows.append(row)
         print(row, flush=True)
     machine = f"{platform.machine()} CPU, {os.cpu_count()} cores"
-    write_json_atomic({"n_goals": len(goals), "machine": machine, "rows": rows}, f"{args.out}.json")
+    write_json_atomic(
+        {"n_goals": len(goals), "machine": machine, "rows": rows}, f"{args.out}.json"
+    )
     lines = [
         "# Goal IK on FK goals of valid configurations (a human present)",
         "",

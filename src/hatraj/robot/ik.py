@@ -255,7 +255,8 @@ def _blocked_detail(
     if lim.any():
         parts.append(f"{REASONS[0]} ({int(lim.sum())})")
     return (
-        f"all {len(cand)} IK solutions blocked (clearance {1e3 * collision.cfg.clearance:.0f} mm): "
+        f"all {len(cand)} IK solutions blocked "
+        f"(clearance {1e3 * collision.cfg.clearance:.0f} mm): "
         + ", ".join(parts[:4])
     )
 

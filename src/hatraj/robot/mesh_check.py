@@ -5,8 +5,8 @@ distance is a lower bound of the mesh distance of the same link pair. A verdict 
 mesh verdict: a (configuration, pair) whose capsule distance already meets the clearance is
 accepted without coal; only the remaining pairs are measured on the meshes with
 ``coal.distance`` (BVH of each link's collision STL from ``example-robot-data``; the F/T
-sensor + plate as a coal cylinder, flat face and all; obstacles as coal capsules; the table as the half-space
-z <= 0). Pairs: robot links vs every obstacle, the self-collision link pairs of
+sensor + plate as a coal cylinder, flat face and all; obstacles as coal capsules; the table
+as the half-space z <= 0). Pairs: robot links vs every obstacle, the self-collision link pairs of
 :func:`hatraj.robot.collision.self_collision_link_pairs`, every link but the base and shoulder vs
 the table.
 
