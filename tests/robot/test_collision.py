@@ -61,9 +61,7 @@ def test_tool_cover_contains_the_cylinder(robot, collision, rng):
         p1, p2 = collision.capsules_world(q)
         d = np.min([point_capsule_distance(pts, p1[i], p2[i], caps.radius[i]) for i in idx], 0)
         assert d.max() <= 0.0, d.max()
-        front = max(
-            float(((e - ee) @ z) + caps.radius[i]) for i in idx for e in (p1[i], p2[i])
-        )
+        front = max(float(((e - ee) @ z) + caps.radius[i]) for i in idx for e in (p1[i], p2[i]))
         assert 0.0 < front <= robot.cfg.tool_cover_face + 1e-3, front
 
 

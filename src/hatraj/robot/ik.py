@@ -256,8 +256,7 @@ def _blocked_detail(
         parts.append(f"{REASONS[0]} ({int(lim.sum())})")
     return (
         f"all {len(cand)} IK solutions blocked "
-        f"(clearance {1e3 * collision.cfg.clearance:.0f} mm): "
-        + ", ".join(parts[:4])
+        f"(clearance {1e3 * collision.cfg.clearance:.0f} mm): " + ", ".join(parts[:4])
     )
 
 
