@@ -125,6 +125,7 @@ stages:
     - src/hatraj/core
     - src/hatraj/data
     - src/hatraj/evaluation
+    - src/hatraj/execution
     - src/hatraj/learning
     - src/hatraj/planner
     - src/hatraj/robot
@@ -145,6 +146,7 @@ stages:
     - consistency_guidance
     - jerk.dt
     - ik
+    - execution
     - generate.horizon
     - generate.plan_reversed
     - generate.rrtstar_iterations

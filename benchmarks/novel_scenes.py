@@ -1,10 +1,15 @@
 """The trained planner on scenes it has never seen, through the user's command line.
 
-Draws ``--n`` scenes with ``hatraj scenes`` (the dataset's distribution, a seed other than
-``generate.seed``), plans them with ``hatraj plan`` **without** fallback, and writes the
-success rates and times to ``reports/novel_scenes.md`` / ``.json``. Usage::
+Draws ``--n`` scenes with ``hatraj scenes`` (the dataset's distribution and filter: a valid
+start and a goal with a valid IK solution; a seed other than ``generate.seed``), plans them
+with ``hatraj plan`` **without** fallback, and judges every returned trajectory again on the
+exact meshes (the project's strict verdict). On the same scenes: RRTConnect + shortcut with
+the same IK goal and the same checks (the evaluate stage's baseline), and the *hard subset*
+where the straight joint line start -> IK goal fails the strict check. Also draws
+``--raw`` scenes (any goal) to report the share whose goal has a valid IK solution.
+Writes ``reports/novel_scenes.md`` / ``.json``. Usage::
 
-    python benchmarks/novel_scenes.py --n 20 --seed 1 --checkpoint models/consistency-jerk.ckpt
+    python benchmarks/novel_scenes.py --n 100 --seed 1 --checkpoint models/consistency-jerk.ckpt
 """
 
 from __future__ import annotations
@@ -20,64 +25,145 @@ from pathlib import Path
 
 import numpy as np
 
+from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
+from hatraj.data.ompl_planning import seed_ompl
+from hatraj.data.scene import load_scenes
+from hatraj.evaluation.evaluate import params_baseline
+from hatraj.robot.factory import make_collision_model
+
+
+def _pct(xs: list[bool]) -> float | None:
+    return 100.0 * float(np.mean(xs)) if xs else None
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=20)
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--raw", type=int, default=100, help="raw draws for the valid-goal share")
     ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out", default="reports/novel_scenes")
     args = ap.parse_args()
     hatraj = [sys.executable, "-m", "hatraj.cli"]
     with tempfile.TemporaryDirectory() as tmp:
-        scenes, results = Path(tmp) / "scenes.jsonl", Path(tmp) / "results.jsonl"
+        scenes_f, results = Path(tmp) / "scenes.jsonl", Path(tmp) / "results.jsonl"
         gen = [*hatraj, "scenes", "--n", str(args.n), "--seed", str(args.seed)]
-        subprocess.run([*gen, "--out", str(scenes)], check=True)
-        plan = [*hatraj, "plan", str(scenes), "--checkpoint", args.checkpoint]
-        proc = subprocess.run([*plan, "--out", str(results)])
+        drawn = subprocess.run(
+            [*gen, "--params", args.params, "--out", str(scenes_f)],
+            check=True,
+            capture_output=True,
+            text=True,
+        ).stdout.strip()
+        print(drawn)
+        raw_f = Path(tmp) / "raw.jsonl"
+        raw_gen = [*hatraj, "scenes", "--n", str(args.raw), "--seed", str(args.seed), "--raw"]
+        subprocess.run([*raw_gen, "--params", args.params, "--out", str(raw_f)], check=True)
+        plan = [*hatraj, "plan", str(scenes_f), "--checkpoint", args.checkpoint]
+        proc = subprocess.run([*plan, "--params", args.params, "--out", str(results)])
         rows = [json.loads(line) for line in results.read_text().splitlines() if line.strip()]
-    # a scene whose goal has no valid IK solution cannot be planned by any method (the
-    # dataset drops such scenes: `ik_not_converged`, `ik_no_valid_solution`)
-    solvable = [r for r in rows if "IK found no valid goal" not in r.get("warnings", [])]
-    ms = np.array([r["inference_ms"] for r in solvable], float)
+        scenes = {s.scene_id: s for s in load_scenes(scenes_f)}
+        raw_scenes = load_scenes(raw_f)
+    params = check_params(load_params(args.params))
+    collision = make_collision_model(params.robot, params.collision)
+    seed_ompl(params.evaluate.seed)
+    line = params_baseline("ik_line", collision, params)
+    rrt = params_baseline("rrtconnect", collision, params)
+
+    def strict(s, cands) -> bool:
+        return bool(len(cands)) and collision.trajectories_verdict(cands, s.capsules)[0] < 0
+
+    from hatraj.robot.ik import solve_ik
+
+    raw_goal = [
+        solve_ik(
+            collision,
+            s.goal_position,
+            s.goal_rotation,
+            params.ik,
+            np.random.default_rng(k),
+            s.capsules,
+        ).success
+        for k, s in enumerate(raw_scenes)
+    ]
+    per = []
+    for r in rows:
+        s = scenes[r["scene_id"]]
+        traj = r["trajectory"]
+        exact_ok = None
+        if traj is not None:  # the returned motion, judged again on the meshes
+            t = np.asarray(traj, float)[None]
+            exact_ok = bool(collision.trajectories_verdict(t, s.capsules)[0] < 0)
+        per.append(
+            {
+                "scene_id": s.scene_id,
+                "no_goal": str(r.get("failure") or "").startswith("IK found no valid goal"),
+                "planned": traj is not None,
+                "returned_exact_ok": exact_ok,
+                "line_ok": strict(s, line(s)),
+                "rrtconnect_ok": strict(s, rrt(s)),
+                "ms": r["inference_ms"],
+                "failure": r.get("failure"),
+            }
+        )
+    hard = [p for p in per if not p["line_ok"]]
+    ms = np.array([p["ms"] for p in per], float)
     summary = {
         "checkpoint": args.checkpoint,
-        "scenes": len(rows),
         "seed": args.seed,
+        "scenes": len(per),
+        "draws": drawn,
         "exit_code": proc.returncode,
-        "success_paper": 100.0 * float(np.mean([r["success"] for r in rows])),
-        "success_strict": 100.0 * float(np.mean([r["success_strict"] for r in rows])),
-        "solvable_scenes": len(solvable),
-        "success_paper_solvable": 100.0 * float(np.mean([r["success"] for r in solvable])),
-        "success_strict_solvable": 100.0 * float(np.mean([r["success_strict"] for r in solvable])),
-        "fallback_used": int(sum(bool(r["fallback_used"]) for r in rows)),
+        "raw_draws": len(raw_scenes),
+        "raw_valid_goal_pct": _pct(raw_goal),
+        "no_goal_pct": _pct([p["no_goal"] for p in per]),
+        "success_strict": _pct([p["planned"] for p in per]),
+        "returned": int(sum(p["planned"] for p in per)),
+        "returned_rejected_by_meshes": int(sum(p["returned_exact_ok"] is False for p in per)),
+        "hard_scenes": len(hard),
+        "success_strict_hard": _pct([p["planned"] for p in hard]),
+        "rrtconnect_success_strict": _pct([p["rrtconnect_ok"] for p in per]),
+        "rrtconnect_success_strict_hard": _pct([p["rrtconnect_ok"] for p in hard]),
+        "line_success_strict": _pct([p["line_ok"] for p in per]),
         "time_ms_median": float(np.median(ms)),
         "time_ms_p95": float(np.percentile(ms, 95)),
+        "time_ms_max": float(ms.max()),
+        "failures": [p["failure"] for p in per if not p["planned"]],
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU",
     }
     out = Path(args.out)
-    write_json_atomic(summary, out.with_suffix(".json"))
+    write_json_atomic({**summary, "per_scene": per}, out.with_suffix(".json"))
     cmd = f"python benchmarks/novel_scenes.py --n {args.n} --seed {args.seed} " + (
-        f"--checkpoint {args.checkpoint}"
+        f"--raw {args.raw} --checkpoint {args.checkpoint}"
     )
+
+    def f(v: float | None) -> str:
+        return "-" if v is None else f"{v:.0f}"
+
+    s = summary
+    fails = "".join(f"- {w}\n" for w in s["failures"]) or "- none\n"
     write_text_atomic(
         "# The planner on new scenes (`hatraj scenes` + `hatraj plan`, no fallback)\n\n"
-        f"{summary['scenes']} scenes drawn with seed {args.seed} (not the dataset's), "
-        f"checkpoint `{args.checkpoint}`, machine {summary['machine']}.\n\n"
-        "A scene counts as solvable when the planner's IK finds a valid goal configuration "
-        "(the dataset drops the others before planning; no planner can solve them). Times over "
-        "solvable scenes.\n\n"
-        "| scenes | solvable | paper success % (all / solvable) | strict success % (all / "
-        "solvable) | fallback used | median ms | p95 ms |\n"
-        "|---|---|---|---|---|---|---|\n"
-        f"| {summary['scenes']} | {summary['solvable_scenes']} | "
-        f"{summary['success_paper']:.0f} / {summary['success_paper_solvable']:.0f} | "
-        f"{summary['success_strict']:.0f} / {summary['success_strict_solvable']:.0f} | "
-        f"{summary['fallback_used']} | {summary['time_ms_median']:.0f} | "
-        f"{summary['time_ms_p95']:.0f} |\n\n"
-        f"Rerun: `{cmd}`\n",
+        f"{s['scenes']} scenes drawn with seed {args.seed} (not the dataset's): {s['draws']}. "
+        f"Checkpoint `{args.checkpoint}`, machine {s['machine']}. Of {s['raw_draws']} raw "
+        f"draws (`--raw`, any goal), {f(s['raw_valid_goal_pct'])} % have a goal with a valid "
+        "IK solution.\n\n"
+        "Every returned trajectory is judged again by the strict verdict on the meshes. "
+        "*Hard*: scenes whose straight joint line start -> IK goal fails that check. "
+        "RRTConnect + shortcut: the evaluate stage's baseline (same IK, same checks).\n\n"
+        "| | scenes | no goal % | strict success % | returned, rejected by the meshes | "
+        "median ms | p95 ms | max ms |\n|---|---|---|---|---|---|---|---|\n"
+        f"| hatraj plan | {s['scenes']} | {f(s['no_goal_pct'])} | {f(s['success_strict'])} | "
+        f"{s['returned']}, {s['returned_rejected_by_meshes']} | {s['time_ms_median']:.0f} | "
+        f"{s['time_ms_p95']:.0f} | {s['time_ms_max']:.0f} |\n"
+        f"| hatraj plan, hard | {s['hard_scenes']} | | {f(s['success_strict_hard'])} | | | | |\n"
+        f"| RRTConnect + shortcut | {s['scenes']} | | {f(s['rrtconnect_success_strict'])} | "
+        "| | | |\n"
+        f"| RRTConnect + shortcut, hard | {s['hard_scenes']} | | "
+        f"{f(s['rrtconnect_success_strict_hard'])} | | | | |\n"
+        f"| straight line | {s['scenes']} | | {f(s['line_success_strict'])} | | | | |\n\n"
+        f"Failures of `hatraj plan`:\n\n{fails}\nRerun: `{cmd}`\n",
         out.with_suffix(".md"),
     )
     print(json.dumps(summary, indent=1))

@@ -14,7 +14,17 @@ from hatraj.core.imports import PACKAGE_DIR, module_closure
 
 ROOT = Path(__file__).resolve().parents[1]
 # bottom to top; a module may import its own layer and those below it
-LAYERS = ("core", "robot", "data", "learning", "sampling", "planner", "evaluation", "tracking")
+LAYERS = (
+    "core",
+    "robot",
+    "data",
+    "learning",
+    "sampling",
+    "execution",
+    "planner",
+    "evaluation",
+    "tracking",
+)
 
 
 def _stages():

@@ -1,7 +1,9 @@
-"""``hatraj`` command line: ``hatraj scenes``, ``hatraj plan`` and ``hatraj show``.
+"""``hatraj`` command line: ``hatraj scenes``, ``plan``, ``show`` and ``export``.
 
-Exit codes: 0 all scenes planned; 2 bad input (each problem reported on its own line; the
-other scenes of a JSONL file are still planned and written).
+Exit codes of ``hatraj plan``: 0 every scene got a strictly valid motion; 1 some scene got
+none (its line has ``"trajectory": null`` and the ``"failure"``; the summary counts them);
+2 bad input (each problem on its own line; the other scenes of a JSONL file are still
+planned and written). Other commands: 0 done, 2 bad input.
 """
 
 from __future__ import annotations
@@ -55,6 +57,7 @@ def _plan(args: argparse.Namespace) -> int:
     if args.steps is not None:
         steps = [int(s) for s in args.steps.split(",")] if "," in args.steps else int(args.steps)
     lines = []
+    failed = 0
     for s in scenes:
         r = planner.plan(
             s,
@@ -63,12 +66,73 @@ def _plan(args: argparse.Namespace) -> int:
             steps=steps,
             seed=args.seed,
             fallback=args.fallback,
+            rate_hz=args.rate,
         )
         lines.append(json.dumps(r.to_json()))
+        if r.trajectory is None:
+            failed += 1
+            print(f"hatraj plan: scene '{s.scene_id}' failed: {r.failure}", file=sys.stderr)
     out = Path(args.out)
     write_text_atomic("".join(line + "\n" for line in lines), out)
-    print(f"hatraj plan: {len(lines)} scene(s) planned, {problems} rejected -> {out}")
-    return 2 if problems else 0
+    print(
+        f"hatraj plan: {len(lines) - failed} scene(s) planned, {failed} failed, "
+        f"{problems} rejected (bad input) -> {out}"
+    )
+    return 2 if problems else (1 if failed else 0)
+
+
+def _export(args: argparse.Namespace) -> int:
+    from hatraj.core.config import ConfigError, check_params, load_params
+    from hatraj.core.io import write_json_atomic, write_text_atomic
+    from hatraj.execution.export import joint_trajectory, motion_from_json, urscript
+
+    try:
+        text = Path(args.results).read_text()
+    except OSError as exc:
+        _err(f"{args.results}: {exc}")
+        return 2
+    rows = []
+    for n, line in enumerate(text.splitlines(), 1):
+        if line.strip():
+            try:
+                rows.append((n, json.loads(line)))
+            except json.JSONDecodeError as exc:
+                _err(f"{args.results}:{n}: not JSON ({exc})")
+                return 2
+    if not rows:
+        _err(f"{args.results}: no result lines (run `hatraj plan` first)")
+        return 2
+    if args.scene_id is not None:
+        rows = [(n, r) for n, r in rows if r.get("scene_id") == args.scene_id]
+        if not rows:
+            _err(f"{args.results}: no result with scene id '{args.scene_id}'")
+            return 2
+    n, row = rows[0]
+    sid = row.get("scene_id", "?")
+    if row.get("trajectory") is None:
+        why = row.get("failure") or "no strictly valid motion"
+        _err(f"{args.results}:{n}: scene '{sid}' has no trajectory to export: {why}")
+        return 2
+    try:
+        motion = motion_from_json(row.get("motion"), f"{args.results}:{n}: motion")
+    except ValueError as exc:
+        _err(str(exc))
+        return 2
+    if args.format == "json":
+        write_json_atomic({"scene_id": sid, **joint_trajectory(motion)}, args.out)
+    else:
+        try:
+            ex = check_params(load_params(args.params)).execution
+        except (OSError, ConfigError) as exc:
+            _err(f"{args.params}: {exc}")
+            return 2
+        write_text_atomic(urscript(motion, ex.servoj_lookahead, ex.servoj_gain), args.out)
+    dur = motion["time_from_start"][-1]
+    print(
+        f"hatraj export: scene '{sid}', {len(motion['positions'])} points, {dur:.2f} s, "
+        f"{args.format} -> {args.out}"
+    )
+    return 0
 
 
 def _show(args: argparse.Namespace) -> int:
@@ -135,7 +199,8 @@ def _show(args: argparse.Namespace) -> int:
     from hatraj.robot.factory import make_collision_model
 
     collision = make_collision_model(params.robot, params.collision)
-    png = args.out if args.out is not None or args.html is None else "scene.png"
+    # a PNG only when asked for (--out), or as the default output when there is no --html
+    png = args.out if args.out is not None else (None if args.html is not None else "scene.png")
     if args.html is not None:
         from hatraj.evaluation.viewer import viewer_html, write_viewer
 
@@ -172,14 +237,23 @@ def _scenes(args: argparse.Namespace) -> int:
     except (OSError, ConfigError) as exc:
         _err(str(exc))
         return 2
+    discarded: dict[str, int] = {}
+    ik_cfg = None if args.raw else params.ik
     try:
-        scenes = draw_scenes(collision, params.scene, args.n, args.seed)
+        scenes = draw_scenes(
+            collision, params.scene, args.n, args.seed, ik_cfg=ik_cfg, discarded=discarded
+        )
     except ValueError as exc:
         _err(str(exc))
         return 2
     text = "".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes)
     write_text_atomic(text, args.out)
-    print(f"hatraj scenes: {len(scenes)} scenes (seed {args.seed}) -> {args.out}")
+    why = ", ".join(f"{k} {v}" for k, v in sorted(discarded.items())) or "none"
+    kept = "any goal (--raw)" if args.raw else "a goal with a valid IK solution"
+    print(
+        f"hatraj scenes: {len(scenes)} scenes with {kept} (seed {args.seed}); "
+        f"{sum(discarded.values())} draws discarded ({why}) -> {args.out}"
+    )
     return 0
 
 
@@ -187,10 +261,17 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="hatraj", description="human-aware UR5 trajectories")
     sub = ap.add_subparsers(dest="cmd", required=True)
     g = sub.add_parser(
-        "scenes", help="draw new scenes the way the dataset draws them (JSONL, for `plan`)"
+        "scenes",
+        help="draw new scenes the way the dataset keeps them: a valid start and a goal with a "
+        "valid IK solution (JSONL, for `plan`)",
     )
     g.add_argument("--n", type=int, default=20, help="number of scenes")
     g.add_argument("--seed", type=int, default=1, help="any seed but generate.seed: new scenes")
+    g.add_argument(
+        "--raw",
+        action="store_true",
+        help="keep scenes whose goal has no valid IK solution (the raw distribution)",
+    )
     g.add_argument("--params", default="params.yaml")
     g.add_argument("--out", required=True, help="scenes JSONL")
     g.set_defaults(func=_scenes)
@@ -207,6 +288,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--device", default="auto")
     p.add_argument("--seed", type=int, default=None)
     p.add_argument("--fallback", choices=["rrtconnect"], default=None)
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=None,
+        help="controller rate (Hz) of the timed motion: 125 CB3, 500 e-Series "
+        "(default execution.rate_hz)",
+    )
     p.add_argument("--params", default="params.yaml")
     p.add_argument("--out", required=True, help="results JSONL, one line per scene")
     p.set_defaults(func=_plan)
@@ -220,7 +308,19 @@ def main(argv: list[str] | None = None) -> int:
     s.add_argument("--out", default=None, help="PNG path (default scene.png unless --html)")
     s.add_argument("--html", default=None, help="interactive 3-D viewer, one offline HTML file")
     s.set_defaults(func=_show)
+    e = sub.add_parser(
+        "export", help="a planned motion as a URScript servoj program or JointTrajectory JSON"
+    )
+    e.add_argument("results", help="results JSONL of `hatraj plan`")
+    e.add_argument("--format", choices=["urscript", "json"], default="urscript")
+    e.add_argument("--scene-id", default=None, help="which result (default: the first)")
+    e.add_argument("--params", default="params.yaml", help="servoj lookahead and gain")
+    e.add_argument("--out", required=True, help="output file (.script or .json)")
+    e.set_defaults(func=_export)
     args = ap.parse_args(argv)
+    if getattr(args, "rate", None) is not None and not args.rate > 0:
+        _err("--rate must be > 0 (Hz)")
+        return 2
     if getattr(args, "candidates", None) is not None and args.candidates < 1:
         _err("--candidates must be >= 1")
         return 2

@@ -93,15 +93,18 @@ def test_same_dataset_with_two_workers_and_after_a_resume(generated, tiny, tmp_p
     assert rep["shards"] == 1 and len(list(out2.glob("shard-*.parquet"))) == 1
 
 
-def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(params, collision, tmp_path):
+def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(
+    params, collision, tmp_path, capsys, rng
+):
     import json
 
     import yaml
 
     from hatraj.cli import main
-    from hatraj.core.config import SceneConfig, from_params
+    from hatraj.core.config import IKConfig, SceneConfig, from_params
     from hatraj.data.generate import draw_scenes
     from hatraj.data.scene import load_scenes
+    from hatraj.robot.ik import solve_ik
 
     cfg = from_params(SceneConfig, params["scene"], "scene")
     a = draw_scenes(collision, cfg, 3, seed=5)
@@ -114,12 +117,23 @@ def test_draw_scenes_is_deterministic_valid_and_feeds_the_cli(params, collision,
     pf = tmp_path / "params.yaml"
     pf.write_text(yaml.safe_dump(params))
     out = tmp_path / "scenes.jsonl"
-    assert main(["scenes", "--n", "3", "--seed", "5", "--params", str(pf), "--out", str(out)]) == 0
+    argv = ["scenes", "--n", "3", "--seed", "5", "--params", str(pf), "--out", str(out)]
+    assert main([*argv, "--raw"]) == 0  # the raw distribution: any goal
     loaded = load_scenes(out)
     assert [s.scene_id for s in loaded] == [s.scene_id for s in a]
     np.testing.assert_allclose(loaded[1].capsules, a[1].capsules)
     assert json.loads(out.read_text().splitlines()[0])["scene_id"] == a[0].scene_id
     assert main(["scenes", "--n", "0", "--params", str(pf), "--out", str(out)]) == 2
+    # by default only what the dataset keeps: a goal with a valid IK solution
+    ik_cfg = from_params(IKConfig, params["ik"], "ik")
+    discarded: dict[str, int] = {}
+    kept = draw_scenes(collision, cfg, 3, seed=5, ik_cfg=ik_cfg, discarded=discarded)
+    assert main(argv) == 0
+    assert [s.scene_id for s in load_scenes(out)] == [s.scene_id for s in kept]
+    assert capsys.readouterr().out.count(f"{sum(discarded.values())} draws discarded") == 1
+    for s in kept:
+        ik = solve_ik(collision, s.goal_position, s.goal_rotation, ik_cfg, rng, s.capsules)
+        assert ik.success
     # a configuration where no start is ever valid ends with a clear error, not a hang
     with pytest.raises(ValueError, match="max_start_tries"):
         draw_scenes(collision, dataclasses.replace(cfg, max_start_tries=0), 2, seed=5)

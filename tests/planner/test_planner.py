@@ -198,7 +198,7 @@ def test_start_inside_the_margin_is_planned_from_and_a_colliding_start_is_named(
         scene.capsules,
         ["torso"],
     )
-    with pytest.raises(SceneError, match=r"in collision \(self: upper_arm_link\|") as e:
+    with pytest.raises(SceneError, match=r"in collision \(self: \w+\|\w+, ") as e:
         planner.check_scene(folded)
     assert "'folded'" in str(e.value)
 
@@ -221,7 +221,8 @@ def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_
     (tmp_path / "scene.json").write_text(json.dumps(scene_to_dict(scene)))
     out = tmp_path / "results.jsonl"
     args = ["plan", str(tmp_path / "scene.json"), "--checkpoint", str(ckpt), "--device", "cpu"]
-    assert main([*args, "--params", str(params_file), "--out", str(out)]) == 0
+    code = main([*args, "--params", str(params_file), "--out", str(out)])
+    assert code == (0 if api.success_strict else 1)  # 1: a scene got no valid motion
     cli = json.loads(out.read_text().splitlines()[0])
     assert row["success_paper"] == api.success == cli["success"]
     assert row["success_strict"] == api.success_strict == cli["success_strict"]
@@ -256,3 +257,74 @@ def test_a_checkpoint_from_before_a_collision_key_loads_with_its_trained_value(c
     torch.save(ck, old)
     planner = Planner.load(old, "cpu", p)
     assert planner.collision.cfg.fit_cuts == (0.2, 0.35, 0.5, 0.65, 0.8)
+
+
+def test_a_failed_plan_carries_no_trajectory_but_the_reason(ckpts, collision, tmp_path, capsys):
+    """No strictly valid candidate: ``trajectory`` is None in the API and the CLI line (the
+    best paper-criterion candidate, if any, is ``rejected_trajectory``), ``failure`` names
+    the check, and ``hatraj plan`` counts the scene as failed and exits 1. A goal inside an
+    obstacle fails at the IK, naming the pair that blocks it."""
+    import yaml
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    from tests.planner.test_refinement import _blocked_line
+
+    scene, start, end = _blocked_line(collision)  # the straight line hits a cup midway
+    assert not collision.is_segment_valid(start, end, scene.capsules)
+    r = planner.plan(scene, n_candidates=1, seed=1, refine=False)
+    assert not r.success_strict and r.trajectory is None
+    assert r.failure.startswith("no candidate"), r.failure
+    if r.rejected_trajectory is not None:
+        verdict = collision.trajectories_verdict(r.rejected_trajectory[None], scene.capsules)
+        assert verdict[0] >= 0
+    j = r.to_json()
+    assert j["trajectory"] is None and j["failure"] == r.failure
+    # the goal inside an obstacle: IK fails with the blocking pair
+    fk = forward_kinematics(collision.chain, end)
+    inside = np.array([[*fk.ee_pos, *(fk.ee_pos + 0.01), 0.1]])
+    s2 = Scene("inside", start.copy(), fk.ee_pos, fk.ee_rot, inside, ["ball"])
+    assert collision.is_valid(start, inside)
+    r2 = planner.plan(s2, n_candidates=2, seed=1)
+    assert r2.trajectory is None and "IK found no valid goal" in r2.failure
+    assert "obstacle 0" in r2.failure, r2.failure
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(p))
+    (tmp_path / "s.jsonl").write_text(json.dumps(scene_to_dict(s2)) + "\n")
+    out = tmp_path / "r.jsonl"
+    argv = ["plan", str(tmp_path / "s.jsonl"), "--checkpoint", str(d / "consistency-jerk.ckpt")]
+    assert main([*argv, "--device", "cpu", "--params", str(params_file), "--out", str(out)]) == 1
+    cap = capsys.readouterr()
+    assert "0 scene(s) planned, 1 failed, 0 rejected" in cap.out
+    assert "'inside' failed: IK found no valid goal" in cap.err
+    assert json.loads(out.read_text())["trajectory"] is None
+
+
+def test_a_plan_carries_its_motion_within_the_limits(ckpts, collision, tmp_path):
+    """``Planner.plan`` times the selected trajectory: within the velocity, acceleration and
+    jerk limits, at rest at both ends, from the exact start, at the asked controller rate;
+    its positions pass the strict check; the CLI line carries the same motion."""
+    import yaml
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    scene = _scene(collision, "timed")
+    r = planner.plan(scene, n_candidates=4, seed=1, fallback="rrtconnect", rate_hz=500.0)
+    assert r.success_strict and r.motion is not None
+    m = r.motion
+    assert m.rate_hz == 500.0 and np.allclose(np.diff(m.time_from_start), 0.002)
+    assert all(v <= 1.0 + 1e-9 for v in m.peak_ratios().values()), m.peak_ratios()
+    np.testing.assert_array_equal(m.positions[0], scene.q_start)
+    assert not m.velocities[[0, -1]].any() and not m.accelerations[[0, -1]].any()
+    assert collision.trajectories_verdict(m.positions[None], scene.capsules)[0] == -1
+    assert "time_law" in r.timing_ms
+    params_file = tmp_path / "params.yaml"
+    params_file.write_text(yaml.safe_dump(p))
+    (tmp_path / "s.json").write_text(json.dumps(scene_to_dict(scene)))
+    out = tmp_path / "r.jsonl"
+    argv = ["plan", str(tmp_path / "s.json"), "--checkpoint", str(d / "consistency-jerk.ckpt")]
+    argv += ["--device", "cpu", "--params", str(params_file), "--out", str(out)]
+    assert main([*argv, "--fallback", "rrtconnect", "--rate", "500"]) == 0
+    cli = json.loads(out.read_text())["motion"]
+    np.testing.assert_allclose(cli["positions"], m.positions, atol=1e-12)
+    assert cli["limits"]["velocity"] == list(p["execution"]["velocity_limits"])

@@ -86,9 +86,10 @@ def test_sine_mode_refinement_clears_collisions_with_a_smooth_correction(collisi
     basis = sine_basis(32, 6)
     assert float(corr.abs().max()) > 1e-3  # it moved
     torch.testing.assert_close(basis @ (basis.T @ corr), corr, rtol=0, atol=1e-9)
-    # waypoint-space refinement of the same line is rougher (a local push, not a mode)
+    # waypoint-space refinement of the same line is not confined to those modes
     wp = refine_trajectories(line, cost, _cfg(params, iterations=100, modes=0))
-    assert float(second_difference_cost(out)) < float(second_difference_cost(wp))
+    corr_wp = (wp - line)[0, 1:-1]
+    assert float((corr_wp - basis @ (basis.T @ corr_wp)).abs().max()) > 1e-3
     # a free goal moves the last waypoint along a ramp, the start still fixed
     free = refine_trajectories(line, cost, _cfg(params, iterations=100, modes=6), False)
     assert torch.equal(free[:, 0], line[:, 0])

@@ -164,6 +164,9 @@ def test_served_planner_answers_concurrent_clients_like_the_in_process_planner(
         (row,) = data["predictions"]
         result = json.loads(row["result"])
         assert set(result) >= {"scene_id", "success_strict", "trajectory", "timing_ms"}
+        # a served plan carries a trajectory only when strictly valid, else the reason
+        assert (result["trajectory"] is None) == (not result["success_strict"])
+        assert bool(result["failure"]) == (not result["success_strict"])
         assert _comparable(result) == expected[sid], sid  # same seed, same plan
     assert status == 200 and "q_start" in bad_answer["error"]
     assert after[0] == 200

@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 import torch
 
-from hatraj.core.config import EvaluateConfig, Params
+from hatraj.core.config import EvaluateConfig, ExecutionConfig, Params
 from hatraj.data.dataset import read_table
 from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
 from hatraj.data.scene import Scene
+from hatraj.evaluation.executed import EXECUTED_KEYS, executed_metrics
 from hatraj.planner.baselines import BaselinePlanner, baseline_planner
 from hatraj.planner.planner import Planner, PlanResult, resolve_device
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
@@ -100,8 +101,10 @@ def _row(
     cands: np.ndarray,
     elapsed_s: float,
     dt: float,
+    execution: ExecutionConfig | None = None,
 ) -> dict[str, Any]:
-    """One result row of ``scene`` for ``name`` from fully checked candidates."""
+    """One result row of ``scene`` for ``name`` from fully checked candidates; with
+    ``execution``, the selected (strict) trajectory's executed-motion metrics too."""
     row: dict[str, Any] = {
         "method": name,
         "scene_id": scene.scene_id,
@@ -131,6 +134,13 @@ def _row(
             row[f"{k}_{crit}"] = desc.get(k, float("nan"))
         if crit == "strict":  # the selected trajectory [T, 6] rad, for viewers (None: failed)
             row["trajectory_strict"] = cands[b].tolist() if b >= 0 else None
+            if execution is not None:
+                ex = (
+                    executed_metrics(collision, cands[b], scene.capsules, execution)
+                    if b >= 0
+                    else dict.fromkeys(EXECUTED_KEYS, float("nan"))
+                )
+                row.update(ex)
         row[f"position_error_{crit}"] = float(chk.pos_err[b]) if b >= 0 else float("nan")
         row[f"orientation_error_deg_{crit}"] = (
             math.degrees(float(chk.ang_err[b])) if b >= 0 else float("nan")
@@ -162,6 +172,7 @@ def run_learned(
     timesteps (default: the checkpoint's ``distill.sample_timesteps``)."""
     for s in scenes[: min(warmup, len(scenes))]:
         planner.plan(s, sampler=sampler, steps=steps)
+    ex = planner.exec_cfg
     rows = []
     for i, s in enumerate(scenes):
         res: PlanResult = planner.plan(s, sampler=sampler, full_check=True, steps=steps)
@@ -179,10 +190,10 @@ def run_learned(
                 planner.eval_cfg,
                 planner.dt,
             )
-            row = _row(name, s, planner.collision, chk, np.zeros((0,)), elapsed, planner.dt)
+            row = _row(name, s, planner.collision, chk, np.zeros((0,)), elapsed, planner.dt, ex)
         else:
             cands = _selected_candidates(res)
-            row = _row(name, s, planner.collision, res.selection, cands, elapsed, planner.dt)
+            row = _row(name, s, planner.collision, res.selection, cands, elapsed, planner.dt, ex)
             row.update(_success_at(res.selection, planner.eval_cfg.success_at))
             if res.selection_unrefined is not None:
                 row["success_strict_unrefined"] = res.selection_unrefined.best_strict >= 0
@@ -197,11 +208,12 @@ def _selected_candidates(res: PlanResult) -> np.ndarray:
     """Candidates array indexable by the selection's indices (only the selected one is
     read: the others are placeholders of the right shape)."""
     chk = res.selection
-    T = res.trajectory.shape[0] if res.trajectory is not None else 1
+    traj = res.trajectory if res.trajectory is not None else res.rejected_trajectory
+    T = traj.shape[0] if traj is not None else 1
     out = np.zeros((chk.n, T, 6))
     for b in (chk.best_paper, chk.best_strict):
-        if b >= 0 and res.trajectory is not None:
-            out[b] = res.trajectory
+        if b >= 0 and traj is not None:
+            out[b] = traj
     return out
 
 
@@ -213,8 +225,11 @@ def run_baseline(
     cfg: EvaluateConfig,
     dt: float,
     progress: Callable[[str, int, int], None] | None = None,
+    execution: ExecutionConfig | None = None,
 ) -> list[dict[str, Any]]:
-    """Plan, check and select on every scene with a baseline; one row per scene."""
+    """Plan, check and select on every scene with a baseline; one row per scene (with
+    ``execution``: the selected trajectory's executed-motion metrics, its time law's time
+    added to the method's time, as the learned planner's call includes it)."""
     rows = []
     for i, s in enumerate(scenes):
         t0 = time.perf_counter()
@@ -235,7 +250,9 @@ def run_baseline(
             full=True,
         )
         assert full.best_strict == chk.best_strict
-        rows.append(_row(name, s, collision, full, cands, elapsed, dt))
+        row = _row(name, s, collision, full, cands, elapsed, dt, execution)
+        row["time_ms"] += row.get("exec_time_law_ms", 0.0) if chk.best_strict >= 0 else 0.0
+        rows.append(row)
         if progress is not None:
             progress(name, i + 1, len(scenes))
     return rows
@@ -244,6 +261,11 @@ def run_baseline(
 def _mean(values: list[float]) -> float | None:
     v = [x for x in values if x == x]  # drop NaN (failed scenes)
     return float(np.mean(v)) if v else None
+
+
+def _max(values: list[float]) -> float | None:
+    v = [x for x in values if x == x]
+    return float(np.max(v)) if v else None
 
 
 def _median(values: list[float]) -> float | None:
@@ -272,6 +294,14 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
             out[f"{k}_{crit}"] = _mean([r[f"{k}_{crit}"] for r in rows])
         for k in ("joint_jerk", "ee_jerk"):
             out[f"{k}_median_{crit}"] = _median([r[f"{k}_{crit}"] for r in rows])
+    for k in EXECUTED_KEYS:  # the executed motion of the selected (strict) trajectory
+        if k in rows[0]:
+            out[k] = _mean([r[k] for r in rows])
+            out[f"{k}_median"] = _median([r[k] for r in rows])
+            out[f"{k}_max"] = _max([r[k] for r in rows])
+    if "exec_ssm_share" in rows[0]:
+        done = [r["exec_ssm_share"] for r in rows if r["exec_ssm_share"] == r["exec_ssm_share"]]
+        out["exec_ssm_ok_pct"] = 100.0 * float(np.mean([v >= 1.0 for v in done])) if done else None
     for k in (
         "raw_position_error_median",
         "raw_orientation_error_deg_median",
@@ -443,7 +473,7 @@ def run_evaluate(
         seed_ompl(cfg.seed)
     for b in cfg.baselines:
         plan = params_baseline(b, collision, params)
-        rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress)
+        rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress, params.execution)
     summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}
     summary = {m: s for m, s in summary.items() if s.get("scenes", 0) > 0}
     return EvaluationRun(

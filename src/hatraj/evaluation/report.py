@@ -173,6 +173,38 @@ def markdown_tables(
             out.append(
                 f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |"
             )
+    timed = [m for m in summary if summary[m].get("exec_duration_s") is not None]
+    if timed:
+        ex_cols = [
+            ("exec_duration_s", "Duration mean (s)"),
+            ("exec_duration_s_median", "Duration median (s)"),
+            ("exec_duration_unbounded_s", "Duration w/o SSM (s)"),
+            ("exec_velocity_ratio_max", "Peak vel. / limit"),
+            ("exec_acceleration_ratio_max", "Peak acc. / limit"),
+            ("exec_jerk_ratio_max", "Peak jerk / limit"),
+            ("exec_joint_jerk", "Joint jerk (rad²/s⁶)"),
+            ("exec_joint_jerk_median", "Joint jerk median"),
+            ("exec_ee_jerk", "EE jerk (m²/s⁶)"),
+            ("exec_ssm_ok_pct", "Strict SSM everywhere (%)"),
+            ("exec_time_law_ms", "Time law (ms)"),
+        ]
+        out += [
+            "",
+            "### Table V — The executed motion (every method's selected path, one time law)",
+            "",
+            "TOPP-RA within the UR5's velocity and acceleration limits, stretched for the jerk "
+            "limit, with the speed-and-separation bound near the human (`execution.*`), "
+            "sampled at the controller rate; jerk from the executed positions at that period "
+            "(Tables I-III use the fixed 40 ms waypoint clock).",
+            "",
+            "| Method | " + " | ".join(t for _, t in ex_cols) + " |",
+            "|---|" + "---:|" * len(ex_cols),
+        ]
+        for m in timed:
+            vals = [summary[m].get(k) for k, _ in ex_cols]
+            out.append(
+                f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |"
+            )
     out += ["", "### Relative claims (this run; paper values in brackets)", ""]
     paper = {
         "diffusion_joint_jerk_reduction_pct_paper": "36.89",

@@ -32,6 +32,7 @@ from hatraj.core.config import (
     load_params,
 )
 from hatraj.data.scene import Scene, SceneError
+from hatraj.execution import Motion, TimeLawError, separation_profile, time_law
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
@@ -40,7 +41,7 @@ from hatraj.planner.refinement import refine_trajectories
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import REASONS, CollisionModel
 from hatraj.robot.factory import make_collision_model
-from hatraj.robot.ik import solve_ik
+from hatraj.robot.ik import IKResult, solve_ik
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
 __all__ = ["PlanResult", "Planner", "resolve_device"]
@@ -51,7 +52,7 @@ class PlanResult:
     """The best trajectory of one scene and how it was found."""
 
     scene_id: str
-    trajectory: np.ndarray | None  # [T, 6] rad; None when nothing passed
+    trajectory: np.ndarray | None  # [T, 6] rad; only when strictly valid (None: failed)
     dt: float  # s between waypoints
     success: bool  # paper criterion (5 cm / 10 deg)
     success_strict: bool  # + start, limits, dense collision check
@@ -67,6 +68,10 @@ class PlanResult:
     selection: Selection | None = None  # candidate checks (all candidates when full_check)
     selection_unrefined: Selection | None = None  # the same before refinement (full_check)
     warnings: list[str] = dataclasses.field(default_factory=list)
+    # a failed plan: the best paper-criterion candidate (never to be executed) and why not
+    rejected_trajectory: np.ndarray | None = None  # [T, 6] rad
+    failure: str = ""  # "" when success_strict; else the check that fails, for a user
+    motion: Motion | None = None  # the trajectory timed within the limits (execution.*)
 
     def to_json(self) -> dict[str, Any]:
         """The CLI's output line."""
@@ -75,7 +80,12 @@ class PlanResult:
             "success": self.success,
             "success_strict": self.success_strict,
             "trajectory": None if self.trajectory is None else self.trajectory.tolist(),
+            "failure": self.failure or None,
+            "rejected_trajectory": None
+            if self.rejected_trajectory is None
+            else self.rejected_trajectory.tolist(),
             "dt": self.dt,
+            "motion": None if self.motion is None else self.motion.to_json(),
             "position_error_m": _num(self.position_error_m),
             "orientation_error_deg": _num(self.orientation_error_deg),
             "min_clearance_m": _num(self.min_clearance_m),
@@ -132,6 +142,7 @@ class Planner:
         self.ik_cfg = params.ik
         self.gen_cfg = params.generate
         self.dt = params.jerk.dt
+        self.exec_cfg = params.execution
         self._fallback = None
 
     @property
@@ -229,9 +240,15 @@ class Planner:
 
     def solve_goal(self, scene: Scene, seed: int) -> np.ndarray | None:
         """The max-manipulability valid IK configuration ``[6]`` of the scene's goal pose
-        (None if IK finds none)."""
+        (None if IK finds none; :meth:`solve_goal_result` says why)."""
+        ik = self.solve_goal_result(scene, seed)
+        return ik.q if ik.success else None
+
+    def solve_goal_result(self, scene: Scene, seed: int) -> IKResult:
+        """:func:`hatraj.robot.ik.solve_ik` of the scene's goal pose, seeded by ``seed`` and
+        the scene id."""
         rng = np.random.default_rng([seed, zlib.crc32(scene.scene_id.encode())])
-        ik = solve_ik(
+        return solve_ik(
             self.collision,
             scene.goal_position,
             scene.goal_rotation,
@@ -239,7 +256,6 @@ class Planner:
             rng,
             scene.capsules,
         )
-        return ik.q if ik.success else None
 
     def plan_batch(
         self,
@@ -252,6 +268,8 @@ class Planner:
         fallback: str | None = None,
         refine: bool | None = None,
         full_check: bool = False,
+        rate_hz: float | None = None,
+        timed: bool = True,
     ) -> list[PlanResult]:
         """Plan several scenes with one batched sampler call (``S * n`` candidates).
 
@@ -259,7 +277,9 @@ class Planner:
         timesteps, or an int M for M evenly spaced ones (ignored by diffusion);
         ``refine`` overrides ``refine.enabled``; ``fallback="rrtconnect"`` plans with OMPL
         when no candidate passes; ``full_check`` checks every candidate (pass rates, and
-        the unrefined candidates too) instead of stopping at the selected one."""
+        the unrefined candidates too) instead of stopping at the selected one; ``timed``:
+        time the selected trajectory (:func:`hatraj.execution.time_law`, sampled at
+        ``rate_hz``, default ``execution.rate_hz``) into ``PlanResult.motion``."""
         if sampler not in ("consistency", "diffusion"):
             raise ValueError(f"sampler must be 'consistency' or 'diffusion', got {sampler!r}")
         if sampler == "consistency" and self.consistency is None:
@@ -276,12 +296,15 @@ class Planner:
         dev = self.device
         t0 = time.perf_counter()
         warnings = [self.check_scene(s) for s in scenes]
-        goals = [self.solve_goal(s, seed) for s in scenes]
+        iks = [self.solve_goal_result(s, seed) for s in scenes]
+        goals = [ik.q for ik in iks]
         t_ik = time.perf_counter() - t0
         live = [i for i, g in enumerate(goals) if g is not None]
         out: list[PlanResult | None] = [None] * len(scenes)
         for i in set(range(len(scenes))) - set(live):
-            out[i] = self._failed(scenes[i], sampler, warnings[i] + ["IK found no valid goal"])
+            why = f"IK found no valid goal: {iks[i].detail}"
+            out[i] = self._failed(scenes[i], sampler, warnings[i] + [why])
+            out[i].failure = why
         if live:
             sub = [scenes[i] for i in live]
             cond = Condition.from_scenes(sub, np.stack([goals[i] for i in live])).to(dev)
@@ -340,8 +363,48 @@ class Planner:
                     None if j in refined else first[j],
                 )
                 r.warnings = warnings[i] + r.warnings
+                if timed and r.trajectory is not None:
+                    self._time(r, scenes[i], rate_hz)
                 out[i] = r
         return [r for r in out if r is not None]
+
+    def _time(self, r: PlanResult, scene: Scene, rate_hz: float | None) -> None:
+        """``r.motion``: the selected trajectory timed within ``execution``'s limits (with
+        the speed-and-separation bound near the human), its executed positions checked by
+        the strict verdict; a motion that leaves the checked path is timed again on the
+        path densified at ``collision.resolution`` (a spline that hugs the polyline), and
+        failing that the plan fails."""
+        t0 = time.perf_counter()
+        cfg = self.exec_cfg
+        motion, why = None, ""
+        for path in (r.trajectory, self.collision.densify(r.trajectory[None])[0]):
+            sep = separation_profile(self.collision, path, scene.capsules)
+            try:
+                m = time_law(path, cfg, rate_hz, sep if cfg.separation else None)
+            except TimeLawError as exc:
+                why = str(exc)
+                continue
+            if self._motion_valid(m, scene):
+                motion = m
+                break
+            why = "the timed motion leaves the checked path's clearance"
+        r.timing_ms["time_law"] = 1e3 * (time.perf_counter() - t0)
+        r.timing_ms["total"] += r.timing_ms["time_law"]
+        if motion is None:
+            r.rejected_trajectory, r.trajectory = r.trajectory, None
+            r.success_strict = False
+            r.failure = f"time law: {why}"
+            return
+        r.motion = motion
+
+    def _motion_valid(self, m: Motion, scene: Scene) -> bool:
+        """The strict verdict on the executed positions (subsampled as long as no joint
+        moves more than ``collision.resolution`` between the kept samples)."""
+        q = m.positions
+        step = float(np.abs(np.diff(q, axis=0)).max()) if len(q) > 1 else 0.0
+        every = max(1, int(self.collision.cfg.resolution / max(step, 1e-12)))
+        idx = np.unique(np.r_[np.arange(0, len(q), every), len(q) - 1])
+        return bool(self.collision.trajectories_verdict(q[idx][None], scene.capsules)[0] < 0)
 
     def _refine(self, q: torch.Tensor, cost, S: int, n: int) -> np.ndarray:
         """Refine the ``refine.candidates`` lowest-cost candidates of each scene
@@ -427,7 +490,9 @@ class Planner:
                 if fchk.best_strict >= 0:
                     cands, chk, best, used = fb, fchk, fchk.best_strict, True
         sel = best if best >= 0 else chk.best_paper
-        traj = cands[sel] if sel >= 0 else None
+        traj = cands[best] if best >= 0 else None
+        rejected = cands[sel] if best < 0 and sel >= 0 else None
+        failure = "" if best >= 0 else self._failure(scene, chk, rejected)
         clearance = float("nan")
         t3 = time.perf_counter()
         if traj is not None:  # reported with the plan: part of the call's checks
@@ -464,6 +529,40 @@ class Planner:
             q_goal=q_goal,
             selection=chk,
             selection_unrefined=before,
+            rejected_trajectory=rejected,
+            failure=failure,
+        )
+
+    def _failure(self, scene: Scene, chk: Selection, rejected: np.ndarray | None) -> str:
+        """Why no candidate passes: the check that fails the best paper-criterion one (on
+        the meshes, with the pair), or the closest miss of the goal."""
+        if rejected is None:
+            k = int(np.argmin(chk.pos_err)) if chk.n else -1
+            miss = (
+                f" (closest {1e2 * chk.pos_err[k]:.1f} cm / "
+                f"{math.degrees(float(chk.ang_err[k])):.1f} deg)"
+                if k >= 0
+                else ""
+            )
+            return (
+                f"no candidate ends within {1e2 * self.eval_cfg.position_tol:.0f} cm / "
+                f"{self.eval_cfg.orientation_tol_deg:.0f} deg of the goal{miss}"
+            )
+        r = int(self.collision.trajectories_verdict(rejected[None], scene.capsules)[0])
+        what = REASONS[r] if r >= 0 else "the start or limits"
+        dense = self.collision.densify(rejected[None])[0]
+        v = self.collision.exact.check(dense, scene.capsules)
+        bad = np.nonzero(v.reason >= 0)[0]
+        where = ""
+        if len(bad):
+            m = int(bad[0])
+            where = (
+                f": {v.closest[m]} at {1e3 * v.distance[m]:.1f} mm, "
+                f"{100.0 * m / max(len(dense) - 1, 1):.0f} % along the path"
+            )
+        return (
+            f"no candidate passes the strict check (of {chk.n}); the best by the paper "
+            f"criterion fails on {what}{where}"
         )
 
     def _fix_ends(self, cands: np.ndarray, scene: Scene, q_goal: np.ndarray) -> np.ndarray:

@@ -1,0 +1,199 @@
+"""The time law: a checked joint path re-timed to run on the robot.
+
+TOPP-RA (``toppra``: time-optimal path parameterization by reachability analysis) gives the
+fastest timing of the path within the per-joint velocity and acceleration limits
+(``execution.*``), at rest at both ends, optionally under the speed-and-separation bound of
+:mod:`hatraj.execution.separation` as a path-dependent velocity constraint. TOPP-RA has no
+jerk limit (its acceleration is piecewise constant), so the motion, sampled at the controller
+period, is then stretched uniformly in time by ``k >= 1`` until velocity, acceleration and
+the finite-difference jerk at that period are all within their limits (a stretch by ``k``
+divides them by ``k``, ``k^2`` and, for TOPP-RA's acceleration steps, ``k^2``). The
+geometric path is a cubic spline through the waypoints, parameterized by joint-space arc
+length; :func:`path_deviation` measures how far the executed positions leave the checked
+polyline, and the planner checks them with the strict verdict.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Any
+
+import numpy as np
+
+from hatraj.core.config import ExecutionConfig
+from hatraj.execution.separation import SeparationProfile
+from hatraj.robot.ur5 import DOF
+
+__all__ = ["Motion", "TimeLawError", "path_deviation", "time_law"]
+
+_STRETCH_ROUNDS = 12  # uniform time stretches tried (each at least the worst limit ratio)
+
+
+class TimeLawError(RuntimeError):
+    """The path cannot be time-parameterized (TOPP-RA found no feasible profile)."""
+
+
+@dataclasses.dataclass
+class Motion:
+    """A timed motion sampled at the controller period: ``time_from_start [N]`` (s),
+    ``positions``, ``velocities``, ``accelerations`` ``[N, 6]`` (rad, rad/s, rad/s^2)."""
+
+    time_from_start: np.ndarray
+    positions: np.ndarray
+    velocities: np.ndarray
+    accelerations: np.ndarray
+    limits: dict[str, list[float]]
+    rate_hz: float
+    stretch: float  # uniform time stretch applied after TOPP-RA (>= 1; the jerk limit)
+    separation_bounded: bool  # the speed-and-separation bound was a constraint
+
+    @property
+    def duration(self) -> float:
+        return float(self.time_from_start[-1]) if len(self.time_from_start) else 0.0
+
+    @property
+    def jerks(self) -> np.ndarray:
+        """Finite-difference jerk ``[N - 1, 6]`` (rad/s^3) at the controller period."""
+        if len(self.accelerations) < 2:
+            return np.zeros((0, DOF))
+        return np.diff(self.accelerations, axis=0) * self.rate_hz
+
+    def peak_ratios(self) -> dict[str, float]:
+        """Largest |value| / limit over the motion, per quantity (<= 1: within limits)."""
+        out = {}
+        for key, arr in (
+            ("velocity", self.velocities),
+            ("acceleration", self.accelerations),
+            ("jerk", self.jerks),
+        ):
+            lim = np.asarray(self.limits[key])
+            out[key] = float((np.abs(arr) / lim).max()) if len(arr) else 0.0
+        return out
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "time_from_start": self.time_from_start.tolist(),
+            "positions": self.positions.tolist(),
+            "velocities": self.velocities.tolist(),
+            "accelerations": self.accelerations.tolist(),
+            "limits": self.limits,
+            "rate_hz": self.rate_hz,
+        }
+
+
+def _arc_parameter(path: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(waypoints [K, 6], s [K])``: repeated waypoints dropped, ``s`` the cumulative
+    joint-space length (rad), strictly increasing."""
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    keep = np.concatenate([[True], seg > 1e-9])
+    path = path[keep]
+    s = np.concatenate([[0.0], np.cumsum(seg[seg > 1e-9])])
+    return path, s
+
+
+def _at_rest(q: np.ndarray, cfg: ExecutionConfig, rate: float, sep: bool) -> Motion:
+    z = np.zeros((1, DOF))
+    return Motion(np.zeros(1), q[None].copy(), z, z.copy(), _limits(cfg), rate, 1.0, sep)
+
+
+def _limits(cfg: ExecutionConfig) -> dict[str, list[float]]:
+    return {
+        "velocity": list(cfg.velocity_limits),
+        "acceleration": list(cfg.acceleration_limits),
+        "jerk": list(cfg.jerk_limits),
+    }
+
+
+def time_law(
+    path: np.ndarray,
+    cfg: ExecutionConfig,
+    rate_hz: float | None = None,
+    separation: SeparationProfile | None = None,
+) -> Motion:
+    """The motion of ``path [T, 6]`` (rad) sampled at ``rate_hz`` (default
+    ``execution.rate_hz``), within ``execution``'s limits, at rest at both ends, starting
+    exactly at ``path[0]``; ``separation``: the path's :class:`SeparationProfile`, a
+    constraint when ``execution.separation``."""
+    import toppra as ta
+    import toppra.algorithm as algo
+    import toppra.constraint as constraint
+
+    path = np.asarray(path, dtype=float)
+    if path.ndim != 2 or path.shape[1] != DOF or len(path) < 2:
+        raise ValueError(f"path must be [T >= 2, {DOF}], got {path.shape}")
+    rate = float(cfg.rate_hz if rate_hz is None else rate_hz)
+    if rate <= 0:
+        raise ValueError(f"rate_hz must be > 0, got {rate}")
+    use_sep = separation is not None and cfg.separation
+    wp, s = _arc_parameter(path)
+    if len(wp) < 2:
+        return _at_rest(path[0], cfg, rate, use_sep)
+    vlim = np.asarray(cfg.velocity_limits, float)
+    alim = np.asarray(cfg.acceleration_limits, float)
+    jlim = np.asarray(cfg.jerk_limits, float)
+    ta.setup_logging("WARNING")
+    spline = ta.SplineInterpolator(s, wp)
+    acc = constraint.JointAccelerationConstraint(np.stack([-alim, alim], 1))
+    if use_sep:
+        sep_s, cap_s = separation.s, separation.max_path_speed(cfg)  # ds/dt bound on arc s
+
+        def vfun(x: float) -> np.ndarray:
+            cap = float(np.interp(x, sep_s, cap_s))
+            dq = np.abs(spline(x, 1))
+            v = np.minimum(vlim, np.maximum(dq * cap, 1e-6))
+            return np.stack([-v, v], 1)
+
+        vel = constraint.JointVelocityConstraintVarying(vfun)
+    else:
+        vel = constraint.JointVelocityConstraint(np.stack([-vlim, vlim], 1))
+    inst = algo.TOPPRA(
+        [vel, acc],
+        spline,
+        gridpoints=np.linspace(0.0, s[-1], cfg.gridpoints),
+        parametrizer="ParametrizeConstAccel",
+    )
+    jt = inst.compute_trajectory(0.0, 0.0)
+    if jt is None:
+        raise TimeLawError("TOPP-RA found no feasible time parameterization of the path")
+    period = 1.0 / rate
+    dur = float(jt.duration)
+    k = 1.0
+    for _ in range(_STRETCH_ROUNDS):  # stretch until every sampled limit holds (k grows)
+        n = max(2, math.ceil(k * dur / period - 1e-9) + 1)
+        k = max(k, (n - 1) * period / dur)  # whole controller periods
+        t = np.arange(n) * period
+        u = np.minimum(t / k, dur)
+        q, qd, qdd = jt(u), jt(u, 1) / k, jt(u, 2) / k**2
+        qd[0] = qd[-1] = 0.0
+        qdd[0] = qdd[-1] = 0.0
+        j = np.diff(qdd, axis=0) / period
+        r = max(
+            1.0,
+            float((np.abs(qd) / vlim).max()),
+            math.sqrt(float((np.abs(qdd) / alim).max())),
+            # an acceleration step of TOPP-RA falls within one period whatever k: its
+            # finite-difference jerk shrinks as 1 / k^2 (a smooth one as 1 / k^3)
+            math.sqrt(float((np.abs(j) / jlim).max())),
+        )
+        if r <= 1.0 + 1e-9:
+            break
+        k *= r * (1 + 1e-6)
+    else:
+        raise TimeLawError(f"the limits still fail after a time stretch of {k:.2f}")
+    q[0], q[-1] = path[0], path[-1]
+    return Motion(t, q, qd, qdd, _limits(cfg), rate, float(k), use_sep)
+
+
+def path_deviation(motion: Motion, path: np.ndarray) -> float:
+    """Largest joint-space distance (rad, max norm) from a motion sample to the polyline
+    ``path [T, 6]`` (the densely checked geometry)."""
+    a, b = path[:-1], path[1:]
+    d = b - a
+    dd = np.maximum((d * d).sum(-1), 1e-18)
+    worst = 0.0
+    for q in motion.positions:
+        t = np.clip(((q - a) * d).sum(-1) / dd, 0.0, 1.0)
+        diff = np.abs(a + t[:, None] * d - q).max(-1)
+        worst = max(worst, float(diff.min()))
+    return worst

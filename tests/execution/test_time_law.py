@@ -1,0 +1,107 @@
+"""The time law: limits on the sampled motion, at rest at both ends, the checked path."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from hatraj.core.config import ExecutionConfig, from_params
+from hatraj.execution import separation_profile, time_law
+from hatraj.execution.separation import allowed_speed
+from hatraj.execution.time_law import path_deviation
+
+UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+
+
+@pytest.fixture(scope="module")
+def ex(params) -> ExecutionConfig:
+    return from_params(ExecutionConfig, params["execution"], "execution")
+
+
+def _path(T=64, scale=1.0):
+    s = np.linspace(0.0, 1.0, T)[:, None]
+    delta = scale * np.array([1.2, 0.5, -0.8, 0.3, 0.6, -1.0])
+    bump = 0.2 * np.sin(np.pi * s) * np.array([0.3, -0.2, 0.1, 0.0, 0.2, 0.0])
+    return UP + (3 * s**2 - 2 * s**3) * delta + bump
+
+
+@pytest.mark.parametrize("rate", [125.0, 500.0])
+def test_limits_hold_on_the_samples_and_their_finite_differences(ex, rate):
+    path = _path()
+    m = time_law(path, ex, rate_hz=rate)
+    vlim, alim = np.asarray(ex.velocity_limits), np.asarray(ex.acceleration_limits)
+    jlim = np.asarray(ex.jerk_limits)
+    period = 1.0 / rate
+    np.testing.assert_allclose(np.diff(m.time_from_start), period, rtol=0, atol=1e-12)
+    assert np.all(np.abs(m.velocities) <= vlim + 1e-9)
+    assert np.all(np.abs(m.accelerations) <= alim + 1e-9)
+    assert np.all(np.abs(m.jerks) <= jlim + 1e-6)
+    # the positions' own finite differences agree with the stated velocities and limits
+    fd_v = np.diff(m.positions, axis=0) / period
+    assert np.all(np.abs(fd_v) <= vlim * 1.01)
+    fd_a = np.diff(m.positions, 2, axis=0) / period**2
+    assert np.all(np.abs(fd_a) <= alim * 1.05 + 1e-6)
+    assert all(v <= 1.0 + 1e-9 for v in m.peak_ratios().values())
+    # at rest at both ends, the start exact, the end the path's end
+    assert np.all(m.velocities[[0, -1]] == 0) and np.all(m.accelerations[[0, -1]] == 0)
+    np.testing.assert_array_equal(m.positions[0], path[0])
+    np.testing.assert_array_equal(m.positions[-1], path[-1])
+    assert path_deviation(m, path) < 2e-3  # every sample on the checked polyline
+
+
+def test_a_longer_path_takes_longer_and_a_still_one_is_a_single_sample(ex):
+    short, long_ = time_law(_path(scale=0.3), ex), time_law(_path(scale=1.0), ex)
+    assert long_.duration > short.duration > 0
+    still = time_law(np.repeat(UP[None], 8, axis=0), ex)
+    assert still.duration == 0.0 and len(still.positions) == 1
+    with pytest.raises(ValueError, match="path"):
+        time_law(UP[None], ex)
+
+
+def test_lower_acceleration_limits_give_a_longer_motion(ex):
+    slow = dataclasses.replace(ex, acceleration_limits=(1.4,) * 6, jerk_limits=(1e6,) * 6)
+    fast = dataclasses.replace(ex, jerk_limits=(1e6,) * 6)
+    ms, mf = time_law(_path(), slow), time_law(_path(), fast)
+    assert ms.duration > 1.5 * mf.duration
+    assert np.abs(ms.accelerations).max() <= 1.4 + 1e-9
+
+
+def test_separation_bound_slows_the_path_near_a_capsule_only(collision, ex):
+    """A capsule beside the middle of the path: the timed motion moves slower there than
+    without the bound, and as fast elsewhere (the bound is local)."""
+    path = _path()
+    from hatraj.robot.kinematics import forward_kinematics
+
+    mid = forward_kinematics(collision.chain, path[32]).ee_pos
+    far = np.array([[5.0, 5.0, 0.0, 5.0, 5.0, 1.0, 0.1]])
+    cfg = dataclasses.replace(ex, human_speed=0.0, reaction_time=0.1, stopping_time=0.1)
+    near = np.array([[*(mid + [0.0, 0.13, -0.2]), *(mid + [0.0, 0.13, 0.2]), 0.05]])
+    sep_near = separation_profile(collision, path, near)
+    sep_far = separation_profile(collision, path, far)
+    assert sep_near.distance[32] < sep_near.distance[0]
+    m_free = time_law(path, cfg)
+    m_near = time_law(path, cfg, separation=sep_near)
+    m_far = time_law(path, cfg, separation=sep_far)
+    assert m_far.duration == pytest.approx(m_free.duration, rel=1e-6)  # nothing close
+    assert m_near.duration > m_free.duration * 1.05  # slowed
+    # where the path is near the capsule, the EE moves no faster than the bound allows
+    # (+ the collaborative floor); far from it, no slower than without the bound
+    ee = forward_kinematics(collision.chain, m_near.positions).ee_pos
+    speed = np.linalg.norm(np.gradient(ee, axis=0), axis=1) * m_near.rate_hz
+    d = (
+        collision.distances(m_near.positions, near, threshold=10.0)
+        .env.reshape(len(ee), -1)
+        .min(-1)
+    )
+    close = d < np.percentile(d, 20)
+    assert np.all(speed[close] <= allowed_speed(d[close], cfg) * 1.05 + 1e-3)
+
+
+def test_allowed_speed_follows_the_protective_separation_distance(ex):
+    cfg = dataclasses.replace(ex, collaborative_speed=0.0)
+    reach = cfg.human_speed * (cfg.reaction_time + cfg.stopping_time)
+    d0 = reach + cfg.intrusion + cfg.uncertainty
+    assert allowed_speed(np.array([d0 - 0.01]), cfg)[0] == 0.0
+    v = allowed_speed(np.array([d0 + 0.1]), cfg)[0]
+    assert v == pytest.approx(0.1 / (cfg.reaction_time + 0.5 * cfg.stopping_time))
+    assert allowed_speed(np.array([0.0]), ex)[0] == ex.collaborative_speed
