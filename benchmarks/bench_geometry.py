@@ -105,9 +105,7 @@ def tool_cover_report(cm: CollisionModel, params, n_humans: int, per_human: int)
         "(the validity check re-decides the rest on the cylinder)"
     )
     # the cover's reach beyond the cylinder, in tool0 coordinates
-    local = [
-        (R0.T @ (caps.p1[i] - p0), R0.T @ (caps.p2[i] - p0), caps.radius[i]) for i in idx
-    ]
+    local = [(R0.T @ (caps.p1[i] - p0), R0.T @ (caps.p2[i] - p0), caps.radius[i]) for i in idx]
     u = np.random.default_rng(1).normal(size=(4000, 3))
     u /= np.linalg.norm(u, axis=1)[:, None]
     surf = np.concatenate([a + s_ * (b - a) + r * u for a, b, r in local for s_ in (0, 0.5, 1)])

@@ -160,6 +160,7 @@ def _show(args: argparse.Namespace) -> int:
             return 2
         scene = match[0]
     traj = None
+    motion_t = None  # the timed motion of the result, when it has one: played at its timing
     if args.result:
         try:
             lines = Path(args.result).read_text().splitlines()
@@ -187,6 +188,15 @@ def _show(args: argparse.Namespace) -> int:
                         f"be a [T, 6] list of joint angles (rad), got {shape}"
                     )
                     return 2
+                if r.get("motion") is not None:
+                    from hatraj.execution.export import motion_from_json
+
+                    try:
+                        mo = motion_from_json(r["motion"], f"{args.result}:{n}: motion")
+                    except ValueError as exc:
+                        _err(str(exc))
+                        return 2
+                    motion_t = (mo["time_from_start"], mo["positions"])
         if traj is None:
             _err(f"{args.result}: no trajectory for scene '{scene.scene_id}'")
             return 2
@@ -196,6 +206,10 @@ def _show(args: argparse.Namespace) -> int:
         _err(f"{args.params}: {exc}")
         return 2
     viewer_cfg, dt = params.viewer, params.jerk.dt
+    if motion_t is not None:  # frames every dt of the executed motion: its real timing
+        t, q = motion_t
+        frames = np.append(np.arange(0.0, t[-1], dt), t[-1])
+        traj = np.stack([np.interp(frames, t, q[:, j]) for j in range(6)], axis=1)
     from hatraj.robot.factory import make_collision_model
 
     collision = make_collision_model(params.robot, params.collision)

@@ -325,6 +325,9 @@ def test_a_plan_carries_its_motion_within_the_limits(ckpts, collision, tmp_path)
     argv = ["plan", str(tmp_path / "s.json"), "--checkpoint", str(d / "consistency-jerk.ckpt")]
     argv += ["--device", "cpu", "--params", str(params_file), "--out", str(out)]
     assert main([*argv, "--fallback", "rrtconnect", "--rate", "500"]) == 0
-    cli = json.loads(out.read_text())["motion"]
-    np.testing.assert_allclose(cli["positions"], m.positions, atol=1e-12)
+    cli = json.loads(out.read_text())["motion"]  # (the fallback's OMPL draws differ per call)
+    assert cli["rate_hz"] == 500.0 and np.allclose(np.diff(cli["time_from_start"]), 0.002)
+    np.testing.assert_array_equal(cli["positions"][0], scene.q_start)
     assert cli["limits"]["velocity"] == list(p["execution"]["velocity_limits"])
+    v = np.abs(np.asarray(cli["velocities"])) / np.asarray(cli["limits"]["velocity"])
+    assert v.max() <= 1.0 + 1e-9

@@ -302,6 +302,9 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
     if "exec_ssm_share" in rows[0]:
         done = [r["exec_ssm_share"] for r in rows if r["exec_ssm_share"] == r["exec_ssm_share"]]
         out["exec_ssm_ok_pct"] = 100.0 * float(np.mean([v >= 1.0 for v in done])) if done else None
+    if "sim_contacts" in rows[0]:
+        sims = [r["sim_contacts"] for r in rows if r["sim_contacts"] == r["sim_contacts"]]
+        out["sim_contact_scenes"] = int(sum(v > 0 for v in sims))
     for k in (
         "raw_position_error_median",
         "raw_orientation_error_deg_median",

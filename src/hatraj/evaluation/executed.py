@@ -7,8 +7,9 @@ import numpy as np
 
 from hatraj.core.config import ExecutionConfig
 from hatraj.data.metrics import ee_jerk_ms, joint_jerk_ms
-from hatraj.execution import Motion, TimeLawError, separation_profile, time_law
+from hatraj.execution import Motion, TimeLawError, separation_profile, time_law, timed_motion
 from hatraj.execution.separation import allowed_speed
+from hatraj.execution.time_law import executed_valid
 from hatraj.robot.collision import CollisionModel
 
 __all__ = ["EXECUTED_KEYS", "executed_metrics", "separation_compliance"]
@@ -23,6 +24,9 @@ EXECUTED_KEYS = (
     "exec_ee_jerk",
     "exec_ssm_share",
     "exec_time_law_ms",
+    "exec_valid",
+    "sim_max_error_rad",
+    "sim_contacts",
 )
 
 
@@ -47,19 +51,29 @@ def executed_metrics(
 ) -> dict[str, float]:
     """``path [T, 6]`` (rad) timed with the speed-and-separation bound (when
     ``execution.separation``) and without: durations (s), peak velocity / acceleration /
-    jerk over their limits, mean squared joint (rad²/s⁶) and EE (m²/s⁶) jerk of the executed
-    positions at the controller period, the share of samples within the strict SSM bound,
-    and the time law's own time (ms). NaN everywhere when it cannot be timed."""
+    jerk over their limits, whether the executed positions pass the strict check
+    (``exec_valid``, 1 / 0; :func:`hatraj.execution.timed_motion`), mean squared joint
+    (rad²/s⁶) and EE (m²/s⁶) jerk of the executed positions at the controller period,
+    the share of samples within the strict SSM bound, the time law's own time (ms), and
+    the MuJoCo tracking of the motion
+    (:func:`hatraj.execution.simulate.simulate_motion`: max joint error, physics steps in
+    contact with the human or the table). NaN everywhere when it cannot be timed."""
     import time
 
     try:
         free = time_law(path, cfg)
-        t0 = time.perf_counter()
-        sep = separation_profile(collision, path, obstacles) if cfg.separation else None
-        m = time_law(path, cfg, separation=sep)
-        ms = 1e3 * (time.perf_counter() - t0)
     except TimeLawError:
         return dict.fromkeys(EXECUTED_KEYS, float("nan"))
+    t0 = time.perf_counter()
+    m, _ = timed_motion(collision, path, obstacles, cfg)
+    ms = 1e3 * (time.perf_counter() - t0)
+    if m is None:  # no timing keeps the clearance: report the plain one, marked invalid
+        sep = separation_profile(collision, path, obstacles) if cfg.separation else None
+        m = time_law(path, cfg, separation=sep)
+    valid = executed_valid(collision, m, obstacles)
+    from hatraj.execution.simulate import simulate_motion
+
+    sim = simulate_motion(collision.robot, m, obstacles, cfg.sim_kp, cfg.sim_kv, cfg.sim_timestep)
     r = m.peak_ratios()
     period = 1.0 / m.rate_hz
     q = m.positions[None]
@@ -74,4 +88,7 @@ def executed_metrics(
         "exec_ee_jerk": float(ee_jerk_ms(collision.chain, q, period)[0]) if enough else 0.0,
         "exec_ssm_share": separation_compliance(collision, m, obstacles, cfg),
         "exec_time_law_ms": ms,
+        "exec_valid": float(valid),
+        "sim_max_error_rad": sim.max_error_rad,
+        "sim_contacts": float(sim.contacts),
     }

@@ -185,8 +185,11 @@ def markdown_tables(
             ("exec_joint_jerk", "Joint jerk (rad²/s⁶)"),
             ("exec_joint_jerk_median", "Joint jerk median"),
             ("exec_ee_jerk", "EE jerk (m²/s⁶)"),
+            ("exec_valid", "Executed motion strictly valid (share)"),
             ("exec_ssm_ok_pct", "Strict SSM everywhere (%)"),
             ("exec_time_law_ms", "Time law (ms)"),
+            ("sim_max_error_rad_max", "MuJoCo max tracking error (rad)"),
+            ("sim_contact_scenes", "MuJoCo scenes with contact"),
         ]
         out += [
             "",

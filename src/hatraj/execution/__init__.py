@@ -3,6 +3,13 @@
 speed-and-separation bound near the human), and its export for a controller."""
 
 from hatraj.execution.separation import SeparationProfile, separation_profile
-from hatraj.execution.time_law import Motion, TimeLawError, time_law
+from hatraj.execution.time_law import Motion, TimeLawError, time_law, timed_motion
 
-__all__ = ["Motion", "SeparationProfile", "TimeLawError", "separation_profile", "time_law"]
+__all__ = [
+    "Motion",
+    "SeparationProfile",
+    "TimeLawError",
+    "separation_profile",
+    "time_law",
+    "timed_motion",
+]

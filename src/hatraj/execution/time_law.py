@@ -25,7 +25,14 @@ from hatraj.core.config import ExecutionConfig
 from hatraj.execution.separation import SeparationProfile
 from hatraj.robot.ur5 import DOF
 
-__all__ = ["Motion", "TimeLawError", "path_deviation", "time_law"]
+__all__ = [
+    "Motion",
+    "TimeLawError",
+    "executed_valid",
+    "path_deviation",
+    "time_law",
+    "timed_motion",
+]
 
 _STRETCH_ROUNDS = 12  # uniform time stretches tried (each at least the worst limit ratio)
 
@@ -197,3 +204,42 @@ def path_deviation(motion: Motion, path: np.ndarray) -> float:
         diff = np.abs(a + t[:, None] * d - q).max(-1)
         worst = max(worst, float(diff.min()))
     return worst
+
+
+def timed_motion(
+    collision,
+    path: np.ndarray,
+    obstacles: np.ndarray | None,
+    cfg: ExecutionConfig,
+    rate_hz: float | None = None,
+) -> tuple[Motion | None, str]:
+    """The motion a robot runs for the checked ``path [T, 6]``: :func:`time_law` with the
+    speed-and-separation bound (when ``execution.separation``), its executed positions
+    checked by the strict verdict of ``collision`` among ``obstacles [N, 7]``. A motion
+    whose spline leaves the checked path's clearance (at a corner of a polyline) is timed
+    again on the path densified at ``collision.resolution`` (a spline that hugs it).
+    Returns ``(motion, "")`` or ``(None, reason)``."""
+    from hatraj.execution.separation import separation_profile
+
+    why = ""
+    for p in (path, collision.densify(np.asarray(path, float)[None])[0]):
+        sep = separation_profile(collision, p, obstacles) if cfg.separation else None
+        try:
+            m = time_law(p, cfg, rate_hz, sep)
+        except TimeLawError as exc:
+            why = str(exc)
+            continue
+        if executed_valid(collision, m, obstacles):
+            return m, ""
+        why = "the timed motion leaves the checked path's clearance"
+    return None, why
+
+
+def executed_valid(collision, m: Motion, obstacles: np.ndarray | None) -> bool:
+    """The strict verdict on the executed positions (subsampled as long as no joint moves
+    more than ``collision.resolution`` between the kept samples)."""
+    q = m.positions
+    step = float(np.abs(np.diff(q, axis=0)).max()) if len(q) > 1 else 0.0
+    every = max(1, int(collision.cfg.resolution / max(step, 1e-12)))
+    idx = np.unique(np.r_[np.arange(0, len(q), every), len(q) - 1])
+    return bool(collision.trajectories_verdict(q[idx][None], obstacles)[0] < 0)

@@ -32,7 +32,7 @@ from hatraj.core.config import (
     load_params,
 )
 from hatraj.data.scene import Scene, SceneError
-from hatraj.execution import Motion, TimeLawError, separation_profile, time_law
+from hatraj.execution import Motion, timed_motion
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
@@ -369,25 +369,13 @@ class Planner:
         return [r for r in out if r is not None]
 
     def _time(self, r: PlanResult, scene: Scene, rate_hz: float | None) -> None:
-        """``r.motion``: the selected trajectory timed within ``execution``'s limits (with
-        the speed-and-separation bound near the human), its executed positions checked by
-        the strict verdict; a motion that leaves the checked path is timed again on the
-        path densified at ``collision.resolution`` (a spline that hugs the polyline), and
-        failing that the plan fails."""
+        """``r.motion``: the selected trajectory timed within ``execution``'s limits
+        (:func:`hatraj.execution.timed_motion`: with the speed-and-separation bound, the
+        executed positions checked again); when no timing passes, the plan fails."""
         t0 = time.perf_counter()
-        cfg = self.exec_cfg
-        motion, why = None, ""
-        for path in (r.trajectory, self.collision.densify(r.trajectory[None])[0]):
-            sep = separation_profile(self.collision, path, scene.capsules)
-            try:
-                m = time_law(path, cfg, rate_hz, sep if cfg.separation else None)
-            except TimeLawError as exc:
-                why = str(exc)
-                continue
-            if self._motion_valid(m, scene):
-                motion = m
-                break
-            why = "the timed motion leaves the checked path's clearance"
+        motion, why = timed_motion(
+            self.collision, r.trajectory, scene.capsules, self.exec_cfg, rate_hz
+        )
         r.timing_ms["time_law"] = 1e3 * (time.perf_counter() - t0)
         r.timing_ms["total"] += r.timing_ms["time_law"]
         if motion is None:
@@ -396,15 +384,6 @@ class Planner:
             r.failure = f"time law: {why}"
             return
         r.motion = motion
-
-    def _motion_valid(self, m: Motion, scene: Scene) -> bool:
-        """The strict verdict on the executed positions (subsampled as long as no joint
-        moves more than ``collision.resolution`` between the kept samples)."""
-        q = m.positions
-        step = float(np.abs(np.diff(q, axis=0)).max()) if len(q) > 1 else 0.0
-        every = max(1, int(self.collision.cfg.resolution / max(step, 1e-12)))
-        idx = np.unique(np.r_[np.arange(0, len(q), every), len(q) - 1])
-        return bool(self.collision.trajectories_verdict(q[idx][None], scene.capsules)[0] < 0)
 
     def _refine(self, q: torch.Tensor, cost, S: int, n: int) -> np.ndarray:
         """Refine the ``refine.candidates`` lowest-cost candidates of each scene
