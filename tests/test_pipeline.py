@@ -54,11 +54,15 @@ def test_tiny_dvc_repro_all_stages(tmp_path, params):
             "ee_path_strict",
             "manipulability_strict",
             "min_clearance_strict",
+            "exec_duration_s",  # the executed motion, one time law for every method
+            "exec_velocity_ratio_max",
+            "sim_max_error_rad_max",
         ):
             assert f"{m}.{k}" in metrics, f"{m}.{k}"
     assert "claims.diffusion_joint_jerk_reduction_pct_strict" in metrics
     tables = (repo / "reports/tables.md").read_text()
     assert "Table I" in tables and "Table II" in tables and "Table III" in tables
+    assert "Table V" in tables
     for f in ("scene", "noise_injection", "diffusion_chain", "consistency_steps", "comparison"):
         assert (repo / f"reports/figures/{f}.png").stat().st_size > 1000
     for f in ("diffusion-jerk", "diffusion-nojerk", "consistency-jerk", "consistency-nojerk"):

@@ -197,6 +197,8 @@ def run_learned(
             row.update(_success_at(res.selection, planner.eval_cfg.success_at))
             if res.selection_unrefined is not None:
                 row["success_strict_unrefined"] = res.selection_unrefined.best_strict >= 0
+            # the product's strict success includes a motion the time law could time
+            row["success_strict"] = bool(row["success_strict"] and res.trajectory is not None)
         row.update({f"timing_{k}_ms": v for k, v in res.timing_ms.items()})
         rows.append(row)
         if progress is not None:

@@ -173,7 +173,7 @@ def markdown_tables(
             out.append(
                 f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |"
             )
-    timed = [m for m in summary if summary[m].get("exec_duration_s") is not None]
+    timed = [m for m in summary if "exec_duration_s" in summary[m]]
     if timed:
         ex_cols = [
             ("exec_duration_s", "Duration mean (s)"),
