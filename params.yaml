@@ -160,12 +160,12 @@ distill:
   grad_clip: 1.0
   sample_timesteps: [199]       # Algorithm 2 with M = 1 (0-based: 199 = K); the paper's M = 4:
                                 #   [199, 132, 66, 0]: the same success, refined more, slower
-                                #   (benchmarks/results-2026-12-15b.md)
+                                #   (reports/ablation.md)
 
 consistency_guidance:
   scale: 0.0                    # eta on the clean estimate at each few-step timestep; 0 = off:
                                 #   2/3 of the call, no scene's outcome changed (paper: 0.5,
-                                #   benchmarks/results-2026-12-15b.md)
+                                #   reports/ablation.md)
   power: 0.0                    # eta_m = scale * (1 - k_m/K)^power
   max_grad_norm: 1.0
   last_steps: 1                 # guide only the last this many sampler steps; -1 = all (paper)
@@ -182,7 +182,7 @@ refine:                         # trajectory optimisation of the sampled candida
   iterations: 30                # L-BFGS iterations on the interior waypoints (ends fixed)
   lr: 1.0                       # L-BFGS initial step (strong-Wolfe line search)
   smooth_weight: 0.1            # sum of squared second differences (rad^2) vs C (m^2);
-                                #   0.01 leaves kinks of 1e5-1e6 rad^2/s^6 (results-2026-12-15d.md)
+                                #   0.01 leaves kinks of 1e5-1e6 rad^2/s^6 (reports/refine_basis.md)
   jerk_weight: 0.0              # sum of squared third differences (rad^2, jerk * dt^3) vs C
   upsample: 2                   # cost on every segment at this many sub-steps
   modes: 8                      # 0: the interior waypoints are the variables; K > 0: a

@@ -179,7 +179,7 @@ refine:                         # trajectory optimisation of the sampled candida
   iterations: 30                # L-BFGS iterations on the interior waypoints (ends fixed)
   lr: 1.0                       # L-BFGS initial step (strong-Wolfe line search)
   smooth_weight: 0.1            # sum of squared second differences (rad^2) vs C (m^2);
-                                #   0.01 leaves kinks of 1e5-1e6 rad^2/s^6 (results-2026-12-15d.md)
+                                #   0.01 leaves kinks of 1e5-1e6 rad^2/s^6 (reports/refine_basis.md)
   jerk_weight: 0.0              # sum of squared third differences (rad^2, jerk * dt^3) vs C
   upsample: 2                   # cost on every segment at this many sub-steps
   modes: 8                      # 0: the interior waypoints are the variables; K > 0: a

@@ -5,7 +5,15 @@ from __future__ import annotations
 from collections.abc import Mapping
 from typing import Any
 
-__all__ = ["flat_metrics", "format_value", "markdown_tables", "table_columns"]
+__all__ = [
+    "README_BEGIN",
+    "README_END",
+    "flat_metrics",
+    "format_value",
+    "markdown_tables",
+    "readme_results",
+    "table_columns",
+]
 
 # (key, label, unit) rows of Tables I and II; "{c}" is the selection criterion
 _ROWS = [
@@ -243,3 +251,46 @@ def flat_metrics(summary: Mapping[str, Mapping[str, Any]], claims: Mapping[str, 
     for k, v in claims.items():
         out[f"claims.{k}"] = v
     return out
+
+
+README_BEGIN = "<!-- results: benchmarks/readme_results.py writes this from metrics.json -->"
+README_END = "<!-- results: end -->"
+_README_METHODS = [
+    ("consistency_jerk", "consistency, jerk-regularized (the product)"),
+    ("consistency_nojerk", "consistency, no jerk term"),
+    ("diffusion_jerk", "diffusion teacher w/ jerk, 200 guided steps"),
+    ("diffusion_nojerk", "diffusion teacher w/o jerk"),
+    ("ik_line_refined", "IK + joint line + refinement (no network)"),
+    ("rrtconnect", "IK + OMPL RRTConnect + shortcut"),
+    ("rrtstar", "IK + OMPL RRT* (generation budget)"),
+]
+
+
+def readme_results(metrics: Mapping[str, Any]) -> str:
+    """The README's results table (between :data:`README_BEGIN` and :data:`README_END`)
+    from the flat ``reports/metrics.json`` of a run: one row per method present."""
+    lines = [
+        README_BEGIN,
+        "",
+        "| method | scenes | strict success | paper success | time median / p95 (ms) | "
+        "joint jerk, per-scene median (rad²/s⁶, 40 ms clock) | executed duration median (s) "
+        "| executed motion valid |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    for key, label in _README_METHODS:
+        if f"{key}.scenes" not in metrics:
+            continue
+
+        def g(k: str, key: str = key) -> Any:
+            return metrics.get(f"{key}.{k}")
+
+        valid = g("exec_valid")
+        lines.append(
+            f"| {label} | {g('scenes')} | {format_value(g('success_strict'))} % | "
+            f"{format_value(g('success_paper'))} % | {format_value(g('time_ms_median'))} / "
+            f"{format_value(g('time_ms_p95'))} | {format_value(g('joint_jerk_median_strict'))} "
+            f"| {format_value(g('exec_duration_s_median'))} | "
+            f"{'–' if valid is None else format_value(100.0 * valid) + ' %'} |"
+        )
+    lines += ["", README_END]
+    return "\n".join(lines)
