@@ -225,3 +225,6 @@ execution:                      # time law: the selected path re-timed to run on
   separation: true              # the SSM bound as a state-dependent velocity constraint
   servoj_lookahead: 0.1         # s (URScript servoj, 0.03-0.2)
   servoj_gain: 300              # (URScript servoj, 100-2000)
+  sim_kp: 10000.0               # N m/rad: MuJoCo joint servo (simulated execution, an
+  sim_kv: 300.0                 #   independent check): kp (q_ref - q) + kv (v_ref - dq)
+  sim_timestep: 0.001           # s, physics step

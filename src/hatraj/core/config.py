@@ -651,6 +651,9 @@ class ExecutionConfig:
     separation: bool  # apply the speed-and-separation bound as a velocity constraint
     servoj_lookahead: float  # s, URScript servoj lookahead_time (0.03 - 0.2)
     servoj_gain: float  # URScript servoj gain (100 - 2000)
+    sim_kp: float  # N m/rad, MuJoCo joint servo stiffness (simulated execution)
+    sim_kv: float  # N m s/rad, its velocity feed-forward gain
+    sim_timestep: float  # s, MuJoCo physics step
 
     def check(self, name: str) -> None:
         for key in ("velocity_limits", "acceleration_limits", "jerk_limits"):
@@ -667,6 +670,12 @@ class ExecutionConfig:
             0.03 <= self.servoj_lookahead <= 0.2, f"{name}.servoj_lookahead", "must be 0.03-0.2 s"
         )
         _require(100 <= self.servoj_gain <= 2000, f"{name}.servoj_gain", "must be 100-2000")
+        _require(self.sim_kp > 0 and self.sim_kv >= 0, f"{name}.sim_kp", "must be > 0")
+        _require(
+            0 < self.sim_timestep <= 1.0 / self.rate_hz,
+            f"{name}.sim_timestep",
+            "must be > 0 and at most one controller period",
+        )
 
 
 @dataclasses.dataclass(frozen=True)
