@@ -6,8 +6,11 @@ on every link (as a UR controller does), and per joint a PD servo with velocity 
 ``kp (q_ref - q) + kv (v_ref - dq)`` (a position actuator of stiffness ``kp`` N m/rad and a
 velocity actuator of gain ``kv`` N m s/rad). The human's capsules and the table (the plane
 z = 0) are added as contact-only geometry: the robot's geoms collide with them, not with
-each other, and the base and shoulder, which stand on the table, are exempt from it. The
-motion's positions are the actuators' set points, held for each controller period while the
+each other, and the base and shoulder, which stand on the table, are exempt from it.
+MuJoCo collides the convex hull of each link mesh, which is fatter than the mesh where a
+link is concave, so a contact here is conservative; ``min_contact_dist`` (the deepest
+penetration, m) tells a hull's graze from a collision. The motion's positions are the
+actuators' set points, held for each controller period while the
 physics steps at ``timestep``.
 """
 
@@ -38,6 +41,7 @@ class SimResult:
     contacts: int
     contact_pairs: list[str]
     steps: int
+    min_contact_dist: float = 0.0  # m, the deepest contact (negative: penetration)
 
 
 def _urdf_for_mujoco(robot: UR5) -> str:
@@ -114,7 +118,12 @@ def simulate_motion(
     mujoco.mj_forward(model, data)
     sub = max(1, round(1.0 / (motion.rate_hz * timestep)))
     err, touched, steps = [], set(), 0
-    contacts = 0
+    contacts, deepest = 0, 0.0
+
+    def name(g: int) -> str:
+        n = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, g)
+        return n or mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g])
+
     for k in range(len(q_ref)):
         data.ctrl[:] = np.concatenate([q_ref[k], motion.velocities[k]])
         for _ in range(sub):
@@ -123,11 +132,10 @@ def simulate_motion(
             if data.ncon:
                 contacts += 1
                 for c in data.contact[: data.ncon]:
-                    a = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, c.geom1) or "?"
-                    b = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, c.geom2) or "?"
-                    touched.add(f"{a}|{b}")
+                    touched.add(f"{name(c.geom1)}|{name(c.geom2)}")
+                    deepest = min(deepest, float(c.dist))
         err.append(np.abs(data.qpos - q_ref[k]))  # the set point of this period
     e = np.asarray(err)
     return SimResult(
-        float(e.max()), float(np.sqrt((e**2).mean())), contacts, sorted(touched), steps
+        float(e.max()), float(np.sqrt((e**2).mean())), contacts, sorted(touched), steps, deepest
     )
