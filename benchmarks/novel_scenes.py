@@ -72,7 +72,7 @@ def main() -> None:
     rrt = params_baseline("rrtconnect", collision, params)
 
     def strict(s, cands) -> bool:
-        return bool(len(cands)) and collision.trajectories_verdict(cands, s.capsules)[0] < 0
+        return bool(len(cands)) and bool(collision.trajectories_verdict(cands, s.capsules)[0] < 0)
 
     from hatraj.robot.ik import solve_ik
 
@@ -103,7 +103,7 @@ def main() -> None:
                 "returned_exact_ok": exact_ok,
                 "line_ok": strict(s, line(s)),
                 "rrtconnect_ok": strict(s, rrt(s)),
-                "ms": r["inference_ms"],
+                "ms": float(r["inference_ms"]),
                 "failure": r.get("failure"),
             }
         )

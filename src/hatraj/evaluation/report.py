@@ -274,8 +274,8 @@ def readme_results(metrics: Mapping[str, Any]) -> str:
         "",
         "| method | scenes | strict success | paper success | time median / p95 (ms) | "
         "joint jerk, per-scene median (rad²/s⁶, 40 ms clock) | executed duration median (s) "
-        "| executed motion valid |",
-        "|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| executed joint jerk, median (rad²/s⁶) | executed motion valid |",
+        "|---|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for key, label in _README_METHODS:
         if f"{key}.scenes" not in metrics:
@@ -290,6 +290,7 @@ def readme_results(metrics: Mapping[str, Any]) -> str:
             f"{format_value(g('success_paper'))} % | {format_value(g('time_ms_median'))} / "
             f"{format_value(g('time_ms_p95'))} | {format_value(g('joint_jerk_median_strict'))} "
             f"| {format_value(g('exec_duration_s_median'))} | "
+            f"{format_value(g('exec_joint_jerk_median'))} | "
             f"{'–' if valid is None else format_value(100.0 * valid) + ' %'} |"
         )
     lines += ["", README_END]
