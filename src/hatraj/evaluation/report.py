@@ -62,6 +62,22 @@ def _pair_table(title: str, summary: Mapping[str, Mapping[str, Any]], a: str, b:
     return "\n".join(lines)
 
 
+def _method_table(
+    summary: Mapping[str, Mapping[str, Any]],
+    methods: list[str],
+    cols: list[tuple[str, str]],
+    labels: Mapping[str, str],
+) -> list[str]:
+    """Markdown lines of a table: one row per method of ``methods``, one column per
+    ``(key, title)`` of ``cols`` (preceded by a blank line)."""
+    lines = ["", "| Method | " + " | ".join(t for _, t in cols) + " |"]
+    lines.append("|---|" + "---:|" * len(cols))
+    for m in methods:
+        vals = [summary[m].get(k) for k, _ in cols]
+        lines.append(f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |")
+    return lines
+
+
 def table_columns(summary: Mapping[str, Mapping[str, Any]], labels: Mapping[str, str]):
     """Table III as columns (one row per method, strict selection) for ``mlflow.log_table``."""
     cols: dict[str, list[Any]] = {"method": []}
@@ -169,18 +185,8 @@ def markdown_tables(
     ]
     learned = [m for m in summary if m.startswith(("diffusion_", "consistency_"))]
     if learned:
-        out += [
-            "",
-            "### Table IV — Learned planners: where success comes from, where time goes",
-            "",
-            "| Method | " + " | ".join(t for _, t in diag) + " |",
-            "|---|" + "---:|" * len(diag),
-        ]
-        for m in learned:
-            vals = [summary[m].get(k) for k, _ in diag]
-            out.append(
-                f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |"
-            )
+        out += ["", "### Table IV — Learned planners: where success comes from, where time goes"]
+        out += _method_table(summary, learned, diag, labels)
     timed = [m for m in summary if "exec_duration_s" in summary[m]]
     if timed:
         ex_cols = [
@@ -207,15 +213,8 @@ def markdown_tables(
             "limit, with the speed-and-separation bound near the human (`execution.*`), "
             "sampled at the controller rate; jerk from the executed positions at that period "
             "(Tables I-III use the fixed 40 ms waypoint clock).",
-            "",
-            "| Method | " + " | ".join(t for _, t in ex_cols) + " |",
-            "|---|" + "---:|" * len(ex_cols),
         ]
-        for m in timed:
-            vals = [summary[m].get(k) for k, _ in ex_cols]
-            out.append(
-                f"| {labels.get(m, m)} | " + " | ".join(format_value(v) for v in vals) + " |"
-            )
+        out += _method_table(summary, timed, ex_cols, labels)
     out += ["", "### Relative claims (this run; paper values in brackets)", ""]
     paper = {
         "diffusion_joint_jerk_reduction_pct_paper": "36.89",
