@@ -69,9 +69,12 @@ def test_page_holds_every_frame_and_poses_like_fk(collision, scene, viewer_cfg) 
     fk = forward_kinematics(collision.chain, q[T - 1])
     ee = np.asarray(d["methods"][0]["ee"][T - 1])
     assert np.allclose(ee, fk.ee_pos, atol=1e-4)
-    tool = world[drawing.tool]
+    tool = world[drawing.tool]  # the plate cylinder: its face centre at the EE, its rim at r
     r_tool = collision.robot.cfg.tool_radius
-    assert np.linalg.norm(tool - ee, axis=1).min() == pytest.approx(r_tool, abs=2e-3)
+    dist = np.linalg.norm(tool - ee, axis=1)
+    assert dist.min() == pytest.approx(0.0, abs=1e-4)  # the page rounds its transforms
+    on_face = np.abs((tool - ee) @ fk.ee_rot[:, 2]) < 1e-4
+    assert dist[on_face].max() == pytest.approx(r_tool, abs=1e-4)
     # the base stays put, the wrist moves with the trajectory
     tf0 = np.asarray(d["methods"][0]["transforms"][0]).reshape(-1, 3, 4)
     assert np.allclose(tf0[0], tf[0])

@@ -59,8 +59,34 @@ class RobotDrawing:
     tool: np.ndarray
 
 
+def _cylinder_mesh(radius: float, length: float, segments: int) -> tuple[np.ndarray, ...]:
+    """A closed triangle mesh of the cylinder of ``radius`` and ``length`` along +z from the
+    origin (m): ``segments`` facets around, both faces with a centre vertex."""
+    phi = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    ring = np.stack([radius * np.cos(phi), radius * np.sin(phi)], 1)
+    verts = np.concatenate(
+        [
+            np.c_[ring, np.zeros(segments)],
+            np.c_[ring, np.full(segments, length)],
+            [[0.0, 0.0, 0.0], [0.0, 0.0, length]],
+        ]
+    )
+    n = segments
+    j = np.arange(n)
+    k = (j + 1) % n
+    side = np.concatenate([np.stack([j, k, j + n], 1), np.stack([k, k + n, j + n], 1)])
+    faces = np.concatenate(
+        [
+            side,
+            np.stack([np.full(n, 2 * n), k, j], 1),
+            np.stack([np.full(n, 2 * n + 1), j + n, k + n], 1),
+        ]
+    )
+    return verts, faces
+
+
 def robot_drawing(collision: CollisionModel, cfg: ViewerConfig) -> RobotDrawing:
-    """Visual meshes of every link (simplified) plus the tool capsule, merged."""
+    """Visual meshes of every link (simplified) plus the tool cylinder, merged."""
     verts, bodies, tris, tool = [], [], [], []
     n = 0
 
@@ -74,13 +100,11 @@ def robot_drawing(collision: CollisionModel, cfg: ViewerConfig) -> RobotDrawing:
 
     for _, joint, v, f in collision.robot.visual_meshes:
         add(*cluster_vertices(v, f, cfg.mesh_cell), joint, False)
-    caps = collision.caps
-    for i, name in enumerate(caps.names):
-        if name == "tool":
-            v, f = capsule_mesh(
-                caps.p1[i], caps.p2[i], float(caps.radius[i]), cfg.capsule_segments
-            )
-            add(v, f, int(caps.joint[i]), True)
+    robot = collision.robot  # the F/T sensor + plate as it is: a cylinder on tool0
+    tool0 = robot.model.frames[robot.model.getFrameId("tool0")]
+    R, p = tool0.placement.rotation, tool0.placement.translation
+    v, f = _cylinder_mesh(robot.cfg.tool_radius, robot.cfg.tool_length, cfg.capsule_segments)
+    add(v @ R.T + p, f, int(tool0.parentJoint), True)
     return RobotDrawing(
         np.concatenate(verts), np.concatenate(bodies), np.concatenate(tris), np.concatenate(tool)
     )
