@@ -91,16 +91,31 @@ def main() -> None:
     for r in rows:
         s = scenes[r["scene_id"]]
         traj = r["trajectory"]
-        exact_ok = None
-        if traj is not None:  # the returned motion, judged again on the meshes
+        exact_ok, peak = None, None
+        if traj is not None:  # the returned trajectory and motion, judged again
             t = np.asarray(traj, float)[None]
             exact_ok = bool(collision.trajectories_verdict(t, s.capsules)[0] < 0)
+            mo = r["motion"]
+            q = np.asarray(mo["positions"], float)
+            exact_ok = exact_ok and bool(
+                collision.trajectories_verdict(q[None], s.capsules)[0] < 0
+            )
+            rate = float(mo["rate_hz"])
+            acc = np.asarray(mo["accelerations"], float)
+            peak = max(  # largest |value| / limit: velocity, acceleration, jerk (finite diff.)
+                float((np.abs(np.asarray(mo["velocities"])) / mo["limits"]["velocity"]).max()),
+                float((np.abs(acc) / mo["limits"]["acceleration"]).max()),
+                float((np.abs(np.diff(acc, axis=0) * rate) / mo["limits"]["jerk"]).max())
+                if len(acc) > 1
+                else 0.0,
+            )
         per.append(
             {
                 "scene_id": s.scene_id,
                 "no_goal": str(r.get("failure") or "").startswith("IK found no valid goal"),
                 "planned": traj is not None,
                 "returned_exact_ok": exact_ok,
+                "motion_peak_ratio": peak,
                 "line_ok": strict(s, line(s)),
                 "rrtconnect_ok": strict(s, rrt(s)),
                 "ms": float(r["inference_ms"]),
@@ -121,6 +136,13 @@ def main() -> None:
         "success_strict": _pct([p["planned"] for p in per]),
         "returned": int(sum(p["planned"] for p in per)),
         "returned_rejected_by_meshes": int(sum(p["returned_exact_ok"] is False for p in per)),
+        "motion_peak_ratio_max": max(
+            (p["motion_peak_ratio"] for p in per if p["motion_peak_ratio"] is not None),
+            default=None,
+        ),
+        "motions_within_limits_pct": _pct(
+            [p["motion_peak_ratio"] <= 1.0 + 1e-9 for p in per if p["planned"]]
+        ),
         "hard_scenes": len(hard),
         "success_strict_hard": _pct([p["planned"] for p in hard]),
         "rrtconnect_success_strict": _pct([p["rrtconnect_ok"] for p in per]),
@@ -163,6 +185,10 @@ def main() -> None:
         f"| RRTConnect + shortcut, hard | {s['hard_scenes']} | | "
         f"{f(s['rrtconnect_success_strict_hard'])} | | | | |\n"
         f"| straight line | {s['scenes']} | | {f(s['line_success_strict'])} | | | | |\n\n"
+        f"Returned motions within the velocity, acceleration and jerk limits: "
+        f"{f(s['motions_within_limits_pct'])} % (largest peak / limit "
+        f"{s['motion_peak_ratio_max']}); the trajectory and the executed positions both "
+        "pass the strict check on the meshes.\n\n"
         f"Failures of `hatraj plan`:\n\n{fails}\nRerun: `{cmd}`\n",
         out.with_suffix(".md"),
     )

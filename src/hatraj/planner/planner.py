@@ -278,7 +278,7 @@ class Planner:
         ``refine`` overrides ``refine.enabled``; ``fallback="rrtconnect"`` plans with OMPL
         when no candidate passes; ``full_check`` checks every candidate (pass rates, and
         the unrefined candidates too) instead of stopping at the selected one; ``timed``:
-        time the selected trajectory (:func:`hatraj.execution.time_law`, sampled at
+        time the selected trajectory (:func:`hatraj.execution.timed_motion`, sampled at
         ``rate_hz``, default ``execution.rate_hz``) into ``PlanResult.motion``."""
         if sampler not in ("consistency", "diffusion"):
             raise ValueError(f"sampler must be 'consistency' or 'diffusion', got {sampler!r}")
