@@ -228,3 +228,14 @@ execution:                      # time law: the selected path re-timed to run on
   sim_kp: 10000.0               # N m/rad: MuJoCo joint servo (simulated execution, an
   sim_kv: 300.0                 #   independent check): kp (q_ref - q) + kv (v_ref - dq)
   sim_timestep: 0.001           # s, physics step
+
+planner:                        # the product's call (hatraj plan, Planner.plan): anytime search
+  deadline_ms: 1000.0           # a call returns within this (+ one bounded step); 0 = none
+  first_candidates: 16          # sampled and checked first; the rest of n only if none passes
+  order: [fallback, more_candidates, refine]  # then, while none passes, these steps in turn
+  fallback: rrtconnect          # none | rrtconnect: OMPL within the deadline when nothing passes
+  fallback_reserve_ms: 250.0    # of the deadline kept for the fallback: earlier stages stop
+  fallback_modes: [4, 8, 16]    # the fallback path low-passed to these sine modes, then as is
+  refine_patience: 3            # refinement stops after this many iterations without a better
+  refine_min_improvement: 0.01  #   cost (this relative decrease), as cuRobo's L-BFGS does
+  threads: 0                    # torch CPU threads of the network; 0 = torch's default

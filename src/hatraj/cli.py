@@ -67,6 +67,7 @@ def _plan(args: argparse.Namespace) -> int:
             seed=args.seed,
             fallback=args.fallback,
             rate_hz=args.rate,
+            deadline_ms=args.deadline_ms,
         )
         lines.append(json.dumps(r.to_json()))
         if r.trajectory is None:
@@ -301,7 +302,19 @@ def main(argv: list[str] | None = None) -> int:
     )
     p.add_argument("--device", default="auto")
     p.add_argument("--seed", type=int, default=None)
-    p.add_argument("--fallback", choices=["rrtconnect"], default=None)
+    p.add_argument(
+        "--fallback",
+        choices=["none", "rrtconnect"],
+        default=None,
+        help="planner when no candidate passes (default planner.fallback)",
+    )
+    p.add_argument(
+        "--deadline-ms",
+        type=float,
+        default=None,
+        help="each scene's call returns within this (+ one bounded step); 0 = none "
+        "(default planner.deadline_ms)",
+    )
     p.add_argument(
         "--rate",
         type=float,

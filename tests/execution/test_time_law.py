@@ -105,3 +105,24 @@ def test_allowed_speed_follows_the_protective_separation_distance(ex):
     v = allowed_speed(np.array([d0 + 0.1]), cfg)[0]
     assert v == pytest.approx(0.1 / (cfg.reaction_time + 0.5 * cfg.stopping_time))
     assert allowed_speed(np.array([0.0]), ex)[0] == ex.collaborative_speed
+
+
+def test_vectorized_evaluation_equals_toppras_constant_acceleration_trajectory():
+    """The time law evaluates TOPP-RA's parameterization itself (vectorized): the same
+    positions, velocities and accelerations as toppra's ``ParametrizeConstAccel``."""
+    import toppra as ta
+    from toppra.parametrizer import ParametrizeConstAccel
+
+    from hatraj.execution.time_law import _ConstAccel
+
+    path = _path()
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+    spline = ta.SplineInterpolator(s, path)
+    grid = np.linspace(0.0, s[-1], 50)
+    sd = 0.5 + np.sin(np.linspace(0.0, np.pi, 50))  # any non-negative path velocity
+    sd[0] = sd[-1] = 0.0
+    ours, ref = _ConstAccel(spline, grid, sd), ParametrizeConstAccel(spline, grid, sd)
+    assert ours.duration == pytest.approx(ref.duration, rel=1e-12)
+    t = np.linspace(0.0, ref.duration, 333)
+    for order in (0, 1, 2):
+        np.testing.assert_allclose(ours(t, order), ref(t, order), atol=1e-9)

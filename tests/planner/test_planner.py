@@ -272,7 +272,7 @@ def test_a_failed_plan_carries_no_trajectory_but_the_reason(ckpts, collision, tm
 
     scene, start, end = _blocked_line(collision)  # the straight line hits a cup midway
     assert not collision.is_segment_valid(start, end, scene.capsules)
-    r = planner.plan(scene, n_candidates=1, seed=1, refine=False)
+    r = planner.plan(scene, n_candidates=1, seed=1, refine=False, fallback="none")
     assert not r.success_strict and r.trajectory is None
     assert r.failure.startswith("no candidate"), r.failure
     if r.rejected_trajectory is not None:
@@ -331,3 +331,83 @@ def test_a_plan_carries_its_motion_within_the_limits(ckpts, collision, tmp_path)
     assert cli["limits"]["velocity"] == list(p["execution"]["velocity_limits"])
     v = np.abs(np.asarray(cli["velocities"])) / np.asarray(cli["limits"]["velocity"])
     assert v.max() <= 1.0 + 1e-9
+
+
+def _with_planner(p, **kw):
+    return {**p, "planner": {**p["planner"], **kw}}
+
+
+def test_a_tiny_deadline_returns_within_one_bounded_step_with_the_reason(ckpts, collision):
+    """``deadline_ms`` is tested before each bounded step: a 1 ms deadline stops after the IK
+    goal, before any sampling, and says so; a longer one still returns within a bounded
+    overrun, with a plan or the deadline as the reason."""
+    import time
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    from tests.planner.test_refinement import _blocked_line
+
+    scene = _blocked_line(collision)[0]
+    planner.plan(scene, n_candidates=8, seed=1)  # warm-up (compiled checks, first call)
+    t = time.perf_counter()
+    r = planner.plan(scene, n_candidates=8, seed=1, deadline_ms=1.0)
+    wall = 1e3 * (time.perf_counter() - t)
+    assert r.trajectory is None and "deadline of 1 ms" in r.failure, r.failure
+    assert "before any candidate" in r.failure and r.timing_ms["sampling"] == 0.0
+    assert wall < 1.0 + 150.0  # the IK goal is the one step past it
+    t = time.perf_counter()
+    r = planner.plan(scene, n_candidates=64, seed=1, deadline_ms=40.0)
+    wall = 1e3 * (time.perf_counter() - t)
+    assert r.success_strict or "deadline" in r.failure
+    assert wall < 40.0 + 400.0
+
+
+def test_anytime_search_equals_the_exhaustive_selection_when_it_has_the_time(ckpts, collision):
+    """With a generous deadline and its first batch the whole budget, the anytime call
+    selects exactly what the paper's exhaustive call (every candidate, no fallback) does;
+    with a small first batch its early-exit choice is the exhaustive choice over the
+    candidates it sampled (``full_check`` raises otherwise)."""
+    d, p = ckpts
+    whole = Planner.load(
+        d / "consistency-jerk.ckpt", device="cpu", params=_with_planner(p, first_candidates=8)
+    )
+    scene = _scene(collision, "anytime")
+    a = whole.plan(scene, n_candidates=8, seed=3, deadline_ms=1e6, fallback="none")
+    b = whole.plan(scene, n_candidates=8, seed=3, anytime=False)
+    assert a.success_strict == b.success_strict and a.failure == b.failure
+    if b.trajectory is not None:
+        np.testing.assert_array_equal(a.trajectory, b.trajectory)
+    small = Planner.load(
+        d / "consistency-jerk.ckpt", device="cpu", params=_with_planner(p, first_candidates=2)
+    )
+    r = small.plan(scene, n_candidates=8, seed=3, deadline_ms=1e6, full_check=True)
+    assert r.selection.n in (2, 8) or r.fallback_used
+    with pytest.raises(ValueError, match="deadline_ms"):
+        small.plan(scene, deadline_ms=-5.0)
+    with pytest.raises(ValueError, match="fallback"):
+        small.plan(scene, fallback="prm")
+
+
+def test_the_fallback_is_planned_within_the_deadline_and_smoothed(ckpts, collision):
+    """Where no sampled candidate passes, RRTConnect to the IK goal runs inside the call;
+    its smoothest strictly valid version (a sine-mode projection, or the path) is returned
+    and timed, with the stage's time."""
+    d, p = ckpts
+    planner = Planner.load(
+        d / "consistency-jerk.ckpt",
+        device="cpu",
+        params=_with_planner(p, order=["fallback"], fallback="rrtconnect"),
+    )
+    from tests.planner.test_refinement import _blocked_line
+
+    scene = _blocked_line(collision)[0]
+    r = planner.plan(scene, n_candidates=1, seed=1, refine=False, deadline_ms=5000.0)
+    assert r.success_strict and r.fallback_used and r.sampler == "rrtconnect"
+    assert r.timing_ms["fallback"] > 0 and r.motion is not None
+    assert collision.trajectories_verdict(r.trajectory[None], scene.capsules)[0] == -1
+    assert r.timing_ms["total"] == pytest.approx(
+        sum(
+            r.timing_ms[k]
+            for k in ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
+        )
+    )

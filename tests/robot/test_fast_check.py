@@ -52,3 +52,21 @@ def test_single_configuration_validity_matches_the_batch(collision, rng):
     q = _configurations(collision, rng)[:200]
     batch = collision.is_valid(q)
     assert [collision.is_valid(x) for x in q] == batch.tolist()
+
+
+def test_compiled_distances_equal_the_numpy_distances(collision, scene_cfg, rng):
+    q = _configurations(collision, rng)
+    for obs in (None, sample_human(scene_cfg, rng)["capsules"]):
+        for thr in (collision.cfg.clearance, 0.05):
+            ref = collision.distances(q, obs, threshold=thr)
+            env, slf, flr = collision.fast.distances(q, obs, thr)
+            np.testing.assert_allclose(env, ref.env, atol=1e-12)
+            np.testing.assert_allclose(slf, ref.self, atol=1e-12)
+            np.testing.assert_allclose(flr, ref.floor, atol=1e-12)
+        reason, low = collision.fast.lower_bounds(q, obs, fine_below=0.05)
+        ref = collision.distances(q, obs, threshold=0.05)
+        parts = [ref.self.min(-1), ref.floor.min(-1)]
+        if ref.env.shape[-1]:
+            parts.append(ref.env.reshape(len(q), -1).min(-1))
+        np.testing.assert_allclose(low, np.minimum.reduce(parts), atol=1e-12)
+        np.testing.assert_array_equal(reason, collision.reference_reason(q, obs)[0])

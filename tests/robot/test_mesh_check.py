@@ -186,3 +186,42 @@ def test_early_exit_path_verdict_equals_the_verdict_of_every_configuration(colli
     want = [_verdict_all_at_once(collision, p, obs) for p in paths]
     assert got.tolist() == want
     assert -1 in want and any(w > 0 for w in want)  # both verdicts are exercised
+
+
+def test_validity_only_path_verdict_agrees_with_the_first_failure_verdict(collision, rng):
+    """``first=False`` (closest configurations first) gives the same valid / invalid verdict
+    as the in-order verdict, on paths near a human and random ones."""
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    obs = _obstacle_at_distance(collision, up, 1.5 * collision.cfg.clearance)
+    paths = []
+    for _ in range(16):
+        a = up + rng.normal(0, 0.3, 6)
+        b = rng.uniform(-np.pi, np.pi, 6)
+        mid = 0.5 * (a + b) + rng.normal(0, 0.4, 6)
+        paths.append(np.concatenate([np.linspace(a, mid, 8), np.linspace(mid, b, 9)[1:]]))
+    first = collision.trajectories_verdict(np.stack(paths), obs)
+    quick = collision.trajectories_verdict(np.stack(paths), obs, first=False)
+    assert ((first < 0) == (quick < 0)).all()
+    assert (first < 0).any() and (first >= 0).any()
+
+
+def test_hull_bounds_and_vertex_table_distances_keep_the_mesh_values(collision, rng):
+    """Below the clearance asked for, every configuration's reported distance is the smallest
+    mesh distance of its pairs (hull lower bounds and lowest-vertex table heights are used
+    only where they prove it above); above it, a bound of at least that clearance."""
+    mesh = collision.exact
+    fk = forward_kinematics(collision.chain, np.zeros(6))
+    obs = np.array(
+        [[*(fk.joint_pos[4] + [0.1, 0.0, 0.0]), *(fk.joint_pos[4] + [0.1, 0.3, 0]), 0.05]]
+    )
+    q = np.concatenate(
+        [rng.uniform(-np.pi, np.pi, (60, 6)), _near_contact(collision, mesh, rng, 20)]
+    )
+    full = np.min(np.stack(list(mesh.pair_distances(q, obs).values())), axis=0)
+    for tol in (collision.cfg.clearance, 0.05):
+        v = mesh.check(q, obs, clearance=tol)
+        below = full < tol
+        assert below.any()
+        np.testing.assert_allclose(v.distance[below], full[below], atol=1e-9)
+        assert (v.distance[~below] >= tol - 1e-9).all()
+        assert ((v.reason >= 0) == below).all()

@@ -30,6 +30,7 @@ __all__ = [
     "JerkConfig",
     "ModelConfig",
     "Params",
+    "PlannerConfig",
     "RefineConfig",
     "RobotConfig",
     "SceneConfig",
@@ -679,6 +680,51 @@ class ExecutionConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class PlannerConfig:
+    """``planner:`` the product's call (``Planner.plan``, ``hatraj plan``): an anytime
+    search within a deadline (evaluate's method rows check every candidate instead)."""
+
+    deadline_ms: float  # a call returns within this (+ one bounded step); 0 = no deadline
+    first_candidates: int  # sampled and checked first; the rest of n only when none passes
+    order: tuple[str, ...]  # steps after the first batch while none passes: more_candidates,
+    #   refine, fallback (each at most once, in this order)
+    fallback: str  # none | rrtconnect: OMPL inside the deadline when no candidate passes
+    fallback_reserve_ms: float  # of the deadline kept for the fallback (earlier stages stop)
+    fallback_modes: tuple[int, ...]  # sine modes of the fallback path's smoothed copies
+    refine_patience: int  # refinement stops after this many iterations without a better cost
+    refine_min_improvement: float  # relative decrease of the cost that counts as better
+    threads: int  # torch CPU threads for the network; 0 = torch's default
+
+    def check(self, name: str) -> None:
+        _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
+        _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
+        steps = ("more_candidates", "refine", "fallback")
+        _require(
+            all(st in steps for st in self.order) and len(set(self.order)) == len(self.order),
+            f"{name}.order",
+            f"must list distinct steps among {', '.join(steps)}",
+        )
+        _require(
+            self.fallback in ("none", "rrtconnect"),
+            f"{name}.fallback",
+            "must be 'none' or 'rrtconnect'",
+        )
+        _require(self.fallback_reserve_ms >= 0, f"{name}.fallback_reserve_ms", "must be >= 0")
+        _require(
+            all(m >= 1 for m in self.fallback_modes),
+            f"{name}.fallback_modes",
+            "must list sine-mode counts >= 1 ([] = the shortcut path only)",
+        )
+        _require(self.refine_patience >= 1, f"{name}.refine_patience", "must be >= 1")
+        _require(
+            0 <= self.refine_min_improvement < 1,
+            f"{name}.refine_min_improvement",
+            "must be in [0, 1)",
+        )
+        _require(self.threads >= 0, f"{name}.threads", "must be >= 0 (0 = torch's default)")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole ``params.yaml``: one typed section per component (the root model). Built by
     :func:`check_params`; every stage validates all of it first, so a bad value anywhere is
@@ -703,6 +749,7 @@ class Params:
     evaluate: EvaluateConfig
     viewer: ViewerConfig
     execution: ExecutionConfig
+    planner: PlannerConfig
 
     def section(self, name: str) -> dict[str, Any]:
         """Section ``name`` as plain JSON values (lists for tuples), e.g. what a checkpoint

@@ -86,12 +86,15 @@ def plan_path(
     shortcut: bool,
     smooth_bspline: bool,
     stop_at_first: bool,
+    time_limit_s: float | None = None,
 ) -> PlanOutcome:
     """Plan from ``q_start [6]`` to ``q_goal [6]`` among ``obstacles [N, 7]``.
 
     ``planner``: "rrt", "rrtstar" or "rrtconnect"; ``max_iterations``: planner-loop budget;
     ``range_``: extension length (rad, Euclidean), 0 = OMPL's default; ``stop_at_first``:
-    return at the first exact solution (RRT* otherwise spends its whole budget improving it).
+    return at the first exact solution (RRT* otherwise spends its whole budget improving it);
+    ``time_limit_s``: the planner loop also stops after this many seconds of the call (a
+    deadline; not reproducible, unlike the iteration budget).
     Optional OMPL post-processing: ``shortcut`` (PathSimplifier.reduceVertices) and
     ``smooth_bspline``; both only accept changes their motion checks validate.
     """
@@ -130,6 +133,8 @@ def plan_path(
     def done() -> bool:
         count[0] += 1
         if stop_at_first and pdef.hasExactSolution():
+            return True
+        if time_limit_s is not None and time.perf_counter() - t0 > time_limit_s:
             return True
         return count[0] > max_iterations
 

@@ -171,11 +171,13 @@ def run_learned(
     pass rates and the before-refinement success. ``steps``: consistency steps M or the
     timesteps (default: the checkpoint's ``distill.sample_timesteps``)."""
     for s in scenes[: min(warmup, len(scenes))]:
-        planner.plan(s, sampler=sampler, steps=steps)
+        planner.plan(s, sampler=sampler, steps=steps, anytime=False)
     ex = planner.exec_cfg
     rows = []
     for i, s in enumerate(scenes):
-        res: PlanResult = planner.plan(s, sampler=sampler, full_check=True, steps=steps)
+        res: PlanResult = planner.plan(
+            s, sampler=sampler, full_check=True, steps=steps, anytime=False
+        )
         if sync is not None:
             sync()
         elapsed = 1e-3 * res.timing_ms["total"]

@@ -142,14 +142,22 @@ def time_law(
     ta.setup_logging("WARNING")
     spline = ta.SplineInterpolator(s, wp)
     acc = constraint.JointAccelerationConstraint(np.stack([-alim, alim], 1))
+    grid = np.linspace(0.0, s[-1], cfg.gridpoints)
     if use_sep:
         sep_s, cap_s = separation.s, separation.max_path_speed(cfg)  # ds/dt bound on arc s
 
+        def bounds(x: np.ndarray) -> np.ndarray:  # [X, 6, 2] joint velocity bounds at s = x
+            cap = np.interp(x, sep_s, cap_s)[:, None]
+            v = np.minimum(vlim, np.maximum(np.abs(spline(x, 1)) * cap, 1e-6))
+            return np.stack([-v, v], -1)
+
+        on_grid = bounds(grid)  # TOPP-RA asks at its gridpoints: tabulated once
+
         def vfun(x: float) -> np.ndarray:
-            cap = float(np.interp(x, sep_s, cap_s))
-            dq = np.abs(spline(x, 1))
-            v = np.minimum(vlim, np.maximum(dq * cap, 1e-6))
-            return np.stack([-v, v], 1)
+            i = round(float(x) / grid[-1] * (len(grid) - 1))
+            if 0 <= i < len(grid) and abs(grid[i] - x) <= 1e-12 * max(1.0, grid[-1]):
+                return on_grid[i]
+            return bounds(np.array([x]))[0]
 
         vel = constraint.JointVelocityConstraintVarying(vfun)
     else:
@@ -157,12 +165,13 @@ def time_law(
     inst = algo.TOPPRA(
         [vel, acc],
         spline,
-        gridpoints=np.linspace(0.0, s[-1], cfg.gridpoints),
+        gridpoints=grid,
         parametrizer="ParametrizeConstAccel",
     )
-    jt = inst.compute_trajectory(0.0, 0.0)
-    if jt is None:
+    sd = inst.compute_parameterization(0.0, 0.0)[1]
+    if sd is None or not np.all(np.isfinite(sd)):
         raise TimeLawError("TOPP-RA found no feasible time parameterization of the path")
+    jt = _ConstAccel(spline, np.asarray(inst.problem_data.gridpoints), np.maximum(sd, 0.0))
     period = 1.0 / rate
     dur = float(jt.duration)
     k = 1.0
@@ -171,7 +180,7 @@ def time_law(
         k = max(k, (n - 1) * period / dur)  # whole controller periods
         t = np.arange(n) * period
         u = np.minimum(t / k, dur)
-        q, qd, qdd = jt(u), jt(u, 1) / k, jt(u, 2) / k**2
+        qd, qdd = jt(u, 1) / k, jt(u, 2) / k**2
         qd[0] = qd[-1] = 0.0
         qdd[0] = qdd[-1] = 0.0
         j = np.diff(qdd, axis=0) / period
@@ -188,8 +197,35 @@ def time_law(
         k *= r * (1 + 1e-6)
     else:
         raise TimeLawError(f"the limits still fail after a time stretch of {k:.2f}")
+    q = jt(u)
     q[0], q[-1] = path[0], path[-1]
     return Motion(t, q, qd, qdd, _limits(cfg), rate, float(k), use_sep)
+
+
+class _ConstAccel:
+    """The trajectory of a path under TOPP-RA's parameterization: path velocity ``sd`` at the
+    gridpoints, constant path acceleration between them (toppra's ``ParametrizeConstAccel``,
+    evaluated vectorized)."""
+
+    def __init__(self, path, grid: np.ndarray, sd: np.ndarray) -> None:
+        self.path, self.s, self.v = path, grid, sd
+        ds = np.diff(grid)
+        self.u = 0.5 * (sd[1:] ** 2 - sd[:-1] ** 2) / ds  # path acceleration per interval
+        self.t = np.concatenate([[0.0], np.cumsum(2.0 * ds / np.maximum(sd[:-1] + sd[1:], 1e-12))])
+        self.duration = float(self.t[-1])
+
+    def __call__(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        """Joint positions / velocities / accelerations ``[len(t), 6]`` at times ``t``."""
+        i = np.clip(np.searchsorted(self.t, t, side="right") - 1, 0, len(self.u) - 1)
+        dt = t - self.t[i]
+        u = self.u[i]
+        v = self.v[i] + dt * u
+        s = np.clip(self.s[i] + dt * self.v[i] + 0.5 * dt**2 * u, self.s[0], self.s[-1])
+        if order == 0:
+            return self.path(s)
+        if order == 1:
+            return self.path(s, 1) * v[:, None]
+        return self.path(s, 2) * (v**2)[:, None] + self.path(s, 1) * u[:, None]
 
 
 def path_deviation(motion: Motion, path: np.ndarray) -> float:

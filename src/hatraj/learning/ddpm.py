@@ -66,7 +66,12 @@ def schedule_from_params(cfg: DiffusionConfig) -> NoiseSchedule:
 
 @contextlib.contextmanager
 def eval_mode(module: nn.Module) -> Iterator[None]:
-    """Evaluation mode for the duration of the block, then the previous mode."""
+    """Evaluation mode for the duration of the block, then the previous mode (nothing to
+    switch, and no cost, when the module is in evaluation mode already: ``eval()`` and
+    ``train()`` set every submodule)."""
+    if not module.training:
+        yield
+        return
     was = module.training
     module.eval()
     try:

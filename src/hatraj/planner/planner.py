@@ -36,7 +36,7 @@ from hatraj.execution import Motion, timed_motion
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
-from hatraj.planner.baselines import baseline_planner
+from hatraj.planner.clock import Clock
 from hatraj.planner.refinement import refine_trajectories
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import REASONS, CollisionModel
@@ -99,6 +99,66 @@ class PlanResult:
         }
 
 
+_CALL_STAGES = ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
+_EXHAUSTIVE_ORDER = ("refine", "fallback")  # anytime=False: every candidate in one round
+
+
+@dataclasses.dataclass(frozen=True)
+class _Call:
+    """The validated options of one :meth:`Planner.plan_batch` call."""
+
+    n: int
+    rounds: tuple[int, ...]  # candidates sampled per round (the anytime search: first, rest)
+    sampler: str
+    steps: tuple[int, ...] | None
+    seed: int
+    fallback: str
+    refine: bool
+    deadline_ms: float
+    anytime: bool
+    order: tuple[str, ...]  # the steps after the first batch (planner.order)
+
+
+@dataclasses.dataclass
+class _Job:
+    """One scene's state through the stages of a call."""
+
+    scene: Scene
+    sampler: str
+    warnings: list[str] = dataclasses.field(default_factory=list)
+    ik: IKResult | None = None
+    q_goal: np.ndarray | None = None  # [6] rad
+    q: torch.Tensor | None = None  # [m, T, 6] the sampler's candidates (float32, device)
+    cands: np.ndarray | None = None  # [m, T, 6] the same, float64, exact ends
+    invalid: np.ndarray | None = None  # [m] found strictly invalid already
+    selection: Selection | None = None
+    unrefined: np.ndarray | None = None  # [m, T, 6] the candidates before refinement
+    refined: bool = False
+    fallback_used: bool = False
+    fallback_failure: str = ""
+    timing: dict[str, float] = dataclasses.field(
+        default_factory=lambda: dict.fromkeys((*_CALL_STAGES, "guidance", "checks_full"), 0.0)
+    )
+
+    @property
+    def found(self) -> bool:
+        return self.selection is not None and self.selection.best_strict >= 0
+
+    def add(self, q: torch.Tensor, cands: np.ndarray) -> None:
+        """Append a round of candidates (``q [k, T, 6]``, ``cands [k, T, 6]``)."""
+        if self.q is None:
+            self.q, self.cands = q, cands
+            self.invalid = np.zeros(len(cands), bool)
+            return
+        self.q = torch.cat([self.q, q])
+        self.cands = np.concatenate([self.cands, cands])
+        self.invalid = np.concatenate([self.invalid, np.zeros(len(cands), bool)])
+
+    def use_fallback(self, cands: np.ndarray, selection: Selection) -> None:
+        self.cands, self.selection, self.fallback_used = cands, selection, True
+        self.invalid = selection.checked & ~selection.strict
+
+
 def _num(v: float) -> float | None:
     return None if v != v else float(v)
 
@@ -130,8 +190,8 @@ class Planner:
     ) -> None:
         if not isinstance(params, Params):
             raise TypeError("Planner takes typed Params (check_params of params.yaml)")
-        self.consistency = consistency
-        self.diffusion = diffusion
+        self.consistency = consistency if consistency is None else consistency.eval()
+        self.diffusion = diffusion.eval()  # inference only: no mode switch in each call
         self.collision = collision
         self.params = params
         self.eval_cfg = params.evaluate
@@ -143,7 +203,10 @@ class Planner:
         self.gen_cfg = params.generate
         self.dt = params.jerk.dt
         self.exec_cfg = params.execution
-        self._fallback = None
+        self.planner_cfg = params.planner
+        self._ompl_seeded = False
+        if self.planner_cfg.threads > 0:
+            torch.set_num_threads(self.planner_cfg.threads)
 
     @property
     def device(self) -> torch.device:
@@ -244,9 +307,9 @@ class Planner:
         ik = self.solve_goal_result(scene, seed)
         return ik.q if ik.success else None
 
-    def solve_goal_result(self, scene: Scene, seed: int) -> IKResult:
+    def solve_goal_result(self, scene: Scene, seed: int, stop=None) -> IKResult:
         """:func:`hatraj.robot.ik.solve_ik` of the scene's goal pose, seeded by ``seed`` and
-        the scene id."""
+        the scene id (``stop``: a deadline test before its retry batch)."""
         rng = np.random.default_rng([seed, zlib.crc32(scene.scene_id.encode())])
         return solve_ik(
             self.collision,
@@ -255,6 +318,7 @@ class Planner:
             self.ik_cfg,
             rng,
             scene.capsules,
+            stop=stop,
         )
 
     def plan_batch(
@@ -270,136 +334,363 @@ class Planner:
         full_check: bool = False,
         rate_hz: float | None = None,
         timed: bool = True,
+        deadline_ms: float | None = None,
+        anytime: bool = True,
     ) -> list[PlanResult]:
-        """Plan several scenes with one batched sampler call (``S * n`` candidates).
+        """Plan several scenes; the sampler runs batched over the scenes of each round.
 
+        The stages, each timed in ``PlanResult.timing_ms``: ``ik`` (the start on the meshes,
+        the IK goal) -> ``sampling`` (``planner.first_candidates`` candidates per scene, then
+        the rest of ``n_candidates`` only for scenes where none passes) -> ``checks`` (strict,
+        in selection order, stopping at the first pass) -> ``refinement`` (the lowest-cost
+        candidates, where still none passes) -> ``fallback`` (OMPL RRTConnect to the IK
+        goal, smoothed by the same refinement) -> selection (clearance) -> ``time_law``.
+        ``deadline_ms`` (default ``planner.deadline_ms``; 0 = none) is tested before every
+        bounded step: the call returns its best strictly valid plan, or fails naming the
+        deadline, within the deadline plus one step.
+
+        ``anytime=False`` is the paper's method as ``evaluate`` measures it: all
+        ``n_candidates`` in one round, no deadline, no fallback unless ``fallback`` says so.
         ``n_candidates`` defaults to ``evaluate.n_candidates``; ``steps``: the consistency
-        timesteps, or an int M for M evenly spaced ones (ignored by diffusion);
-        ``refine`` overrides ``refine.enabled``; ``fallback="rrtconnect"`` plans with OMPL
-        when no candidate passes; ``full_check`` checks every candidate (pass rates, and
-        the unrefined candidates too) instead of stopping at the selected one; ``timed``:
-        time the selected trajectory (:func:`hatraj.execution.timed_motion`, sampled at
-        ``rate_hz``, default ``execution.rate_hz``) into ``PlanResult.motion``."""
+        timesteps, or an int M for M evenly spaced ones (ignored by diffusion); ``refine``
+        overrides ``refine.enabled``; ``fallback``: ``"none"`` or ``"rrtconnect"`` (default
+        ``planner.fallback``, or none without ``anytime``); ``full_check`` checks every
+        candidate too (pass rates, and the unrefined candidates); ``timed``: time the
+        selected trajectory (:func:`hatraj.execution.timed_motion`, sampled at ``rate_hz``,
+        default ``execution.rate_hz``) into ``PlanResult.motion``."""
+        call = self._call(
+            n_candidates, sampler, steps, seed, fallback, refine, deadline_ms, anytime
+        )
+        if not scenes:
+            return []
+        clock = Clock(call.deadline_ms)
+        jobs = [self._goal_stage(s, call, clock) for s in scenes]
+        live = [j for j in jobs if j.q_goal is not None]
+        gen = torch.Generator(device=self.device).manual_seed(call.seed)
+        # the first batch, then the later steps in their order while nothing passes; the
+        # steps before the fallback stop early enough to leave it its reserve
+        first, *rest = call.rounds
+        if not clock.expired():
+            self._sample_and_check(live, first, call, gen, clock, 0.0)
+        for k, step in enumerate(call.order):
+            todo = [j for j in live if not j.found]
+            later = call.order[k + 1 :]
+            reserve = self.planner_cfg.fallback_reserve_ms if "fallback" in later else 0.0
+            if not todo or clock.expired(reserve):
+                break
+            if step == "more_candidates" and rest:
+                self._sample_and_check(todo, rest[0], call, gen, clock, reserve)
+            elif step == "refine":
+                self._refine_stage(todo, call, clock, reserve)
+            elif step == "fallback":
+                for j in todo:
+                    if not clock.expired():
+                        self._fallback_stage(j, clock)
+        out = [self._result(j, call, clock, full_check) for j in jobs]
+        for j, r in zip(jobs, out):
+            if timed and r.trajectory is not None:
+                with clock.stage("time_law", [r.timing_ms]):
+                    self._time(r, j.scene, rate_hz)
+            r.timing_ms["total"] = sum(r.timing_ms.get(k, 0.0) for k in _CALL_STAGES)
+        return out
+
+    # ---- the stages ----------------------------------------------------------------------
+    def _sample_and_check(
+        self,
+        jobs: list[_Job],
+        size: int,
+        call: _Call,
+        gen: torch.Generator,
+        clock: Clock,
+        reserve_ms: float,
+    ) -> None:
+        if jobs:
+            self._sample_stage(jobs, size, call, gen, clock)
+            for j in jobs:
+                self._check_stage(j, clock, reserve_ms)
+
+    def _call(self, n, sampler, steps, seed, fallback, refine, deadline_ms, anytime) -> _Call:
+        """The validated options of one call."""
         if sampler not in ("consistency", "diffusion"):
             raise ValueError(f"sampler must be 'consistency' or 'diffusion', got {sampler!r}")
         if sampler == "consistency" and self.consistency is None:
             raise ValueError("this is a diffusion checkpoint: use sampler='diffusion'")
-        if fallback not in (None, "rrtconnect"):
-            raise ValueError(f"fallback must be None or 'rrtconnect', got {fallback!r}")
-        n = self.eval_cfg.n_candidates if n_candidates is None else int(n_candidates)
+        if fallback is None:
+            fallback = self.planner_cfg.fallback if anytime else "none"
+        if fallback not in ("none", "rrtconnect"):
+            raise ValueError(f"fallback must be 'none' or 'rrtconnect', got {fallback!r}")
+        n = self.eval_cfg.n_candidates if n is None else int(n)
         if n < 1:
             raise ValueError(f"n_candidates must be >= 1, got {n}")
-        if not scenes:
-            return []
-        do_refine = self.refine_cfg.enabled if refine is None else bool(refine)
-        seed = int(seed) if seed is not None else self.eval_cfg.seed
+        if deadline_ms is None:
+            deadline_ms = self.planner_cfg.deadline_ms if anytime else 0.0
+        if deadline_ms < 0:
+            raise ValueError(f"deadline_ms must be >= 0 (0 = none), got {deadline_ms}")
+        first = min(self.planner_cfg.first_candidates, n) if anytime else n
+        refine_on = self.refine_cfg.enabled if refine is None else bool(refine)
+        return _Call(
+            n=n,
+            rounds=(first, n - first) if first < n else (n,),
+            sampler=sampler,
+            steps=self._timesteps(steps) if sampler == "consistency" else None,
+            seed=int(seed) if seed is not None else self.eval_cfg.seed,
+            fallback=fallback,
+            refine=refine_on,
+            deadline_ms=float(deadline_ms),
+            anytime=bool(anytime),
+            order=tuple(
+                st
+                for st in (self.planner_cfg.order if anytime else _EXHAUSTIVE_ORDER)
+                if (st != "refine" or refine_on) and (st != "fallback" or fallback != "none")
+            ),
+        )
+
+    def _goal_stage(self, scene: Scene, call: _Call, clock: Clock) -> _Job:
+        """Stage ``ik``: the start on the meshes (a bad one raises), the IK goal."""
+        job = _Job(scene=scene, sampler=call.sampler)
+        with clock.stage("ik", [job.timing]):
+            job.warnings = self.check_scene(scene)
+            job.ik = self.solve_goal_result(scene, call.seed, stop=clock.expired)
+        job.q_goal = job.ik.q if job.ik.success else None
+        return job
+
+    def _sample_stage(
+        self, jobs: list[_Job], size: int, call: _Call, gen: torch.Generator, clock: Clock
+    ) -> None:
+        """Stage ``sampling``: ``size`` more candidates for each of ``jobs``, one batched
+        sampler call (smoothing projection, exact start and inpainted goal)."""
         dev = self.device
-        t0 = time.perf_counter()
-        warnings = [self.check_scene(s) for s in scenes]
-        iks = [self.solve_goal_result(s, seed) for s in scenes]
-        goals = [ik.q for ik in iks]
-        t_ik = time.perf_counter() - t0
-        live = [i for i, g in enumerate(goals) if g is not None]
-        out: list[PlanResult | None] = [None] * len(scenes)
-        for i in set(range(len(scenes))) - set(live):
-            why = f"IK found no valid goal: {iks[i].detail}"
-            out[i] = self._failed(scenes[i], sampler, warnings[i] + [why])
-            out[i].failure = why
-        if live:
-            sub = [scenes[i] for i in live]
-            cond = Condition.from_scenes(sub, np.stack([goals[i] for i in live])).to(dev)
-            rep = cond.repeat(n)
-            cost = constraint_cost(self.collision, rep)
-            gen = torch.Generator(device=dev).manual_seed(seed)
+        with clock.stage("sampling", [j.timing for j in jobs]):
+            cond = Condition.from_scenes(
+                [j.scene for j in jobs], np.stack([j.q_goal for j in jobs])
+            ).to(dev)
+            cost = constraint_cost(self.collision, cond.repeat(size))
             stats: dict[str, float] = {}
             in_loop = self.smooth_cfg.modes if self.smooth_cfg.in_sampler else 0
-            t1 = time.perf_counter()
             opts = {"cost": cost, "generator": gen, "stats": stats, "smooth_modes": in_loop}
             opts["precision"] = self.eval_cfg.precision
-            if sampler == "consistency":
-                steps_ = self._timesteps(steps)
+            if call.sampler == "consistency":
                 res = sample(
-                    self.consistency, cond, n, guidance=self.cm_guidance, timesteps=steps_, **opts
+                    self.consistency,
+                    cond,
+                    size,
+                    guidance=self.cm_guidance,
+                    timesteps=call.steps,
+                    **opts,
                 )
             else:
-                res = sample(self.diffusion, cond, n, guidance=self.guidance, **opts)
-            q = res.trajectories.reshape(len(sub) * n, *res.trajectories.shape[2:])
+                res = sample(self.diffusion, cond, size, guidance=self.guidance, **opts)
+            q = res.trajectories.reshape(len(jobs) * size, *res.trajectories.shape[2:])
             q = smoothing_projection(q, self.smooth_cfg.modes)
-            t_sample = time.perf_counter() - t1
-            raw = q.double().cpu().numpy().reshape(len(sub), n, *q.shape[1:])
-            for j, i in enumerate(live):
-                self._fix_ends(raw[j], scenes[i], goals[i])
-            # refinement only where no sampled candidate passes (the learned prior first)
-            t2 = time.perf_counter()
-            first = [self._check(scenes[i], raw[j], False) for j, i in enumerate(live)]
-            t_check = time.perf_counter() - t2
-            need = [j for j, c in enumerate(first) if c.best_strict < 0] if do_refine else []
-            refined: dict[int, np.ndarray] = {}
-            t_refine = 0.0
-            if need:
-                t3 = time.perf_counter()
-                rows = torch.cat([torch.arange(j * n, (j + 1) * n) for j in need]).to(dev)
-                better = self._refine(q[rows], cost.subset(rows), len(need), n)
-                for k, j in enumerate(need):
-                    refined[j] = self._fix_ends(better[k], scenes[live[j]], goals[live[j]])
-                t_refine = time.perf_counter() - t3
-            for j, i in enumerate(live):
-                timing = {
-                    "ik": 1e3 * t_ik / len(scenes),
-                    "sampling": 1e3 * t_sample / len(sub),
-                    "guidance": 1e3 * stats.get("guidance_s", 0.0) / len(sub),
-                    "refinement": 1e3 * t_refine / len(sub),
-                    "first_checks": 1e3 * t_check / len(sub),
+            raw = q.double().cpu().numpy().reshape(len(jobs), size, *q.shape[1:])
+            for k, j in enumerate(jobs):
+                j.add(q[k * size : (k + 1) * size], self._fix_ends(raw[k], j.scene, j.q_goal))
+                j.timing["guidance"] = j.timing.get("guidance", 0.0) + 1e3 * stats.get(
+                    "guidance_s", 0.0
+                ) / len(jobs)
+
+    def _check_stage(self, job: _Job, clock: Clock, reserve_ms: float = 0.0) -> None:
+        """Stage ``checks``: strict checks of the job's unchecked candidates in selection
+        order, until the first pass (or the deadline)."""
+        with clock.stage("checks", [job.timing]):
+            job.selection = self._check(
+                job.scene,
+                job.cands,
+                False,
+                known_invalid=job.invalid,
+                stop=clock.test(reserve_ms),
+            )
+            job.invalid = job.selection.checked & ~job.selection.strict
+
+    def _refine_stage(
+        self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
+    ) -> None:
+        """Stage ``refinement`` for scenes with no passing candidate: the
+        ``refine.candidates`` lowest-cost candidates of each, refined together
+        (:func:`hatraj.planner.refinement.refine_trajectories`; the anytime call stops at
+        the deadline or when the cost stops improving), then checked again."""
+        cfg = self.refine_cfg
+        dev = self.device
+        with clock.stage("refinement", [j.timing for j in jobs]):
+            picks, qs = [], []
+            for j in jobs:
+                m = len(j.q)
+                cond = Condition.from_scenes([j.scene], j.q_goal[None]).to(dev)
+                with torch.no_grad():
+                    c = constraint_cost(self.collision, cond.repeat(m))(j.q)
+                k = m if cfg.candidates < 0 else min(cfg.candidates, m)
+                pick = torch.argsort(c)[:k]
+                picks.append(pick)
+                qs.append(j.q[pick])
+            cond = Condition.from_scenes(
+                [j.scene for j in jobs], np.stack([j.q_goal for j in jobs])
+            ).to(dev)
+            rows = torch.cat(
+                [torch.full((len(p),), i, dtype=torch.long) for i, p in enumerate(picks)]
+            ).to(dev)
+            cost = constraint_cost(self.collision, cond).subset(rows)
+            anytime = {}
+            if call.anytime:
+                anytime = {
+                    "stop": clock.test(reserve_ms),
+                    "patience": self.planner_cfg.refine_patience,
+                    "min_improvement": self.planner_cfg.refine_min_improvement,
                 }
-                r = self._select(
-                    scenes[i],
-                    goals[i],
-                    refined.get(j, raw[j]),
-                    timing,
-                    fallback,
-                    sampler,
-                    full_check,
-                    raw[j] if (full_check and do_refine) else None,
-                    None if j in refined else first[j],
-                )
-                r.warnings = warnings[i] + r.warnings
-                if timed and r.trajectory is not None:
-                    self._time(r, scenes[i], rate_hz)
-                out[i] = r
-        return [r for r in out if r is not None]
+            better = refine_trajectories(
+                torch.cat(qs), cost, cfg, fixed_goal=bool(self.diffusion.inpaint_goal), **anytime
+            )
+            start = 0
+            for j, pick in zip(jobs, picks):
+                new = better[start : start + len(pick)].double().cpu().numpy()
+                start += len(pick)
+                j.unrefined = j.cands.copy()
+                idx = pick.cpu().numpy()
+                j.cands[idx] = self._fix_ends(new, j.scene, j.q_goal)
+                j.q = j.q.clone()
+                j.q[pick] = better[start - len(pick) : start].to(j.q.dtype)
+                j.invalid[idx] = False
+                j.refined = True
+        for j in jobs:
+            self._check_stage(j, clock, reserve_ms)
+
+    def _fallback_stage(self, job: _Job, clock: Clock) -> None:
+        """Stage ``fallback``: OMPL RRTConnect + shortcut from the start to the IK goal on the
+        compiled checks (within the time left), resampled to T waypoints; its projections on
+        ``planner.fallback_modes`` sine modes and the path itself are the new candidates
+        (checked like the sampled ones: the smoothest valid one is kept)."""
+        from hatraj.data.ompl_planning import plan_path, seed_ompl
+        from hatraj.data.trajectory import resample_path
+
+        gen = self.gen_cfg
+        with clock.stage("fallback", [job.timing]):
+            if not self._ompl_seeded:
+                seed_ompl(self.eval_cfg.seed)
+                self._ompl_seeded = True
+            q0, qg = np.asarray(job.scene.q_start, float), job.q_goal
+            a, b = (qg, q0) if gen.plan_reversed else (q0, qg)
+            res = plan_path(
+                self.collision,
+                job.scene.capsules,
+                a,
+                b,
+                "rrtconnect",
+                max_iterations=self.eval_cfg.rrtconnect_iterations,
+                range_=0.0,
+                goal_bias=gen.goal_bias,
+                shortcut=True,
+                smooth_bspline=False,
+                stop_at_first=True,
+                time_limit_s=clock.left_s() if clock.bounded else None,
+            )
+            if res.path is None:
+                job.fallback_failure = f"RRTConnect found no path ({res.reason})"
+                return
+            path = res.path[::-1] if gen.plan_reversed else res.path
+            raw = resample_path(path, gen.horizon, gen.resample)
+            raw[0], raw[-1] = q0, qg
+            # the path low-passed in its lowest sine modes (smooth, as the sampled
+            # candidates are), the shortcut path itself last: checked smoothest first
+            q = torch.as_tensor(raw, dtype=torch.float64)[None]
+            cands = [
+                smoothing_projection(q, m)[0].numpy() for m in self.planner_cfg.fallback_modes
+            ]
+            cands.append(raw)
+            fb = np.stack(cands)
+            chk = self._check(job.scene, fb, False, stop=clock.test())
+        if chk.best_strict >= 0:
+            job.use_fallback(fb, chk)
+
+    def _result(self, job: _Job, call: _Call, clock: Clock, full_check: bool) -> PlanResult:
+        """Selection: the chosen candidate, its clearance on the meshes, the failure."""
+        scene = job.scene
+        if job.q_goal is None:
+            why = f"IK found no valid goal: {job.ik.detail}"
+            r = self._failed(scene, call.sampler, job.warnings + [why])
+            r.failure = why
+            r.timing_ms = dict(job.timing)
+            return r
+        if job.selection is None:  # the deadline came before any candidate was sampled
+            job.cands = np.zeros((0, self.diffusion.horizon, 6))
+            job.selection = self._check(scene, job.cands, False)
+        chk, cands = job.selection, job.cands
+        best = chk.best_strict
+        cut = bool(clock.cut) and best < 0
+        t_full = 0.0
+        before = None
+        if full_check:  # every candidate, for pass rates (not part of the call's time)
+            t = time.perf_counter()
+            full = self._check(scene, cands, True)
+            if not cut and (full.best_strict != best or full.best_paper != chk.best_paper):
+                raise AssertionError("early-exit selection differs from the exhaustive one")
+            chk = full
+            if call.refine and not job.fallback_used:
+                before = self._check(scene, job.unrefined, True) if job.refined else full
+            t_full = time.perf_counter() - t
+        sel = best if best >= 0 else chk.best_paper
+        traj = cands[best] if best >= 0 else None
+        rejected = cands[sel] if best < 0 and sel >= 0 else None
+        failure = ""
+        warnings = list(job.warnings)
+        clearance = float("nan")
+        with clock.stage("checks", [job.timing]):
+            if traj is not None:  # reported with the plan: part of the call's checks
+                dense = self.collision.densify(traj[None])[0]
+                clearance = path_clearance(self.collision, dense, scene.capsules)
+            else:
+                failure = self._failure(scene, chk, rejected)
+                if cut and chk.n == 0:
+                    failure = (
+                        f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
+                        "before any candidate was sampled"
+                    )
+                elif cut:
+                    failure = (
+                        f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
+                        f"with no strictly valid candidate yet; {failure}"
+                    )
+                if job.fallback_failure:
+                    failure += f"; fallback: {job.fallback_failure}"
+        if cut:
+            warnings.append(f"deadline of {call.deadline_ms:.0f} ms reached in {clock.cut}")
+        timing = dict(job.timing)
+        timing["checks_full"] = 1e3 * t_full
+        return PlanResult(
+            scene_id=scene.scene_id,
+            trajectory=traj,
+            dt=self.dt,
+            success=bool(chk.best_paper >= 0),
+            success_strict=bool(best >= 0),
+            position_error_m=float(chk.pos_err[sel]) if sel >= 0 else float("nan"),
+            orientation_error_deg=math.degrees(float(chk.ang_err[sel]))
+            if sel >= 0
+            else float("nan"),
+            min_clearance_m=clearance,
+            manipulability=float(chk.manip[sel]) if sel >= 0 else float("nan"),
+            n_valid_candidates=int(chk.strict.sum()),
+            timing_ms=timing,
+            fallback_used=job.fallback_used,
+            sampler="rrtconnect" if job.fallback_used else call.sampler,
+            q_goal=job.q_goal,
+            selection=chk,
+            selection_unrefined=before,
+            warnings=warnings,
+            rejected_trajectory=rejected,
+            failure=failure,
+        )
 
     def _time(self, r: PlanResult, scene: Scene, rate_hz: float | None) -> None:
         """``r.motion``: the selected trajectory timed within ``execution``'s limits
         (:func:`hatraj.execution.timed_motion`: with the speed-and-separation bound, the
         executed positions checked again); when no timing passes, the plan fails."""
-        t0 = time.perf_counter()
         motion, why = timed_motion(
             self.collision, r.trajectory, scene.capsules, self.exec_cfg, rate_hz
         )
-        r.timing_ms["time_law"] = 1e3 * (time.perf_counter() - t0)
-        r.timing_ms["total"] += r.timing_ms["time_law"]
         if motion is None:
             r.rejected_trajectory, r.trajectory = r.trajectory, None
             r.success_strict = False
             r.failure = f"time law: {why}"
             return
         r.motion = motion
-
-    def _refine(self, q: torch.Tensor, cost, S: int, n: int) -> np.ndarray:
-        """Refine the ``refine.candidates`` lowest-cost candidates of each scene
-        (``q [S * n, T, 6]``); returns all candidates ``[S, n, T, 6]`` (float64)."""
-        cfg = self.refine_cfg
-        with torch.no_grad():
-            c = cost(q).reshape(S, n)
-        k = n if cfg.candidates < 0 else min(cfg.candidates, n)
-        pick = torch.argsort(c, dim=1)[:, :k]  # [S, k]
-        flat = (pick + torch.arange(S, device=q.device)[:, None] * n).reshape(-1)
-        sub_cost = cost.subset(flat)
-        fixed_goal = bool(self.diffusion.inpaint_goal)
-        better = refine_trajectories(q[flat], sub_cost, cfg, fixed_goal=fixed_goal)
-        out = q.detach().clone()
-        out[flat] = better.to(out.dtype)
-        return out.double().cpu().numpy().reshape(S, n, *q.shape[1:])
 
     def _failed(self, scene: Scene, sampler: str, warnings: list[str]) -> PlanResult:
         nan = float("nan")
@@ -421,95 +712,6 @@ class Planner:
             None,
             None,
             warnings,
-        )
-
-    def _select(
-        self,
-        scene: Scene,
-        q_goal: np.ndarray,
-        cands: np.ndarray,
-        timing: dict[str, float],
-        fallback: str | None,
-        sampler: str,
-        full_check: bool,
-        unrefined: np.ndarray | None,
-        checked: Selection | None = None,
-    ) -> PlanResult:
-        t0 = time.perf_counter()
-        # what a user call costs: early exit (already done when the candidates are unrefined)
-        chk = checked if checked is not None else self._check(scene, cands, False)
-        t1 = time.perf_counter()
-        if full_check:  # every candidate, for pass rates (not part of the call's time)
-            full = self._check(scene, cands, True)
-            if full.best_strict != chk.best_strict or full.best_paper != chk.best_paper:
-                raise AssertionError("early-exit selection differs from the exhaustive one")
-            chk = full
-        best = chk.best_strict
-        used = False
-        t_fb = 0.0
-        t_full = time.perf_counter() - t1
-        if best < 0 and fallback == "rrtconnect":
-            t2 = time.perf_counter()
-            if self._fallback is None:
-                from hatraj.data.ompl_planning import seed_ompl
-
-                seed_ompl(self.eval_cfg.seed)
-                self._fallback = baseline_planner(
-                    "rrtconnect",
-                    self.collision,
-                    self.ik_cfg,
-                    self.gen_cfg,
-                    self.eval_cfg.rrtconnect_iterations,
-                    self.eval_cfg.seed,
-                )
-            fb = self._fallback(scene)
-            t_fb = time.perf_counter() - t2
-            if len(fb):
-                fchk = self._check(scene, fb, full_check)
-                if fchk.best_strict >= 0:
-                    cands, chk, best, used = fb, fchk, fchk.best_strict, True
-        sel = best if best >= 0 else chk.best_paper
-        traj = cands[best] if best >= 0 else None
-        rejected = cands[sel] if best < 0 and sel >= 0 else None
-        failure = "" if best >= 0 else self._failure(scene, chk, rejected)
-        clearance = float("nan")
-        t3 = time.perf_counter()
-        if traj is not None:  # reported with the plan: part of the call's checks
-            dense = self.collision.densify(traj[None])[0]
-            clearance = path_clearance(self.collision, dense, scene.capsules)
-        t_clear = time.perf_counter() - t3
-        timing = dict(timing)
-        timing["checks"] = 1e3 * (t1 - t0 + t_clear) + timing.pop("first_checks", 0.0)
-        timing["checks_full"] = 1e3 * t_full
-        timing["fallback"] = 1e3 * t_fb
-        timing["total"] = (
-            sum(timing[k] for k in ("ik", "sampling", "refinement", "checks"))
-            + (timing["fallback"])
-        )
-        before = None
-        if unrefined is not None:
-            before = chk if checked is not None else self._check(scene, unrefined, True)
-        return PlanResult(
-            scene_id=scene.scene_id,
-            trajectory=traj,
-            dt=self.dt,
-            success=bool(chk.best_paper >= 0),
-            success_strict=bool(best >= 0),
-            position_error_m=float(chk.pos_err[sel]) if sel >= 0 else float("nan"),
-            orientation_error_deg=math.degrees(float(chk.ang_err[sel]))
-            if sel >= 0
-            else float("nan"),
-            min_clearance_m=clearance,
-            manipulability=float(chk.manip[sel]) if sel >= 0 else float("nan"),
-            n_valid_candidates=int(chk.strict.sum()),
-            timing_ms=timing,
-            fallback_used=used,
-            sampler="rrtconnect" if used else sampler,
-            q_goal=q_goal,
-            selection=chk,
-            selection_unrefined=before,
-            rejected_trajectory=rejected,
-            failure=failure,
         )
 
     def _failure(self, scene: Scene, chk: Selection, rejected: np.ndarray | None) -> str:
@@ -552,7 +754,14 @@ class Planner:
             cands[:, -1] = q_goal
         return cands
 
-    def _check(self, scene: Scene, cands: np.ndarray, full: bool) -> Selection:
+    def _check(
+        self,
+        scene: Scene,
+        cands: np.ndarray,
+        full: bool,
+        known_invalid: np.ndarray | None = None,
+        stop=None,
+    ) -> Selection:
         return check_and_select(
             self.collision,
             scene.q_start,
@@ -563,4 +772,6 @@ class Planner:
             self.eval_cfg,
             self.dt,
             full=full,
+            known_invalid=known_invalid,
+            stop=stop,
         )

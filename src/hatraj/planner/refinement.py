@@ -16,6 +16,7 @@ kink (the covariant-gradient idea of CHOMP, truncated). Shapes: ``q [B, T, 6]`` 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import torch
 
@@ -51,7 +52,15 @@ def upsample(q: torch.Tensor, factor: int) -> torch.Tensor:
 
 
 def refine_trajectories(
-    q: torch.Tensor, cost: CostFn, cfg: RefineConfig, fixed_goal: bool = True
+    q: torch.Tensor,
+    cost: CostFn,
+    cfg: RefineConfig,
+    fixed_goal: bool = True,
+    *,
+    iterations: int | None = None,
+    stop: Callable[[], bool] | None = None,
+    patience: int = 0,
+    min_improvement: float = 0.0,
 ) -> torch.Tensor:
     """Refined copies of ``q [B, T, 6]`` (rad): at most ``cfg.iterations`` L-BFGS iterations
     (initial step ``cfg.lr``, strong-Wolfe line search) on
@@ -59,10 +68,17 @@ def refine_trajectories(
     + jerk_weight * third_difference_cost(q)``; waypoint 0
     (and the last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi]. The free
     variables are the interior waypoints (``cfg.modes`` 0, or ``>= T - 2``) or the
-    coefficients of a correction in the lowest ``cfg.modes`` sine modes."""
+    coefficients of a correction in the lowest ``cfg.modes`` sine modes.
+
+    Anytime use (the planner's deadline): ``iterations`` overrides ``cfg.iterations``; with
+    ``stop`` (a deadline test) or ``patience`` the iterations run one at a time, ending when
+    ``stop()`` is true or after ``patience`` iterations whose total objective fell by less
+    than ``min_improvement`` (relative) below the best so far. Without them, one L-BFGS call
+    of all the iterations (the same iterates)."""
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
-    if cfg.iterations == 0 or len(q) == 0:
+    n_iter = cfg.iterations if iterations is None else int(iterations)
+    if n_iter == 0 or len(q) == 0:
         return q.clone()
     T = q.shape[1]
     base = q.detach()
@@ -84,9 +100,9 @@ def refine_trajectories(
             return torch.cat([base[:, :1], full[:, 1:].clamp(-math.pi, math.pi)], dim=1)
 
     else:
-        stop = T - 1 if fixed_goal else T
-        head, tail = base[:, :1], base[:, stop:]
-        inner_wp = base[:, 1:stop].clone().requires_grad_(True)
+        last = T - 1 if fixed_goal else T
+        head, tail = base[:, :1], base[:, last:]
+        inner_wp = base[:, 1:last].clone().requires_grad_(True)
         variables = [inner_wp]
 
         def compose() -> torch.Tensor:
@@ -95,8 +111,9 @@ def refine_trajectories(
     # L-BFGS with a strong-Wolfe line search: the objective never goes up, whatever the
     # scale of C's gradient (Adam's per-coordinate normalisation turns tiny gradients into
     # full-size random steps and roughens smooth inputs)
+    stepwise = stop is not None or patience > 0
     opt = torch.optim.LBFGS(
-        variables, lr=cfg.lr, max_iter=cfg.iterations, line_search_fn="strong_wolfe"
+        variables, lr=cfg.lr, max_iter=1 if stepwise else n_iter, line_search_fn="strong_wolfe"
     )
 
     def closure() -> torch.Tensor:
@@ -111,6 +128,17 @@ def refine_trajectories(
         return loss
 
     with torch.enable_grad():
-        opt.step(closure)
+        if not stepwise:
+            opt.step(closure)
+        else:
+            best, stale = math.inf, 0
+            for _ in range(n_iter):
+                loss = float(opt.step(closure).detach())
+                if loss < best * (1.0 - min_improvement) or best == math.inf:
+                    best, stale = min(best, loss), 0
+                else:
+                    stale += 1
+                if (patience > 0 and stale >= patience) or (stop is not None and stop()):
+                    break
     with torch.no_grad():
         return compose().detach()

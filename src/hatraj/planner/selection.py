@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 
@@ -71,8 +72,14 @@ def check_and_select(
     cfg: EvaluateConfig,
     dt: float,
     full: bool = False,
+    known_invalid: np.ndarray | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> Selection:
-    """Checks and selection for candidates ``cands [n, T, 6]`` (rad) of one scene."""
+    """Checks and selection for candidates ``cands [n, T, 6]`` (rad) of one scene.
+
+    ``known_invalid [n]``: candidates already found strictly invalid (not checked again);
+    ``stop``: a deadline test before each strict check after the first (the early-exit
+    search then ends there: ``checked`` says how far it got)."""
     cands = np.asarray(cands, dtype=float)
     n = len(cands)
     if n == 0:
@@ -91,15 +98,21 @@ def check_and_select(
     checked = np.zeros(n, bool)
     if full:
         idx = np.nonzero(pre)[0]
-        strict[idx] = collision.trajectories_verdict(cands[idx], obstacles) < 0
+        strict[idx] = collision.trajectories_verdict(cands[idx], obstacles, first=False) < 0
         checked[:] = True
     else:
         checked[~pre] = True
+        if known_invalid is not None:
+            checked[np.asarray(known_invalid, bool)] = True
+        first = True
         for i in order:
-            if not pre[i]:
+            if checked[i]:
                 continue
+            if not first and stop is not None and stop():
+                break
+            first = False
             checked[i] = True
-            if collision.trajectories_verdict(cands[i : i + 1], obstacles)[0] < 0:
+            if collision.trajectories_verdict(cands[i : i + 1], obstacles, first=False)[0] < 0:
                 strict[i] = True
                 break
     best_paper = next((int(i) for i in order if paper[i]), -1)
@@ -143,11 +156,8 @@ def path_clearance(
     below = max(cfg.cost_margin, cfg.clearance) if below is None else float(below)
     obs = None if obstacles is None else np.asarray(obstacles, float)
     has_obs = obs is not None and len(obs) > 0
-    d = collision.distances(q, obs if has_obs else None)
-    parts = [d.self.min(-1), d.floor.min(-1)]
-    if d.env.shape[-1]:
-        parts.append(d.env.reshape(len(q), -1).min(-1))
-    lower = np.minimum.reduce(parts)  # [M] capsule lower bound of each configuration
+    # compiled capsule lower bound of each configuration [M]
+    _, lower = collision.fast.lower_bounds(q, obs if has_obs else None, fine_below=below)
     best = math.inf  # smallest mesh distance found below ``below``
     order = np.argsort(lower, kind="stable")
     for c in range(0, len(order), _CLEARANCE_CHUNK):
@@ -156,8 +166,7 @@ def path_clearance(
         idx = idx[lower[idx] < tol]
         if not len(idx):
             break  # sorted: no later configuration can undercut ``tol`` either
-        sub = type(d)(env=d.env[idx], self=d.self[idx], floor=d.floor[idx])
-        dist = collision.exact.check(q[idx], obs, clearance=tol, capsule_distances=sub).distance
+        dist = collision.exact.check(q[idx], obs, clearance=tol).distance
         best = min(best, float(dist.min()))
     if best < below:
         return best

@@ -47,6 +47,9 @@ _LIFT_JOINT = 2  # the upper arm's joint (shoulder lift): its table distance is 
 REASONS = ("joint_limits", "environment", "self", "floor")
 _PATH_CHUNK = 8  # near misses along a path re-decided on the meshes this many at a time
 _VERDICT_CHUNK = 48  # configurations of a dense path checked on the meshes at a time
+_MESH_BIG = 1e3  # the mesh checker's distance of a configuration with no pair measured
+_CLOSEST_CHUNK = 8  # configurations measured at a time, closest first (validity only)
+_SUBSAMPLE = 8  # every this many configurations of a dense path looked at first (validity)
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -410,6 +413,11 @@ class CollisionModel:
         p2 = (R * const(c.p2, q)[:, None, :]).sum(-1) + o
         return p1, p2
 
+    def coarse_capsules_world(self, q: Array) -> tuple[Array, Array]:
+        """World endpoints ``(p1, p2)``, each ``[..., L, 3]``, of each link's single
+        mesh-enclosing (broad-phase) capsule at q (radii ``caps.coarse_radius``)."""
+        return self._coarse_world(q, forward_kinematics(self.chain, q))
+
     def robot_capsule_features(self, q: Array) -> Array:
         """Robot capsules as 7-D features ``[..., C, 7]`` (for plots and exports)."""
         m = xp(q)
@@ -690,7 +698,7 @@ class CollisionModel:
         return MeshChecker(self)
 
     def trajectories_verdict(
-        self, trajs: np.ndarray, obstacles: np.ndarray | None = None
+        self, trajs: np.ndarray, obstacles: np.ndarray | None = None, first: bool = True
     ) -> np.ndarray:
         """Strict verdict for each of ``trajs [B, T, 6]`` -> ``[B]`` int: index into
         :data:`REASONS` of the first failure along the dense interpolation, or -1 (valid).
@@ -699,7 +707,10 @@ class CollisionModel:
         and the trajectory may start inside the clearance margin: a leading run of
         configurations that are collision-free (mesh distance > 0) but closer than the
         clearance is accepted, provided the trajectory then leaves the margin and never
-        re-enters it. Without it, the capsules decide at the full clearance everywhere."""
+        re-enters it. Without it, the capsules decide at the full clearance everywhere.
+        ``first=False``: the same valid / invalid verdict, but an invalid trajectory may
+        report a failure other than its first (the meshes measure the configurations the
+        capsules find closest first, so an invalid path is usually found at once)."""
         trajs = np.asarray(trajs, dtype=float)
         if trajs.ndim != 3 or trajs.shape[-1] != DOF:
             raise ValueError(f"trajs must be [B, T, {DOF}], got {trajs.shape}")
@@ -713,34 +724,79 @@ class CollisionModel:
                 bad = np.nonzero(r >= 0)[0]
                 out[b] = r[bad[0]] if len(bad) else -1
                 continue
-            out[b] = self._exact_path_verdict(dense, obstacles)
+            out[b] = self._exact_path_verdict(dense, obstacles, first)
         return out
 
-    def _exact_path_verdict(self, dense: np.ndarray, obstacles: np.ndarray | None) -> int:
+    def _exact_path_verdict(
+        self, dense: np.ndarray, obstacles: np.ndarray | None, first: bool = True
+    ) -> int:
         """The meshes' verdict on the configurations ``dense [M, 6]`` of one path, in order,
         :data:`_VERDICT_CHUNK` at a time, stopping at the first certain failure (the same
-        verdict as checking all of them: each configuration's mesh verdict is its own)."""
+        verdict as checking all of them: each configuration's mesh verdict is its own).
+
+        The compiled capsule verdicts (:attr:`fast`) go first: a configuration the capsules
+        clear is mesh-valid (they enclose the meshes), so only the capsule failures are
+        measured on the meshes. ``first=False`` with a start the capsules clear (no margin
+        run to accept): those configurations are measured closest first, any failure ends."""
+        obs = None if obstacles is None else np.asarray(obstacles, float)
+        if obs is not None and obs.ndim != 2:
+            raise ValueError(f"obstacles must be [N, 7] for a path, got {obs.shape}")
+        if not first:
+            # a quick look first: the closest of every _SUBSAMPLE-th configuration on the
+            # meshes (an invalid path usually fails there), then every configuration
+            sub = np.arange(0, len(dense), _SUBSAMPLE)
+            capsule_reason, low = self.fast.lower_bounds(dense[sub], obs)
+            if capsule_reason[0] < 0:
+                if (capsule_reason == 0).any():
+                    return 0
+                rows = np.nonzero(capsule_reason > 0)[0]
+                rows = sub[rows[np.argsort(low[rows], kind="stable")][:_CLOSEST_CHUNK]]
+                if len(rows):
+                    v = self.exact.check(dense[rows], obs)
+                    bad = np.nonzero(v.reason >= 0)[0]
+                    if len(bad):
+                        return int(v.reason[bad[0]])
+            capsule_reason, low = self.fast.lower_bounds(dense, obs)
+            if capsule_reason[0] < 0:
+                if (capsule_reason == 0).any():
+                    return 0
+                rows = np.nonzero(capsule_reason > 0)[0]
+                rows = rows[np.argsort(low[rows], kind="stable")]
+                for c in range(0, len(rows), _CLOSEST_CHUNK):
+                    v = self.exact.check(dense[rows[c : c + _CLOSEST_CHUNK]], obs)
+                    bad = np.nonzero(v.reason >= 0)[0]
+                    if len(bad):
+                        return int(v.reason[bad[0]])
+                return -1
+        else:
+            capsule_reason, _ = self.fast.reasons(dense, obs)
         left = False  # has the path left the clearance margin yet?
         first_reason = -1  # reason of configuration 0 while the path has not left it
         for c in range(0, len(dense), _VERDICT_CHUNK):
-            v = self.exact.check(dense[c : c + _VERDICT_CHUNK], obstacles)
-            bad = v.reason >= 0
+            cr = capsule_reason[c : c + _VERDICT_CHUNK]
+            reason = np.where(cr == 0, 0, -1)
+            distance = np.full(len(cr), _MESH_BIG)
+            rows = np.nonzero(cr > 0)[0]
+            if len(rows):
+                v = self.exact.check(dense[c : c + _VERDICT_CHUNK][rows], obs)
+                reason[rows], distance[rows] = v.reason, v.distance
+            bad = reason >= 0
             if not left:
                 clear = np.nonzero(~bad)[0]
                 end = clear[0] if len(clear) else len(bad)
                 if c == 0 and end > 0:
-                    first_reason = int(v.reason[0])
+                    first_reason = int(reason[0])
                 # leading margin run: collision-free and not a joint-limit failure
-                lead_bad = np.nonzero(~((v.reason[:end] > 0) & (v.distance[:end] > 0.0)))[0]
+                lead_bad = np.nonzero(~((reason[:end] > 0) & (distance[:end] > 0.0)))[0]
                 if len(lead_bad):
-                    return int(v.reason[lead_bad[0]])
+                    return int(reason[lead_bad[0]])
                 if not len(clear):
                     continue
                 left = True
                 bad[:end] = False
             idx = np.nonzero(bad)[0]
             if len(idx):
-                return int(v.reason[idx[0]])
+                return int(reason[idx[0]])
         return -1 if left else first_reason
 
     # ---- differentiable constraint cost (torch or numpy) -----------------------------

@@ -134,14 +134,18 @@ def _reasons(
     lift,
     obstacles,
     tol,
+    fine_below,
     band,
     first_only,
     reason,
     near,
+    low_out,
 ) -> int:
-    """Fill ``reason [M]`` (-1 valid, else index into REASONS) and ``near [M]`` for the
-    configurations ``qs [M, 6]``; with ``first_only`` stop after the first configuration
-    that fails for certain (not a near miss) and return its index (else ``M``)."""
+    """Fill ``reason [M]`` (-1 valid, else index into REASONS), ``near [M]`` and
+    ``low_out [M]`` (the smallest capsule lower bound, m) for the configurations
+    ``qs [M, 6]``; a link pair's fitted capsules are measured where its broad-phase distance
+    is below ``fine_below`` (>= ``tol``). With ``first_only`` stop after the first
+    configuration that fails for certain (not a near miss) and return its index (else ``M``)."""
     nC, nL, nO = p1.shape[0], cp1.shape[0], obstacles.shape[0]
     rot = np.empty((7, 3, 3))
     pos = np.empty((7, 3))
@@ -156,6 +160,7 @@ def _reasons(
     for m in range(qs.shape[0]):
         reason[m] = -1
         near[m] = False
+        low_out[m] = np.inf
     for m in range(qs.shape[0]):
         q = qs[m]
         lim = False
@@ -183,7 +188,7 @@ def _reasons(
         for ci in range(nC):
             for n in range(nO):
                 d = coarse_env[link[ci], n]
-                if d < tol:
+                if d < fine_below:
                     fine = (
                         _segment_distance(w1[ci], w2[ci], obstacles[n, 0:3], obstacles[n, 3:6])
                         - radius[ci]
@@ -203,7 +208,7 @@ def _reasons(
             )
         for k in range(sp_i.shape[0]):
             d = coarse_self[sp_lp[k]]
-            if d < tol:
+            if d < fine_below:
                 fine = _segment_distance(w1[sp_i[k]], w2[sp_i[k]], w1[sp_j[k]], w2[sp_j[k]])
                 d = max(fine - r_self[k], d)
                 if d < tol:
@@ -242,9 +247,108 @@ def _reasons(
         elif flr:
             reason[m] = 3
         near[m] = reason[m] > 0 and low >= tol - band and not exact_fail
+        low_out[m] = low
         if first_only and reason[m] >= 0 and not near[m]:
             return m
     return qs.shape[0]
+
+
+@njit(cache=True)
+def _distances(
+    qs,
+    lower,
+    upper,
+    A,
+    B,
+    C,
+    p0,
+    joint,
+    p1,
+    p2,
+    radius,
+    link,
+    exact_env,
+    cjoint,
+    cp1,
+    cp2,
+    cradius,
+    cpairs,
+    sp_i,
+    sp_j,
+    sp_lp,
+    r_self,
+    floor_p1,
+    floor_p2,
+    r_floor,
+    exact_floor,
+    lift,
+    obstacles,
+    thr,
+    env_out,
+    self_out,
+    floor_out,
+) -> None:
+    """The capsule model's :class:`Distances` of ``qs [M, 6]`` into ``env_out [M, C, N]``,
+    ``self_out [M, P]``, ``floor_out [M, F]``: the scalar port of
+    :meth:`hatraj.robot.collision.CollisionModel.distances` (broad phase, then the fitted
+    capsules of the pairs whose broad-phase distance is below ``thr``; the larger bound)."""
+    nC, nL, nO = p1.shape[0], cp1.shape[0], obstacles.shape[0]
+    rot = np.empty((7, 3, 3))
+    pos = np.empty((7, 3))
+    w1 = np.empty((nC, 3))
+    w2 = np.empty((nC, 3))
+    c1 = np.empty((nL, 3))
+    c2 = np.empty((nL, 3))
+    coarse_env = np.empty((nL, nO))
+    coarse_self = np.empty(cpairs.shape[0])
+    G = lift.shape[0] - 1
+    nF1 = floor_p1.shape[0]
+    nF2 = floor_p2.shape[0]
+    for m in range(qs.shape[0]):
+        q = qs[m]
+        _frames(q, A, B, C, p0, rot, pos)
+        _place(rot, pos, joint, p1, w1)
+        _place(rot, pos, joint, p2, w2)
+        _place(rot, pos, cjoint, cp1, c1)
+        _place(rot, pos, cjoint, cp2, c2)
+        for li in range(nL):
+            for n in range(nO):
+                coarse_env[li, n] = (
+                    _segment_distance(c1[li], c2[li], obstacles[n, 0:3], obstacles[n, 3:6])
+                    - cradius[li]
+                    - obstacles[n, 6]
+                )
+        for ci in range(nC):
+            for n in range(nO):
+                d = coarse_env[link[ci], n]
+                if d < thr:
+                    fine = (
+                        _segment_distance(w1[ci], w2[ci], obstacles[n, 0:3], obstacles[n, 3:6])
+                        - radius[ci]
+                        - obstacles[n, 6]
+                    )
+                    d = max(fine, d)
+                env_out[m, ci, n] = d
+        for k in range(cpairs.shape[0]):
+            a, b = cpairs[k, 0], cpairs[k, 1]
+            coarse_self[k] = (
+                _segment_distance(c1[a], c2[a], c1[b], c2[b]) - cradius[a] - cradius[b]
+            )
+        for k in range(sp_i.shape[0]):
+            d = coarse_self[sp_lp[k]]
+            if d < thr:
+                fine = _segment_distance(w1[sp_i[k]], w2[sp_i[k]], w1[sp_j[k]], w2[sp_j[k]])
+                d = max(fine - r_self[k], d)
+            self_out[m, k] = d
+        for k in range(nF1):
+            floor_out[m, k] = w1[floor_p1[k], 2] - r_floor[k]
+        for k in range(nF2):
+            floor_out[m, nF1 + k] = w2[floor_p2[k], 2] - r_floor[nF1 + k]
+        u = (min(max(q[1], -math.pi), math.pi) + math.pi) * (G / (2 * math.pi))
+        i0 = min(max(math.floor(u), 0.0), G - 1.0)
+        w = u - i0
+        i = int(i0)
+        floor_out[m, nF1 + nF2] = lift[i] * (1 - w) + lift[i + 1] * w
 
 
 def _f64(a) -> np.ndarray:
@@ -291,6 +395,9 @@ class FastCheck:
             _f64(c.lift_floor),
         )
         self._no_obstacles = np.zeros((0, 7))
+        self._n_caps = len(c.radius)
+        self._n_self = len(collision._sp_i)
+        self._n_floor = len(collision._floor_p1) + len(collision._floor_p2) + 1
 
     def reasons(
         self, q: np.ndarray, obstacles: np.ndarray | None = None, first_only: bool = False
@@ -298,13 +405,43 @@ class FastCheck:
         """``(reason [M], near [M])`` for ``q [M, 6]`` against one obstacle set ``[N, 7]``;
         with ``first_only`` the configurations after the first certain failure are not
         checked and get its reason (conservative: never "valid" unchecked)."""
+        reason, near, _ = self._run(q, obstacles, first_only, self.clearance)
+        return reason, near
+
+    def lower_bounds(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None, fine_below: float = 0.0
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """``(reason [M], low [M])``: the verdicts and each configuration's smallest capsule
+        distance (m; a lower bound of its mesh distance over every checked pair), with the
+        fitted capsules measured wherever the broad phase is below ``max(fine_below,
+        clearance)`` (the numpy :meth:`CollisionModel.distances` with that threshold)."""
+        reason, _, low = self._run(q, obstacles, False, max(float(fine_below), self.clearance))
+        return reason, low
+
+    def distances(self, q: np.ndarray, obstacles: np.ndarray | None, threshold: float):
+        """``(env [M, C, N], self [M, P], floor [M, F])`` of ``q [M, 6]`` against one
+        obstacle set ``[N, 7]`` (or none: ``env [M, C, 0]``): the values of
+        :meth:`CollisionModel.distances` with that ``threshold``, compiled."""
+        qs = _f64(q).reshape(-1, 6)
+        obs = self._no_obstacles if obstacles is None else _f64(obstacles).reshape(-1, 7)
+        M = len(qs)
+        env = np.empty((M, self._n_caps, len(obs)))
+        slf = np.empty((M, self._n_self))
+        flr = np.empty((M, self._n_floor))
+        _distances(qs, *self._static, obs, float(threshold), env, slf, flr)
+        return env, slf, flr
+
+    def _run(self, q, obstacles, first_only: bool, fine_below: float):
         qs = _f64(q).reshape(-1, 6)
         obs = self._no_obstacles if obstacles is None else _f64(obstacles).reshape(-1, 7)
         reason = np.empty(len(qs), dtype=np.int64)
         near = np.empty(len(qs), dtype=np.bool_)
-        band = self.band
-        stop = _reasons(qs, *self._static, obs, self.clearance, band, first_only, reason, near)
+        low = np.empty(len(qs), dtype=np.float64)
+        stop = _reasons(
+            qs, *self._static, obs, self.clearance, fine_below, self.band, first_only,
+            reason, near, low,
+        )  # fmt: skip
         if stop < len(qs) - 1:
             reason[stop + 1 :] = reason[stop]
             near[stop + 1 :] = False
-        return reason, near
+        return reason, near, low

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Callable
 
 import numpy as np
 from numba import njit
@@ -267,10 +268,12 @@ def solve_ik(
     cfg: IKConfig,
     rng: np.random.Generator,
     obstacles: np.ndarray | None = None,
+    stop: Callable[[], bool] | None = None,
 ) -> IKResult:
     """Max-manipulability valid IK solution of the EE goal pose (position [3] m, rotation
     [3, 3]) among ``cfg.attempts`` random restarts (then ``cfg.retry_attempts`` more, with
-    ``cfg.retry_max_iters``, when none is valid); obstacles ``[N, 7]``."""
+    ``cfg.retry_max_iters``, when none is valid and ``stop()``, a deadline, is not yet
+    true); obstacles ``[N, 7]``."""
     goal_pos = np.asarray(goal_pos, dtype=float)
     goal_rot = np.asarray(goal_rot, dtype=float)
     batches = [(cfg.attempts, cfg)]
@@ -280,7 +283,10 @@ def solve_ik(
         )
     cand_l, pe_l, oe_l, closest = [], [], [], (np.inf, np.inf)
     n_conv = 0
-    for attempts, bcfg in batches:
+    for b, (attempts, bcfg) in enumerate(batches):
+        if b > 0 and stop is not None and stop():
+            batches = batches[:b]
+            break
         xi, pe, oe = _converge(collision, goal_pos, goal_rot, bcfg, rng, attempts)
         k = int(np.argmin(pe + oe))
         closest = min(closest, (float(pe[k]), float(oe[k])))

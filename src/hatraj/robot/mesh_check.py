@@ -60,6 +60,10 @@ class MeshChecker:
         self.joints: list[int] = []
         self.geoms: list[coal.CollisionGeometry] = []
         self.local: list[tuple[np.ndarray, np.ndarray]] = []  # (R, p) in the joint frame
+        # per mesh link: its convex hull (a coal Convex, for lower bounds) and its vertices
+        # (the table distance of a mesh is its lowest vertex's height); None for primitives
+        self.hulls: list[coal.ConvexBase | None] = []
+        self.vertices: list[np.ndarray | None] = []
         for go in robot.collision_model.geometryObjects:
             if not hasattr(go.geometry, "vertices"):
                 continue  # primitive placeholders (the URDF's ee_link box), as link_meshes
@@ -69,6 +73,8 @@ class MeshChecker:
             self.joints.append(int(go.parentJoint))
             self.geoms.append(go.geometry)
             self.local.append((go.placement.rotation.copy(), go.placement.translation.copy()))
+            self.vertices.append(np.ascontiguousarray(go.geometry.vertices(), dtype=float))
+            self.hulls.append(_convex_hull(go.geometry))
         # F/T sensor + plate: a cylinder along tool0's z from the flange (coal cylinders lie
         # along their local z, centred at the origin)
         caps = collision.caps
@@ -78,6 +84,8 @@ class MeshChecker:
         self.links.append("tool")
         self.joints.append(int(tool0.parentJoint))
         self.geoms.append(coal.Cylinder(float(robot.cfg.tool_radius), length))
+        self.hulls.append(None)
+        self.vertices.append(None)
         self.local.append((R0.copy(), p0 + R0 @ np.array([0.0, 0.0, 0.5 * length])))
         index = {n: i for i, n in enumerate(self.links)}
         self.self_pairs = [(index[a], index[b]) for a, b in self_collision_link_pairs(robot)]
@@ -177,8 +185,10 @@ class MeshChecker:
         obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
         M = len(q)
         d = capsule_distances
-        if d is None:
-            d = self.collision.distances(q, obs if len(obs) else None)
+        if d is None:  # the compiled capsule distances (the values of ``distances``)
+            cfg = self.collision.cfg
+            thr = max(cfg.clearance, cfg.cost_margin)
+            d = Distances(*self.collision.fast.distances(q, obs if len(obs) else None, thr))
         L = self._n_links
         # capsule lower bounds per (config, link, obstacle), (config, self pair), (config, link)
         env_lb = np.full((M, L, len(obs)), _BIG)
@@ -200,32 +210,50 @@ class MeshChecker:
             tfs = self._transforms(q[rows])
         for r, m in enumerate(rows):
             tf = tfs[r]
-            checks = []
+            checks = []  # (reason, pair name, link a, link b or -1, geometry b, its frame)
             for i, k in zip(*np.nonzero(env_lb[m] < tol)):
                 og, ot = obs_geoms[k]
-                checks.append((1, f"{self.links[i]}|obstacle {k}", self.geoms[i], tf[i], og, ot))
+                checks.append((1, f"{self.links[i]}|obstacle {k}", i, -1, og, ot))
             for p in np.nonzero(self_lb[m] < tol)[0]:
                 a, b = self.self_pairs[p]
-                name = f"{self.links[a]}|{self.links[b]}"
-                checks.append((2, name, self.geoms[a], tf[a], self.geoms[b], tf[b]))
+                checks.append((2, f"{self.links[a]}|{self.links[b]}", a, b, None, None))
             for i in np.nonzero(floor_lb[m] < tol)[0]:
-                checks.append(
-                    (
-                        3,
-                        f"{self.links[i]}|table",
-                        self.geoms[i],
-                        tf[i],
-                        self._table,
-                        self._identity,
-                    )
-                )
-            for why, name, g1, t1, g2, t2 in checks:
-                dist = self._dist(g1, t1, g2, t2)
+                checks.append((3, f"{self.links[i]}|table", i, -1, self._table, None))
+            for why, name, a, b, g2, t2 in checks:
+                dist = self._bounded_distance(a, b, g2, t2, tf, tol)
                 if dist < distance[m]:
                     distance[m], closest[m] = dist, name
                 if dist < tol and reason[m] < 0:
                     reason[m] = why
         return MeshVerdict(distance=distance, reason=reason, closest=closest)
+
+    def _bounded_distance(self, a: int, b: int, g2, t2, tf, tol: float) -> float:
+        """Distance of link ``a`` to link ``b`` (``b >= 0``), to the table (``g2`` the
+        half-space) or to an obstacle ``g2`` at ``t2``, at the link frames ``tf``: exact
+        wherever it is below ``tol``, else a lower bound of at least ``tol``. A mesh's table
+        distance is its lowest vertex's height (exact; coal's penetration depth below the
+        table top); a pair with a mesh is first measured
+        on the mesh's convex hull (GJK, a lower bound) and on the mesh only when that is
+        below ``tol``."""
+        if g2 is self._table:
+            verts = self.vertices[a]
+            if verts is None:
+                return self._dist(self.geoms[a], tf[a], self._table, self._identity)
+            R, p = tf[a].getRotation(), tf[a].getTranslation()
+            lowest = float((verts @ R[2] + p[2]).min())
+            if lowest >= 0.0:  # below the table top: coal's penetration depth instead
+                return lowest
+            return self._dist(self.geoms[a], tf[a], self._table, self._identity)
+        if b >= 0:
+            g2, t2 = self.geoms[b], tf[b]
+        ha, hb = self.hulls[a], (self.hulls[b] if b >= 0 else None)
+        if ha is not None or hb is not None:
+            lower = self._dist(
+                ha if ha is not None else self.geoms[a], tf[a], hb if hb is not None else g2, t2
+            )
+            if lower >= tol:
+                return lower
+        return self._dist(self.geoms[a], tf[a], g2, t2)
 
     def invalid_reason(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray:
         """Like :meth:`CollisionModel.invalid_reason`, on the meshes: ``[M]`` index into
@@ -249,6 +277,12 @@ def describe(verdict: MeshVerdict, m: int = 0) -> str:
     if r == 0:
         return "joint limits"
     return f"{REASONS[r]}: {verdict.closest[m]} at {1e3 * verdict.distance[m]:.1f} mm"
+
+
+def _convex_hull(mesh) -> coal.ConvexBase:
+    """The convex hull of a coal BVH mesh (qhull), as a coal convex shape."""
+    mesh.buildConvexHull(False, "Qt")
+    return mesh.convex
 
 
 def _obstacle_geoms(obs: np.ndarray) -> list[tuple[coal.Capsule, coal.Transform3s]]:
