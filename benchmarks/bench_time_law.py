@@ -6,6 +6,12 @@ uniform stretch that the jerk limit needs, the peak velocity / acceleration / je
 their limits (<= 1 everywhere), the distance of the executed positions from the checked
 polyline, and the share of motions within the strict separation bound.
 
+Against Ruckig (``ruckig``, jerk-limited time-optimal state-to-state motion; its community
+version has no intermediate waypoints, so the only way it follows a checked path exactly is
+rest-to-rest between consecutive waypoints with phase synchronization, a straight joint
+line each): the same paths, limits and controller rate; duration, compute time, limit
+compliance and deviation. Writes ``reports/time_law.md``.
+
     python benchmarks/bench_time_law.py --split data/splits/test.parquet --n 50
 """
 
@@ -19,12 +25,58 @@ import time
 
 import numpy as np
 
-from hatraj.core.config import check_params, load_params
+from hatraj.core.config import ExecutionConfig, check_params, load_params
+from hatraj.core.io import write_text_atomic
 from hatraj.data.dataset import read_table, trajectories
 from hatraj.evaluation.executed import separation_compliance
 from hatraj.execution import separation_profile, time_law
 from hatraj.execution.time_law import path_deviation
 from hatraj.robot.factory import make_collision_model
+
+
+def ruckig_through_waypoints(path: np.ndarray, cfg: ExecutionConfig) -> tuple:
+    """Ruckig rest-to-rest between consecutive waypoints of ``path [T, 6]`` (phase
+    synchronized: each segment a straight joint line), sampled at ``cfg.rate_hz``: returns
+    ``(duration s, positions [N, 6], velocities, accelerations, compute s)``."""
+    from ruckig import InputParameter, Result, Ruckig, Synchronization, Trajectory
+
+    t0 = time.perf_counter()
+    otg, inp = Ruckig(6), InputParameter(6)
+    inp.max_velocity = list(cfg.velocity_limits)
+    inp.max_acceleration = list(cfg.acceleration_limits)
+    inp.max_jerk = list(cfg.jerk_limits)
+    inp.synchronization = Synchronization.Phase
+    segs = []
+    for a, b in zip(path[:-1], path[1:]):
+        if np.abs(b - a).max() < 1e-12:
+            continue
+        inp.current_position, inp.target_position = list(a), list(b)
+        inp.current_velocity = inp.current_acceleration = [0.0] * 6
+        inp.target_velocity = inp.target_acceleration = [0.0] * 6
+        traj = Trajectory(6)
+        if otg.calculate(inp, traj) not in (Result.Working, Result.Finished):
+            raise RuntimeError("ruckig: no trajectory")
+        segs.append(traj)
+    period = 1.0 / cfg.rate_hz
+    total = sum(t.duration for t in segs)
+    ends = np.cumsum([0.0] + [t.duration for t in segs])
+    q, v, acc = [], [], []
+    for t in np.arange(0.0, total + 1e-12, period):
+        k = min(int(np.searchsorted(ends, t, side="right") - 1), len(segs) - 1)
+        p_, v_, a_ = segs[k].at_time(t - ends[k])
+        q.append(p_)
+        v.append(v_)
+        acc.append(a_)
+    return total, np.asarray(q), np.asarray(v), np.asarray(acc), time.perf_counter() - t0
+
+
+def _ratio(v: np.ndarray, acc: np.ndarray, cfg: ExecutionConfig) -> float:
+    j = np.diff(acc, axis=0) * cfg.rate_hz
+    return max(
+        float((np.abs(v) / np.asarray(cfg.velocity_limits)).max()),
+        float((np.abs(acc) / np.asarray(cfg.acceleration_limits)).max()),
+        float((np.abs(j) / np.asarray(cfg.jerk_limits)).max()),
+    )
 
 
 def main() -> None:
@@ -41,6 +93,7 @@ def main() -> None:
     caps = [np.asarray(c, float).reshape(-1, 7) for c in table.column("capsules").to_pylist()]
     print(f"machine: {platform.machine()}, {os.cpu_count()} cores; {len(paths)} paths")
     time_law(paths[0], p.execution)  # imports and first-call setup
+    lines = []
     for grid in (int(g) for g in args.grids.split(",")):
         for sep in (False, True):
             cfg = dataclasses.replace(p.execution, gridpoints=grid, separation=sep)
@@ -55,7 +108,7 @@ def main() -> None:
                 worst = max(worst, *m.peak_ratios().values())
                 dev = max(dev, path_deviation(m, path))
                 ssm.append(separation_compliance(collision, m, c, cfg) >= 1.0)
-            print(
+            lines.append(
                 f"grid {grid:3d}, separation bound {'on ' if sep else 'off'}: "
                 f"{np.median(ms):5.1f} ms median, {np.percentile(ms, 95):5.1f} p95; duration "
                 f"{np.median(dur):.2f} s median, {np.max(dur):.2f} max; jerk stretch "
@@ -63,6 +116,44 @@ def main() -> None:
                 f"from the polyline {dev * 1e3:.2f} mrad; strict SSM everywhere "
                 f"{100 * np.mean(ssm):.0f} %"
             )
+            print(lines[-1], flush=True)
+    try:
+        import ruckig
+    except ImportError:
+        lines.append("Ruckig: not installed (`pip install ruckig`), not compared")
+    else:
+        cfg = dataclasses.replace(p.execution, separation=False)
+        ours, theirs, ms_o, ms_r, worst_o, worst_r, dev_r = [], [], [], [], 0.0, 0.0, 0.0
+        for path in paths:
+            t0 = time.perf_counter()
+            m = time_law(path, cfg)
+            ms_o.append(1e3 * (time.perf_counter() - t0))
+            ours.append(m.duration)
+            worst_o = max(worst_o, *m.peak_ratios().values())
+            dur, q, v, acc, sec = ruckig_through_waypoints(path, cfg)
+            theirs.append(dur)
+            ms_r.append(1e3 * sec)
+            worst_r = max(worst_r, _ratio(v, acc, cfg))
+            dev_r = max(dev_r, path_deviation(dataclasses.replace(m, positions=q), path))
+        lines.append(
+            f"TOPP-RA + stretch (no separation bound): duration {np.median(ours):.2f} s median, "
+            f"{np.median(ms_o):.1f} ms median; worst peak / limit {worst_o:.3f}"
+        )
+        lines.append(
+            f"Ruckig {ruckig.__version__ if hasattr(ruckig, '__version__') else ''} "
+            f"rest-to-rest through the {paths[0].shape[0]} waypoints: duration "
+            f"{np.median(theirs):.2f} s median ({np.median(np.array(theirs) / ours):.1f}x "
+            f"TOPP-RA's), {np.median(ms_r):.1f} ms median; worst peak / limit {worst_r:.3f}; "
+            f"max deviation from the polyline {dev_r * 1e3:.3f} mrad"
+        )
+        print("\n".join(lines[-2:]))
+    head = (
+        "# The time law: TOPP-RA settings, the separation bound, Ruckig "
+        "(`benchmarks/bench_time_law.py`)\n\n"
+        f"{len(paths)} test-split paths, machine {platform.machine()}, {os.cpu_count()} cores."
+        f" Rerun: `python benchmarks/bench_time_law.py --split {args.split} --n {args.n}`\n\n"
+    )
+    write_text_atomic(head + "".join(f"- {ln}\n" for ln in lines), "reports/time_law.md")
 
 
 if __name__ == "__main__":

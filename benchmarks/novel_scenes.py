@@ -2,7 +2,8 @@
 
 Draws ``--n`` scenes with ``hatraj scenes`` (the dataset's distribution and filter: a valid
 start and a goal with a valid IK solution; a seed other than ``generate.seed``), plans them
-with ``hatraj plan`` **without** fallback, and judges every returned trajectory again on the
+with ``hatraj plan`` (the default call, and ``--fallback none``: the learned planner
+alone), and judges every returned trajectory again on the
 exact meshes (the project's strict verdict). On the same scenes: RRTConnect + shortcut with
 the same IK goal and the same checks (the evaluate stage's baseline), and the *hard subset*
 where the straight joint line start -> IK goal fails the strict check. Also draws
@@ -32,9 +33,73 @@ from hatraj.data.scene import load_scenes
 from hatraj.evaluation.evaluate import params_baseline
 from hatraj.robot.factory import make_collision_model
 
+VARIANTS = {"hatraj plan": [], "hatraj plan --fallback none": ["--fallback", "none"]}
+
 
 def _pct(xs: list[bool]) -> float | None:
     return 100.0 * float(np.mean(xs)) if xs else None
+
+
+def _f(v: float | None) -> str:
+    return "-" if v is None else f"{v:.0f}"
+
+
+def _judge(collision, s, r: dict, base: dict) -> dict:
+    """One result line judged again: the trajectory and its executed positions on the
+    meshes, the motion's largest peak / limit (finite differences for the jerk)."""
+    traj = r["trajectory"]
+    exact_ok, peak = None, None
+    if traj is not None:
+        t = np.asarray(traj, float)[None]
+        exact_ok = bool(collision.trajectories_verdict(t, s.capsules)[0] < 0)
+        mo = r["motion"]
+        q = np.asarray(mo["positions"], float)
+        exact_ok = exact_ok and bool(collision.trajectories_verdict(q[None], s.capsules)[0] < 0)
+        rate = float(mo["rate_hz"])
+        acc = np.asarray(mo["accelerations"], float)
+        peak = max(
+            float((np.abs(np.asarray(mo["velocities"])) / mo["limits"]["velocity"]).max()),
+            float((np.abs(acc) / mo["limits"]["acceleration"]).max()),
+            float((np.abs(np.diff(acc, axis=0) * rate) / mo["limits"]["jerk"]).max())
+            if len(acc) > 1
+            else 0.0,
+        )
+    return {
+        "scene_id": s.scene_id,
+        "no_goal": str(r.get("failure") or "").startswith("IK found no valid goal"),
+        "planned": traj is not None,
+        "fallback": bool(r.get("fallback_used")),
+        "returned_exact_ok": exact_ok,
+        "motion_peak_ratio": peak,
+        **base,
+        "ms": float(r["inference_ms"]),
+        "failure": r.get("failure"),
+    }
+
+
+def _summary(per: list[dict], code: int) -> dict:
+    hard = [p for p in per if not p["line_ok"]]
+    ms = np.array([p["ms"] for p in per], float)
+    return {
+        "exit_code": code,
+        "no_goal_pct": _pct([p["no_goal"] for p in per]),
+        "success_strict": _pct([p["planned"] for p in per]),
+        "success_strict_hard": _pct([p["planned"] for p in hard]),
+        "fallback_pct": _pct([p["fallback"] for p in per]),
+        "returned": int(sum(p["planned"] for p in per)),
+        "returned_rejected_by_meshes": int(sum(p["returned_exact_ok"] is False for p in per)),
+        "motion_peak_ratio_max": max(
+            (p["motion_peak_ratio"] for p in per if p["motion_peak_ratio"] is not None),
+            default=None,
+        ),
+        "motions_within_limits_pct": _pct(
+            [p["motion_peak_ratio"] <= 1.0 + 1e-9 for p in per if p["planned"]]
+        ),
+        "time_ms_median": float(np.median(ms)),
+        "time_ms_p95": float(np.percentile(ms, 95)),
+        "time_ms_max": float(ms.max()),
+        "failures": [p["failure"] for p in per if not p["planned"]],
+    }
 
 
 def main() -> None:
@@ -61,8 +126,11 @@ def main() -> None:
         raw_gen = [*hatraj, "scenes", "--n", str(args.raw), "--seed", str(args.seed), "--raw"]
         subprocess.run([*raw_gen, "--params", args.params, "--out", str(raw_f)], check=True)
         plan = [*hatraj, "plan", str(scenes_f), "--checkpoint", args.checkpoint]
-        proc = subprocess.run([*plan, "--params", args.params, "--out", str(results)])
-        rows = [json.loads(line) for line in results.read_text().splitlines() if line.strip()]
+        runs = {}
+        for name, extra in VARIANTS.items():
+            proc = subprocess.run([*plan, *extra, "--params", args.params, "--out", str(results)])
+            lines = results.read_text().splitlines()
+            runs[name] = (proc.returncode, [json.loads(ln) for ln in lines if ln.strip()])
         scenes = {s.scene_id: s for s in load_scenes(scenes_f)}
         raw_scenes = load_scenes(raw_f)
     params = check_params(load_params(args.params))
@@ -87,109 +155,75 @@ def main() -> None:
         ).success
         for k, s in enumerate(raw_scenes)
     ]
-    per = []
-    for r in rows:
-        s = scenes[r["scene_id"]]
-        traj = r["trajectory"]
-        exact_ok, peak = None, None
-        if traj is not None:  # the returned trajectory and motion, judged again
-            t = np.asarray(traj, float)[None]
-            exact_ok = bool(collision.trajectories_verdict(t, s.capsules)[0] < 0)
-            mo = r["motion"]
-            q = np.asarray(mo["positions"], float)
-            exact_ok = exact_ok and bool(
-                collision.trajectories_verdict(q[None], s.capsules)[0] < 0
-            )
-            rate = float(mo["rate_hz"])
-            acc = np.asarray(mo["accelerations"], float)
-            peak = max(  # largest |value| / limit: velocity, acceleration, jerk (finite diff.)
-                float((np.abs(np.asarray(mo["velocities"])) / mo["limits"]["velocity"]).max()),
-                float((np.abs(acc) / mo["limits"]["acceleration"]).max()),
-                float((np.abs(np.diff(acc, axis=0) * rate) / mo["limits"]["jerk"]).max())
-                if len(acc) > 1
-                else 0.0,
-            )
-        per.append(
-            {
-                "scene_id": s.scene_id,
-                "no_goal": str(r.get("failure") or "").startswith("IK found no valid goal"),
-                "planned": traj is not None,
-                "returned_exact_ok": exact_ok,
-                "motion_peak_ratio": peak,
-                "line_ok": strict(s, line(s)),
-                "rrtconnect_ok": strict(s, rrt(s)),
-                "ms": float(r["inference_ms"]),
-                "failure": r.get("failure"),
-            }
-        )
-    hard = [p for p in per if not p["line_ok"]]
-    ms = np.array([p["ms"] for p in per], float)
+    base = {}
+    for s in scenes.values():
+        base[s.scene_id] = {"line_ok": strict(s, line(s)), "rrtconnect_ok": strict(s, rrt(s))}
+    summaries, per_scene = {}, {}
+    for name, (code, rows) in runs.items():
+        per = [_judge(collision, scenes[r["scene_id"]], r, base[r["scene_id"]]) for r in rows]
+        summaries[name] = _summary(per, code)
+        per_scene[name] = per
+    hard = [k for k, b in base.items() if not b["line_ok"]]
     summary = {
         "checkpoint": args.checkpoint,
         "seed": args.seed,
-        "scenes": len(per),
+        "scenes": len(scenes),
         "draws": drawn,
-        "exit_code": proc.returncode,
         "raw_draws": len(raw_scenes),
         "raw_valid_goal_pct": _pct(raw_goal),
-        "no_goal_pct": _pct([p["no_goal"] for p in per]),
-        "success_strict": _pct([p["planned"] for p in per]),
-        "returned": int(sum(p["planned"] for p in per)),
-        "returned_rejected_by_meshes": int(sum(p["returned_exact_ok"] is False for p in per)),
-        "motion_peak_ratio_max": max(
-            (p["motion_peak_ratio"] for p in per if p["motion_peak_ratio"] is not None),
-            default=None,
-        ),
-        "motions_within_limits_pct": _pct(
-            [p["motion_peak_ratio"] <= 1.0 + 1e-9 for p in per if p["planned"]]
-        ),
         "hard_scenes": len(hard),
-        "success_strict_hard": _pct([p["planned"] for p in hard]),
-        "rrtconnect_success_strict": _pct([p["rrtconnect_ok"] for p in per]),
-        "rrtconnect_success_strict_hard": _pct([p["rrtconnect_ok"] for p in hard]),
-        "line_success_strict": _pct([p["line_ok"] for p in per]),
-        "time_ms_median": float(np.median(ms)),
-        "time_ms_p95": float(np.percentile(ms, 95)),
-        "time_ms_max": float(ms.max()),
-        "failures": [p["failure"] for p in per if not p["planned"]],
+        "rrtconnect_success_strict": _pct([b["rrtconnect_ok"] for b in base.values()]),
+        "rrtconnect_success_strict_hard": _pct([base[k]["rrtconnect_ok"] for k in hard]),
+        "line_success_strict": _pct([b["line_ok"] for b in base.values()]),
+        "runs": summaries,
         "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU",
     }
     out = Path(args.out)
-    write_json_atomic({**summary, "per_scene": per}, out.with_suffix(".json"))
+    write_json_atomic({**summary, "per_scene": per_scene}, out.with_suffix(".json"))
     cmd = f"python benchmarks/novel_scenes.py --n {args.n} --seed {args.seed} " + (
         f"--raw {args.raw} --checkpoint {args.checkpoint}"
     )
-
-    def f(v: float | None) -> str:
-        return "-" if v is None else f"{v:.0f}"
-
     s = summary
-    fails = "".join(f"- {w}\n" for w in s["failures"]) or "- none\n"
+    table = ""
+    for name, r in s["runs"].items():
+        table += (
+            f"| {name} | {s['scenes']} | {_f(r['no_goal_pct'])} | {_f(r['success_strict'])} | "
+            f"{_f(r['success_strict_hard'])} | {r['returned']}, "
+            f"{r['returned_rejected_by_meshes']} | {_f(r['fallback_pct'])} | "
+            f"{r['time_ms_median']:.0f} | {r['time_ms_p95']:.0f} | {r['time_ms_max']:.0f} |\n"
+        )
+    fails = ""
+    for name, r in s["runs"].items():
+        fails += f"\nFailures of `{name}`:\n\n" + (
+            "".join(f"- {w}\n" for w in r["failures"]) or "- none\n"
+        )
+    limits = "; ".join(
+        f"{name}: {_f(r['motions_within_limits_pct'])} % (largest peak / limit "
+        f"{r['motion_peak_ratio_max']})"
+        for name, r in s["runs"].items()
+    )
     write_text_atomic(
-        "# The planner on new scenes (`hatraj scenes` + `hatraj plan`, no fallback)\n\n"
+        "# The planner on new scenes (`hatraj scenes` + `hatraj plan`)\n\n"
         f"{s['scenes']} scenes drawn with seed {args.seed} (not the dataset's): {s['draws']}. "
         f"Checkpoint `{args.checkpoint}`, machine {s['machine']}. Of {s['raw_draws']} raw "
-        f"draws (`--raw`, any goal), {f(s['raw_valid_goal_pct'])} % have a goal with a valid "
+        f"draws (`--raw`, any goal), {_f(s['raw_valid_goal_pct'])} % have a goal with a valid "
         "IK solution.\n\n"
-        "Every returned trajectory is judged again by the strict verdict on the meshes. "
-        "*Hard*: scenes whose straight joint line start -> IK goal fails that check. "
-        "RRTConnect + shortcut: the evaluate stage's baseline (same IK, same checks).\n\n"
-        "| | scenes | no goal % | strict success % | returned, rejected by the meshes | "
-        "median ms | p95 ms | max ms |\n|---|---|---|---|---|---|---|---|\n"
-        f"| hatraj plan | {s['scenes']} | {f(s['no_goal_pct'])} | {f(s['success_strict'])} | "
-        f"{s['returned']}, {s['returned_rejected_by_meshes']} | {s['time_ms_median']:.0f} | "
-        f"{s['time_ms_p95']:.0f} | {s['time_ms_max']:.0f} |\n"
-        f"| hatraj plan, hard | {s['hard_scenes']} | | {f(s['success_strict_hard'])} | | | | |\n"
-        f"| RRTConnect + shortcut | {s['scenes']} | | {f(s['rrtconnect_success_strict'])} | "
-        "| | | |\n"
-        f"| RRTConnect + shortcut, hard | {s['hard_scenes']} | | "
-        f"{f(s['rrtconnect_success_strict_hard'])} | | | | |\n"
-        f"| straight line | {s['scenes']} | | {f(s['line_success_strict'])} | | | | |\n\n"
-        f"Returned motions within the velocity, acceleration and jerk limits: "
-        f"{f(s['motions_within_limits_pct'])} % (largest peak / limit "
-        f"{s['motion_peak_ratio_max']}); the trajectory and the executed positions both "
-        "pass the strict check on the meshes.\n\n"
-        f"Failures of `hatraj plan`:\n\n{fails}\nRerun: `{cmd}`\n",
+        "`hatraj plan` is the default call (the anytime search within `planner.deadline_ms`, "
+        "with its RRTConnect fallback); `--fallback none` is the learned planner alone. "
+        "Every returned trajectory and its executed positions are judged again by the strict "
+        "verdict on the meshes. *Hard*: the "
+        f"{s['hard_scenes']} scenes whose straight joint line start -> IK goal fails that "
+        "check. Times: each call's own `timing_ms.total`.\n\n"
+        "| call | scenes | no goal % | strict % | strict % (hard) | returned, rejected by the "
+        "meshes | fallback % | median ms | p95 ms | max ms |\n"
+        "|---|---|---|---|---|---|---|---|---|---|\n"
+        f"{table}"
+        f"| RRTConnect + shortcut (evaluate's baseline) | {s['scenes']} | | "
+        f"{_f(s['rrtconnect_success_strict'])} | {_f(s['rrtconnect_success_strict_hard'])} "
+        "| | | | | |\n"
+        f"| straight line | {s['scenes']} | | {_f(s['line_success_strict'])} | 0 | | | | | |\n\n"
+        f"Returned motions within the velocity, acceleration and jerk limits: {limits}.\n"
+        f"{fails}\nRerun: `{cmd}`\n",
         out.with_suffix(".md"),
     )
     print(json.dumps(summary, indent=1))

@@ -8,17 +8,8 @@ out=${1:-build/paper-faithful}
 mkdir -p "$out/models" "$out/reports"
 python - "$out/params.yaml" <<'PY'
 import sys, yaml
-p = yaml.safe_load(open("params.yaml"))
-p["model"]["condition_q_goal"] = False
-p["diffusion"]["parameterization"] = "absolute"
-p["diffusion"]["inpaint_goal"] = False
-p["refine"]["enabled"] = False
-p["smoothing"]["modes"] = 0
-p["jerk"]["modes"] = 0  # the paper's lossJerk: the raw estimate, lambda 1e-9
-p["jerk"]["lambda_jerk"] = 1.0e-9
-p["distill"]["sample_timesteps"] = [199, 132, 66, 0]  # Algorithm 2, M = 4
-p["consistency_guidance"].update(scale=0.5, last_steps=-1)  # guided at every step
-yaml.safe_dump(p, open(sys.argv[1], "w"), sort_keys=False)
+from hatraj.core.config import load_params, paper_formulation
+yaml.safe_dump(paper_formulation(load_params("params.yaml")), open(sys.argv[1], "w"), sort_keys=False)
 PY
 python pipeline/train.py --variant jerk --params "$out/params.yaml" \
   --models "$out/models" --reports "$out/reports" --work "$out/work/train"

@@ -230,8 +230,8 @@ execution:                      # time law: the selected path re-timed to run on
   sim_timestep: 0.001           # s, physics step
 
 planner:                        # the product's call (hatraj plan, Planner.plan): anytime search
-  deadline_ms: 1000.0           # a call returns within this (+ one bounded step); 0 = none
-  first_candidates: 16          # sampled and checked first; the rest of n only if none passes
+  deadline_ms: 500.0            # a call returns within this (+ one bounded step); 0 = none
+  first_candidates: 8           # sampled and checked first; the rest of n only if none passes
   order: [fallback, more_candidates, refine]  # then, while none passes, these steps in turn
   fallback: rrtconnect          # none | rrtconnect: OMPL within the deadline when nothing passes
   fallback_reserve_ms: 250.0    # of the deadline kept for the fallback: earlier stages stop

@@ -293,7 +293,12 @@ def main(argv: list[str] | None = None) -> int:
     p = sub.add_parser("plan", help="plan trajectories for scenes (JSON or JSONL)")
     p.add_argument("scenes", help="scene JSON file or JSONL file of scenes (see README)")
     p.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
-    p.add_argument("--sampler", choices=["consistency", "diffusion"], default="consistency")
+    p.add_argument(
+        "--sampler",
+        choices=["consistency", "diffusion", "rrtconnect"],
+        default="consistency",
+        help="rrtconnect: the classical planner alone (same checks, smoothing, time law)",
+    )
     p.add_argument("--candidates", type=int, default=None, help="default: evaluate.n_candidates")
     p.add_argument(
         "--steps",

@@ -42,6 +42,7 @@ __all__ = [
     "check_params",
     "from_params",
     "load_params",
+    "paper_formulation",
 ]
 
 C = TypeVar("C")
@@ -759,6 +760,24 @@ class Params:
     def sections(self, names: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
         """``{name: self.section(name)}`` for each of ``names``."""
         return {n: self.section(n) for n in names}
+
+
+def paper_formulation(params: Mapping[str, Any]) -> dict[str, Any]:
+    """A copy of a loaded ``params.yaml`` mapping switched to the paper's own formulation:
+    pose condition only (no IK goal configuration), absolute trajectories, no goal
+    inpainting, no refinement or smoothing projection, the paper's jerk term on the raw
+    estimate (lambda 1e-9), Algorithm 2 with M = 4 guided consistency steps."""
+    p = json.loads(json.dumps(dict(params)))
+    p["model"]["condition_q_goal"] = False
+    p["diffusion"]["parameterization"] = "absolute"
+    p["diffusion"]["inpaint_goal"] = False
+    p["refine"]["enabled"] = False
+    p["smoothing"]["modes"] = 0
+    p["jerk"]["modes"] = 0
+    p["jerk"]["lambda_jerk"] = 1.0e-9
+    p["distill"]["sample_timesteps"] = [199, 132, 66, 0]
+    p["consistency_guidance"].update(scale=0.5, last_steps=-1)
+    return p
 
 
 def check_params(params: Mapping[str, Any]) -> Params:

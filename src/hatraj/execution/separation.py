@@ -23,7 +23,6 @@ import numpy as np
 
 from hatraj.core.config import ExecutionConfig
 from hatraj.robot.collision import CollisionModel
-from hatraj.robot.geometry import capsule_distance
 
 __all__ = ["SeparationProfile", "allowed_speed", "separation_profile"]
 
@@ -68,18 +67,7 @@ def separation_profile(
     speed = (np.linalg.norm(dp, axis=-1) / np.maximum(ds, 1e-12)[:, None]).max(-1)
     if obstacles is None or len(obstacles) == 0:
         dist = np.full(len(path), np.inf)
-    else:  # every robot capsule to every human capsule, [T, C, N] in one batched call,
-        # each the larger of its own and its link's broad-phase bound (as in ``distances``)
-        c = collision.caps
-        ob = np.asarray(obstacles, float)[None, None]  # [1, 1, N, 7]
-        fine = capsule_distance(
-            p1[:, :, None], p2[:, :, None], c.radius[None, :, None],
-            ob[..., 0:3], ob[..., 3:6], ob[..., 6],
-        )  # fmt: skip
-        cp1, cp2 = collision.coarse_capsules_world(path)  # [T, L, 3]
-        coarse = capsule_distance(
-            cp1[:, :, None], cp2[:, :, None], c.coarse_radius[None, :, None],
-            ob[..., 0:3], ob[..., 3:6], ob[..., 6],
-        )  # fmt: skip
-        dist = np.maximum(fine, coarse[:, c.link]).reshape(len(path), -1).min(-1)
+    else:  # every robot capsule to every human capsule (compiled; fine pairs everywhere)
+        env = collision.fast.distances(path, np.asarray(obstacles, float), 10.0)[0]
+        dist = env.reshape(len(path), -1).min(-1)
     return SeparationProfile(np.asarray(s, float), np.asarray(dist, float), speed)

@@ -272,10 +272,7 @@ def timed_motion(
 
 
 def executed_valid(collision, m: Motion, obstacles: np.ndarray | None) -> bool:
-    """The strict verdict on the executed positions (subsampled as long as no joint moves
-    more than ``collision.resolution`` between the kept samples)."""
+    """The strict verdict on every executed position (the samples at the controller rate,
+    and the segments between them densified at ``collision.resolution``)."""
     q = m.positions
-    step = float(np.abs(np.diff(q, axis=0)).max()) if len(q) > 1 else 0.0
-    every = max(1, int(collision.cfg.resolution / max(step, 1e-12)))
-    idx = np.unique(np.r_[np.arange(0, len(q), every), len(q) - 1])
-    return bool(collision.trajectories_verdict(q[idx][None], obstacles)[0] < 0)
+    return bool(collision.trajectories_verdict(q[None], obstacles, first=False)[0] < 0)

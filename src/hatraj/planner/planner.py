@@ -42,6 +42,7 @@ from hatraj.planner.selection import Selection, check_and_select, path_clearance
 from hatraj.robot.collision import REASONS, CollisionModel
 from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import IKResult, solve_ik
+from hatraj.robot.kinematics import forward_kinematics
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
 __all__ = ["PlanResult", "Planner", "resolve_device"]
@@ -253,10 +254,24 @@ class Planner:
         if "distill" in hp:
             cm = ConsistencyModel.from_checkpoint(path).to(dev)
             teacher = DiffusionModel(cm.teacher, cm.normalizer, cm.chain, dict(hp))
-            return cls(cm, teacher.to(dev), collision, p)
-        if "train" in hp:
-            return cls(None, DiffusionModel.from_checkpoint(path).to(dev), collision, p)
-        raise ValueError(f"{path}: not a hatraj diffusion or consistency checkpoint")
+            planner = cls(cm, teacher.to(dev), collision, p)
+        elif "train" in hp:
+            planner = cls(None, DiffusionModel.from_checkpoint(path).to(dev), collision, p)
+        else:
+            raise ValueError(f"{path}: not a hatraj diffusion or consistency checkpoint")
+        planner.warm_up()
+        return planner
+
+    def warm_up(self) -> None:
+        """One plan of a free-space scene (a goal beside an upright arm, a capsule far away),
+        so that no user call pays for loading the compiled (numba) checks and IK, the first
+        network call and the time law's imports (a few hundred ms, at load time instead)."""
+        up = np.array([0.0, -math.pi / 2, 0.0, -math.pi / 2, 0.0, 0.0])
+        fk = forward_kinematics(self.collision.chain, up + 0.3)
+        far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
+        scene = Scene("warm-up", up, fk.ee_pos, fk.ee_rot, far, ["far"])
+        sampler = "consistency" if self.consistency is not None else "rrtconnect"
+        self.plan(scene, n_candidates=2, sampler=sampler, deadline_ms=0.0)
 
     # ---- planning ------------------------------------------------------------------------
     def check_scene(self, scene: Scene) -> list[str]:
@@ -349,7 +364,9 @@ class Planner:
         bounded step: the call returns its best strictly valid plan, or fails naming the
         deadline, within the deadline plus one step.
 
-        ``anytime=False`` is the paper's method as ``evaluate`` measures it: all
+        ``sampler="rrtconnect"``: no learned stage, the fallback alone (the classical planner
+        with the same checks, smoothing and time law). ``anytime=False`` is the paper's
+        method as ``evaluate`` measures it: all
         ``n_candidates`` in one round, no deadline, no fallback unless ``fallback`` says so.
         ``n_candidates`` defaults to ``evaluate.n_candidates``; ``steps``: the consistency
         timesteps, or an int M for M evenly spaced ones (ignored by diffusion); ``refine``
@@ -370,7 +387,7 @@ class Planner:
         # the first batch, then the later steps in their order while nothing passes; the
         # steps before the fallback stop early enough to leave it its reserve
         first, *rest = call.rounds
-        if not clock.expired():
+        if call.sampler != "rrtconnect" and not clock.expired():
             self._sample_and_check(live, first, call, gen, clock, 0.0)
         for k, step in enumerate(call.order):
             todo = [j for j in live if not j.found]
@@ -411,8 +428,12 @@ class Planner:
 
     def _call(self, n, sampler, steps, seed, fallback, refine, deadline_ms, anytime) -> _Call:
         """The validated options of one call."""
-        if sampler not in ("consistency", "diffusion"):
-            raise ValueError(f"sampler must be 'consistency' or 'diffusion', got {sampler!r}")
+        if sampler not in ("consistency", "diffusion", "rrtconnect"):
+            raise ValueError(
+                f"sampler must be 'consistency', 'diffusion' or 'rrtconnect', got {sampler!r}"
+            )
+        if sampler == "rrtconnect":  # the classical planner alone, same checks and time law
+            fallback = "rrtconnect"
         if sampler == "consistency" and self.consistency is None:
             raise ValueError("this is a diffusion checkpoint: use sampler='diffusion'")
         if fallback is None:
@@ -438,7 +459,9 @@ class Planner:
             refine=refine_on,
             deadline_ms=float(deadline_ms),
             anytime=bool(anytime),
-            order=tuple(
+            order=("fallback",)
+            if sampler == "rrtconnect"
+            else tuple(
                 st
                 for st in (self.planner_cfg.order if anytime else _EXHAUSTIVE_ORDER)
                 if (st != "refine" or refine_on) and (st != "fallback" or fallback != "none")

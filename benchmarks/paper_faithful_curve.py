@@ -1,0 +1,256 @@
+"""Learning curve of the paper's own formulation: does it plan at the paper's scale?
+
+The paper-faithful setting (:func:`hatraj.core.config.paper_formulation`: pose condition
+only, absolute trajectories, no goal inpainting, no refinement or smoothing, the paper's
+jerk term and its guided 4-step consistency sampling) trained on N trajectories drawn from
+one larger generated pool, for each N of ``--sizes``; the teacher's and the student's
+optimiser steps scale with N (``--steps-per-1000``, ``--distill-steps-per-1000``). Each row
+is evaluated by the user's ``Planner`` (the paper's exhaustive call) on the same first
+``--scenes`` test scenes: paper and strict success, and the raw final position /
+orientation error of every candidate (median, 10th percentile).
+
+The pool: ``--pool`` (a folder of generated ``shard-*.parquet``), made first when missing by
+the ``generate`` stage's function with ``generate.n_scenes = --pool-scenes`` and
+``generate.seed + 1`` (scenes disjoint from the pipeline's; generation is resumable by
+shard). Rows are resumable too: a row whose student checkpoint exists is evaluated only.
+Writes ``reports/paper_faithful_curve.json`` (``rows``: ``n_train``, ``success_paper``,
+``success_strict``, ``raw_pos_err_median_m``, ``raw_pos_err_p10_m``,
+``raw_rot_err_median_deg``, ``raw_rot_err_p10_deg``, ``train_steps``, ``distill_steps``,
+``command``), ``.md`` and a plot, with an extrapolation to 42,000 trajectories (a
+least-squares line of paper success in log N, its spread from leaving one row out), marked
+as such. One MLflow run per row. Run it alone (it trains on both cores)::
+
+    python benchmarks/paper_faithful_curve.py --pool-scenes 16000 \\
+        --sizes 1000,2000,4000,8000 --scenes 50
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import math
+import os
+import platform
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import yaml
+
+from hatraj.core.config import check_params, load_params, paper_formulation
+from hatraj.core.io import write_json_atomic, write_text_atomic
+from hatraj.data.generate import run_generate
+from hatraj.evaluation.evaluate import load_test_scenes
+from hatraj.learning.distill import distill_consistency
+from hatraj.learning.train import train_diffusion
+from hatraj.planner.planner import Planner
+from hatraj.tracking.runs import log_metrics, stage_run
+
+PAPER_TRAIN = 42_000  # the paper's training trajectories
+
+
+def build_pool(params: dict[str, Any], pool: Path, n_scenes: int) -> int:
+    """Generate the pool (resumable by shard) unless it has shards; returns its rows."""
+    if not sorted(pool.glob("*.parquet")):
+        p = copy.deepcopy(params)
+        p["generate"].update(n_scenes=n_scenes, seed=p["generate"]["seed"] + 1)
+        print(f"generating the pool: {n_scenes} scenes -> {pool}", flush=True)
+        run_generate(check_params(p), pool, None)
+    return sum(pq.read_metadata(f).num_rows for f in sorted(pool.glob("*.parquet")))
+
+
+def write_subset(pool: Path, val: Path, dst: Path, n: int, seed: int) -> None:
+    """``dst/{train,val}.parquet``: ``n`` pool rows (a seeded permutation; nested: the
+    first ``n`` of the same permutation for every size) and the validation split."""
+    table = pa.concat_tables([pq.read_table(f) for f in sorted(pool.glob("*.parquet"))])
+    if n > table.num_rows:
+        raise SystemExit(f"--sizes {n}: the pool {pool} has only {table.num_rows} trajectories")
+    order = np.random.default_rng(seed).permutation(table.num_rows)[:n]
+    dst.mkdir(parents=True, exist_ok=True)
+    pq.write_table(table.take(pa.array(order)), dst / "train.parquet")
+    pq.write_table(pq.read_table(val), dst / "val.parquet")
+
+
+def evaluate_row(planner: Planner, scenes, n_candidates: int | None) -> dict[str, float]:
+    """Paper / strict success and the raw final errors of every candidate."""
+    ok_paper, ok_strict, pos, rot = [], [], [], []
+    for s in scenes:
+        r = planner.plan(s, n_candidates=n_candidates, full_check=True, anytime=False)
+        ok_paper.append(r.success)
+        ok_strict.append(r.success_strict)
+        if r.selection is not None and r.selection.n:
+            pos.append(r.selection.pos_err)
+            rot.append(np.degrees(r.selection.ang_err))
+    p = np.concatenate(pos) if pos else np.full(1, np.nan)
+    a = np.concatenate(rot) if rot else np.full(1, np.nan)
+    return {
+        "success_paper": 100.0 * float(np.mean(ok_paper)),
+        "success_strict": 100.0 * float(np.mean(ok_strict)),
+        "raw_pos_err_median_m": float(np.median(p)),
+        "raw_pos_err_p10_m": float(np.percentile(p, 10)),
+        "raw_rot_err_median_deg": float(np.median(a)),
+        "raw_rot_err_p10_deg": float(np.percentile(a, 10)),
+    }
+
+
+def extrapolate(rows: list[dict[str, Any]], target: int = PAPER_TRAIN) -> dict[str, Any]:
+    """Paper success at ``target`` from a least-squares line in log10 N (clipped to
+    [0, 100] %), with the range over leave-one-out refits: an extrapolation, not a
+    measurement."""
+    n = np.array([r["n_train"] for r in rows], float)
+    y = np.array([r["success_paper"] for r in rows], float)
+    if len(rows) < 3 or np.ptp(np.log10(n)) == 0:
+        return {"target": target, "note": "fewer than 3 sizes: no extrapolation"}
+    x = np.log10(n)
+
+    def fit(xs, ys) -> float:
+        a, b = np.polyfit(xs, ys, 1)
+        return float(np.clip(a * math.log10(target) + b, 0.0, 100.0))
+
+    loo = [fit(np.delete(x, i), np.delete(y, i)) for i in range(len(x))]
+    return {
+        "target": target,
+        "success_paper": fit(x, y),
+        "leave_one_out_range": [min(loo), max(loo)],
+        "note": "extrapolated from a line in log10 N through the measured rows",
+    }
+
+
+def write_report(report: dict[str, Any], out: Path) -> None:
+    rows = report["rows"]
+    ex = report["extrapolation"]
+    lines = [
+        "# The paper's formulation vs training trajectories",
+        "",
+        f"Paper-faithful setting (`hatraj.core.config.paper_formulation`), pool "
+        f"`{report['pool']}` ({report['pool_rows']} trajectories), evaluated on the first "
+        f"{report['scenes']} test scenes by the `Planner`'s exhaustive call. Machine: "
+        f"{report['machine']}. Raw errors: every candidate's final pose.",
+        "",
+        "| N train | teacher steps | student steps | paper % | strict % | raw pos. err. median / "
+        "p10 (m) | raw rot. err. median / p10 (deg) | wall s |",
+        "|---:|---:|---:|---:|---:|---|---|---:|",
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['n_train']} | {r['train_steps']} | {r['distill_steps']} | "
+            f"{r['success_paper']:.0f} | {r['success_strict']:.0f} | "
+            f"{r['raw_pos_err_median_m']:.3f} / {r['raw_pos_err_p10_m']:.3f} | "
+            f"{r['raw_rot_err_median_deg']:.1f} / {r['raw_rot_err_p10_deg']:.1f} | "
+            f"{r['wall_s']:.0f} |"
+        )
+    if "success_paper" in ex:
+        lines += [
+            "",
+            f"**Extrapolation (not a measurement)** to {ex['target']:,} trajectories: paper "
+            f"success {ex['success_paper']:.0f} % (leave-one-out range "
+            f"{ex['leave_one_out_range'][0]:.0f}–{ex['leave_one_out_range'][1]:.0f} %), "
+            f"{ex['note']}.",
+        ]
+    else:
+        lines += ["", f"Extrapolation: {ex['note']}."]
+    lines += ["", f"Rerun: `{report['command']}`", ""]
+    write_text_atomic("\n".join(lines), out.with_suffix(".md"))
+    write_json_atomic(report, out.with_suffix(".json"))
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(5, 3.2))
+        ns = [r["n_train"] for r in rows]
+        ax.semilogx(ns, [r["success_paper"] for r in rows], "o-", label="paper criterion")
+        ax.semilogx(ns, [r["success_strict"] for r in rows], "s-", label="strict")
+        ax.set_xlabel("training trajectories")
+        ax.set_ylabel("success (%)")
+        ax.set_ylim(-2, 102)
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out.with_suffix(".png"), dpi=120)
+        plt.close(fig)
+    except ImportError:  # matplotlib is a dependency; a plot is a convenience
+        pass
+
+
+def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--pool", default="build/paper_faithful_curve/pool")
+    ap.add_argument("--pool-scenes", type=int, default=16000)
+    ap.add_argument("--sizes", default="1000,2000,4000,8000")
+    ap.add_argument("--steps-per-1000", type=int, default=1900, help="teacher steps per 1000")
+    ap.add_argument("--distill-steps-per-1000", type=int, default=640)
+    ap.add_argument("--scenes", type=int, default=50, help="first N test scenes")
+    ap.add_argument("--candidates", type=int, default=None, help="default evaluate's")
+    ap.add_argument("--splits", default="data/splits")
+    ap.add_argument("--work", default="build/paper_faithful_curve")
+    ap.add_argument("--out", default="reports/paper_faithful_curve")
+    args = ap.parse_args(argv)
+    base = load_params(args.params)
+    paper = paper_formulation(base)
+    pool, work, splits = Path(args.pool), Path(args.work), Path(args.splits)
+    pool_rows = build_pool(base, pool, args.pool_scenes)
+    scenes = load_test_scenes(splits / "test.parquet", args.scenes)
+    given = list(argv) if argv is not None else sys.argv[1:]
+    cmd = shlex.join(["python", "benchmarks/paper_faithful_curve.py", *given])
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, CPU"
+    out = Path(args.out)
+    rows: list[dict[str, Any]] = []
+    for n in (int(v) for v in args.sizes.split(",")):
+        steps = max(1, round(args.steps_per_1000 * n / 1000))
+        dsteps = max(1, round(args.distill_steps_per_1000 * n / 1000))
+        row_dir = work / f"n{n}"
+        student = row_dir / "consistency-jerk.ckpt"
+        p = copy.deepcopy(paper)
+        p["train"].update(max_steps=steps, max_epochs=1_000_000)
+        p["distill"].update(max_steps=dsteps, max_epochs=1_000_000)
+        t0 = time.perf_counter()
+        if not student.exists():
+            seed = base["split"]["seed"]
+            write_subset(pool, splits / "val.parquet", row_dir / "splits", n, seed)
+            (row_dir / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
+            print(f"[N={n}] teacher: {steps} steps; student: {dsteps} steps", flush=True)
+            train_diffusion(
+                check_params(p), "jerk", row_dir / "splits", row_dir / "diffusion-jerk.ckpt",
+                row_dir / "train",
+            )  # fmt: skip
+            distill_consistency(
+                check_params(p), "jerk", row_dir / "diffusion-jerk.ckpt", row_dir / "splits",
+                student, row_dir / "distill",
+            )  # fmt: skip
+        planner = Planner.load(student, device="cpu", params=p)
+        row = {
+            "n_train": n,
+            "train_steps": steps,
+            "distill_steps": dsteps,
+            **evaluate_row(planner, scenes, args.candidates),
+            "checkpoint": str(student),
+            "wall_s": time.perf_counter() - t0,
+            "command": cmd,
+        }
+        rows.append(row)
+        print(row, flush=True)
+        with stage_run(f"paper-faithful curve: N={n}", {"n_train": n, "command": cmd[:500]}):
+            log_metrics({k: v for k, v in row.items() if isinstance(v, (int, float))})
+        report = {
+            "command": cmd,
+            "machine": machine,
+            "pool": str(pool),
+            "pool_rows": pool_rows,
+            "scenes": len(scenes),
+            "rows": rows,
+            "extrapolation": extrapolate(rows),
+        }
+        write_report(report, out)
+    return report
+
+
+if __name__ == "__main__":
+    main()

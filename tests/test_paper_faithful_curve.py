@@ -1,0 +1,57 @@
+"""``benchmarks/paper_faithful_curve.py`` on a tiny pool: two sizes, every key written."""
+
+import importlib.util
+import json
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parents[1]
+KEYS = {
+    "n_train",
+    "success_paper",
+    "success_strict",
+    "raw_pos_err_median_m",
+    "raw_pos_err_p10_m",
+    "raw_rot_err_median_deg",
+    "raw_rot_err_p10_deg",
+    "train_steps",
+    "distill_steps",
+    "command",
+}
+
+
+def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
+    tiny_train_params, tiny_splits, tmp_path, monkeypatch
+):
+    spec = importlib.util.spec_from_file_location(
+        "paper_faithful_curve", ROOT / "benchmarks" / "paper_faithful_curve.py"
+    )
+    curve = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(curve)
+    monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
+    p = json.loads(json.dumps(tiny_train_params))
+    p["distill"].update(batch_size=8, sample_timesteps=[19, 13, 6, 0])
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(p))
+    pool = tmp_path / "pool"
+    pool.mkdir()
+    (pool / "shard-00000.parquet").write_bytes((tiny_splits / "train.parquet").read_bytes())
+    out = tmp_path / "curve"
+    argv = ["--params", str(params), "--pool", str(pool), "--sizes", "8,16"]
+    argv += ["--steps-per-1000", "125", "--distill-steps-per-1000", "125", "--scenes", "2"]
+    argv += ["--candidates", "3", "--splits", str(tiny_splits), "--work", str(tmp_path / "w")]
+    report = curve.main([*argv, "--out", str(out)])
+    saved = json.loads(out.with_suffix(".json").read_text())
+    assert saved["rows"] == json.loads(json.dumps(report["rows"]))
+    assert [r["n_train"] for r in saved["rows"]] == [8, 16]
+    assert [r["train_steps"] for r in saved["rows"]] == [1, 2]
+    for r in saved["rows"]:
+        assert set(r) >= KEYS, KEYS - set(r)
+        assert 0.0 <= r["success_paper"] <= 100.0 and r["raw_pos_err_median_m"] > 0.0
+        assert "paper_faithful_curve.py" in r["command"]
+    assert "fewer than 3 sizes" in saved["extrapolation"]["note"]
+    assert "| 16 |" in out.with_suffix(".md").read_text()
+    # resumed: the rows' students exist, so a rerun evaluates only
+    again = curve.main([*argv, "--out", str(out)])
+    assert [r["n_train"] for r in again["rows"]] == [8, 16]
