@@ -46,6 +46,7 @@ import yaml
 from hatraj.core.config import check_params, load_params, paper_formulation
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.generate import run_generate
+from hatraj.data.scene import SceneError
 from hatraj.evaluation.evaluate import load_test_scenes
 from hatraj.learning.distill import distill_consistency
 from hatraj.learning.train import train_diffusion
@@ -81,7 +82,12 @@ def evaluate_row(planner: Planner, scenes, n_candidates: int | None) -> dict[str
     """Paper / strict success and the raw final errors of every candidate."""
     ok_paper, ok_strict, pos, rot = [], [], [], []
     for s in scenes:
-        r = planner.plan(s, n_candidates=n_candidates, full_check=True, anytime=False)
+        try:
+            r = planner.plan(s, n_candidates=n_candidates, full_check=True, anytime=False)
+        except SceneError:  # a start in collision: a failure of the scene, not of the model
+            ok_paper.append(False)
+            ok_strict.append(False)
+            continue
         ok_paper.append(r.success)
         ok_strict.append(r.success_strict)
         if r.selection is not None and r.selection.n:

@@ -4,6 +4,7 @@ import importlib.util
 import json
 from pathlib import Path
 
+import numpy as np
 import yaml
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -22,8 +23,17 @@ KEYS = {
 
 
 def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
-    tiny_train_params, tiny_splits, tmp_path, monkeypatch
+    tiny_train_params, tiny_splits, collision, tmp_path, monkeypatch
 ):
+    from hatraj.data.dataset import rows_to_table, write_table_atomic
+    from tests.conftest import synthetic_rows
+
+    splits = tmp_path / "splits"  # the tiny validation split; test scenes with valid starts
+    splits.mkdir()
+    (splits / "val.parquet").write_bytes((tiny_splits / "val.parquet").read_bytes())
+    rows = synthetic_rows(200, 16, seed=5)
+    ok = [r for r in rows if collision.is_valid(np.array(r["q_start"]), np.array(r["capsules"]))]
+    write_table_atomic(rows_to_table(ok[:2]), splits / "test.parquet")
     spec = importlib.util.spec_from_file_location(
         "paper_faithful_curve", ROOT / "benchmarks" / "paper_faithful_curve.py"
     )
@@ -40,7 +50,7 @@ def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
     out = tmp_path / "curve"
     argv = ["--params", str(params), "--pool", str(pool), "--sizes", "8,16"]
     argv += ["--steps-per-1000", "125", "--distill-steps-per-1000", "125", "--scenes", "2"]
-    argv += ["--candidates", "3", "--splits", str(tiny_splits), "--work", str(tmp_path / "w")]
+    argv += ["--candidates", "3", "--splits", str(splits), "--work", str(tmp_path / "w")]
     report = curve.main([*argv, "--out", str(out)])
     saved = json.loads(out.with_suffix(".json").read_text())
     assert saved["rows"] == json.loads(json.dumps(report["rows"]))

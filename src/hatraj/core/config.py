@@ -766,7 +766,8 @@ def paper_formulation(params: Mapping[str, Any]) -> dict[str, Any]:
     """A copy of a loaded ``params.yaml`` mapping switched to the paper's own formulation:
     pose condition only (no IK goal configuration), absolute trajectories, no goal
     inpainting, no refinement or smoothing projection, the paper's jerk term on the raw
-    estimate (lambda 1e-9), Algorithm 2 with M = 4 guided consistency steps."""
+    estimate (lambda 1e-9), Algorithm 2 with M = 4 guided consistency steps (evenly spaced
+    over the schedule's K steps)."""
     p = json.loads(json.dumps(dict(params)))
     p["model"]["condition_q_goal"] = False
     p["diffusion"]["parameterization"] = "absolute"
@@ -775,7 +776,8 @@ def paper_formulation(params: Mapping[str, Any]) -> dict[str, Any]:
     p["smoothing"]["modes"] = 0
     p["jerk"]["modes"] = 0
     p["jerk"]["lambda_jerk"] = 1.0e-9
-    p["distill"]["sample_timesteps"] = [199, 132, 66, 0]
+    K = int(p["diffusion"]["steps"])  # M = 4 evenly spaced: [199, 132, 66, 0] for K = 200
+    p["distill"]["sample_timesteps"] = [int((K - 1) * (3 - i) / 3) for i in range(4)]
     p["consistency_guidance"].update(scale=0.5, last_steps=-1)
     return p
 

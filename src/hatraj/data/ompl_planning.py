@@ -28,8 +28,12 @@ PLANNERS = {"rrt": og.RRT, "rrtstar": og.RRTstar, "rrtconnect": og.RRTConnect}
 _SEEDED: list[int] = []
 
 
-def seed_ompl(seed: int) -> None:
-    """Seed OMPL's global RNG (once per process, before any OMPL object is created)."""
+def seed_ompl(seed: int, strict: bool = True) -> None:
+    """Seed OMPL's global RNG (once per process, before any OMPL object is created);
+    ``strict=False``: keep an earlier seed of this process instead of refusing (a planner's
+    fallback inside a process that already planned with OMPL)."""
+    if _SEEDED and _SEEDED[0] != seed and not strict:
+        return
     if _SEEDED and _SEEDED[0] != seed:
         raise RuntimeError(
             f"OMPL was already seeded with {_SEEDED[0]} in this process; OMPL cannot reseed "

@@ -270,8 +270,8 @@ class Planner:
         fk = forward_kinematics(self.collision.chain, up + 0.3)
         far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
         scene = Scene("warm-up", up, fk.ee_pos, fk.ee_rot, far, ["far"])
-        sampler = "consistency" if self.consistency is not None else "rrtconnect"
-        self.plan(scene, n_candidates=2, sampler=sampler, deadline_ms=0.0)
+        sampler = "consistency" if self.consistency is not None else "diffusion"
+        self.plan(scene, n_candidates=2, sampler=sampler, deadline_ms=0.0, fallback="none")
 
     # ---- planning ------------------------------------------------------------------------
     def check_scene(self, scene: Scene) -> list[str]:
@@ -587,7 +587,7 @@ class Planner:
         gen = self.gen_cfg
         with clock.stage("fallback", [job.timing]):
             if not self._ompl_seeded:
-                seed_ompl(self.eval_cfg.seed)
+                seed_ompl(self.eval_cfg.seed, strict=False)
                 self._ompl_seeded = True
             q0, qg = np.asarray(job.scene.q_start, float), job.q_goal
             a, b = (qg, q0) if gen.plan_reversed else (q0, qg)
