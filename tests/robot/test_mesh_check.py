@@ -35,15 +35,22 @@ def _near_contact(collision, mesh, rng, n):
     return np.asarray(out[:n])
 
 
-def test_capsule_distances_never_exceed_mesh_distances(collision, rng):
-    mesh = collision.exact
+def _beside_the_wrist(collision, rng):
+    """An obstacle beside the wrist at q = 0, and random plus near-self-contact
+    configurations ``[80, 6]``."""
     fk = forward_kinematics(collision.chain, np.zeros(6))
     obs = np.array(
         [[*(fk.joint_pos[4] + [0.1, 0.0, 0.0]), *(fk.joint_pos[4] + [0.1, 0.3, 0]), 0.05]]
     )
     q = np.concatenate(
-        [rng.uniform(-np.pi, np.pi, (60, 6)), _near_contact(collision, mesh, rng, 20)]
+        [rng.uniform(-np.pi, np.pi, (60, 6)), _near_contact(collision, collision.exact, rng, 20)]
     )
+    return obs, q
+
+
+def test_capsule_distances_never_exceed_mesh_distances(collision, rng):
+    mesh = collision.exact
+    obs, q = _beside_the_wrist(collision, rng)
     exact = mesh.pair_distances(q, obs)
     fast = _fast_link_distances(collision, mesh, q, obs)
     for key, lb in fast.items():
@@ -210,13 +217,7 @@ def test_hull_bounds_and_vertex_table_distances_keep_the_mesh_values(collision, 
     mesh distance of its pairs (hull lower bounds and lowest-vertex table heights are used
     only where they prove it above); above it, a bound of at least that clearance."""
     mesh = collision.exact
-    fk = forward_kinematics(collision.chain, np.zeros(6))
-    obs = np.array(
-        [[*(fk.joint_pos[4] + [0.1, 0.0, 0.0]), *(fk.joint_pos[4] + [0.1, 0.3, 0]), 0.05]]
-    )
-    q = np.concatenate(
-        [rng.uniform(-np.pi, np.pi, (60, 6)), _near_contact(collision, mesh, rng, 20)]
-    )
+    obs, q = _beside_the_wrist(collision, rng)
     full = np.min(np.stack(list(mesh.pair_distances(q, obs).values())), axis=0)
     for tol in (collision.cfg.clearance, 0.05):
         v = mesh.check(q, obs, clearance=tol)

@@ -104,59 +104,85 @@ def _place(rot, pos, joint, local, out) -> None:
 
 
 @njit(cache=True)
+def _config_distances(
+    q, A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2, cradius, cpairs,
+    sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, lift, obstacles, thr,
+    rot, pos, w1, w2, c1, c2, coarse_env, coarse_self, env, slf, flr,
+) -> None:  # fmt: skip
+    """The capsule model's distances of one configuration ``q [6]`` into ``env [C, N]``,
+    ``slf [P]``, ``flr [F]`` (the scalar port of
+    :meth:`hatraj.robot.collision.CollisionModel.distances`: broad phase, then the fitted
+    capsules of the pairs whose broad-phase distance is below ``thr``, the larger bound);
+    the other arguments after ``thr`` are scratch buffers."""
+    nC, nL, nO = p1.shape[0], cp1.shape[0], obstacles.shape[0]
+    _frames(q, A, B, C, p0, rot, pos)
+    _place(rot, pos, joint, p1, w1)
+    _place(rot, pos, joint, p2, w2)
+    _place(rot, pos, cjoint, cp1, c1)
+    _place(rot, pos, cjoint, cp2, c2)
+    for li in range(nL):  # environment: coarse link capsule, then each fitted capsule
+        for n in range(nO):
+            coarse_env[li, n] = (
+                _segment_distance(c1[li], c2[li], obstacles[n, 0:3], obstacles[n, 3:6])
+                - cradius[li]
+                - obstacles[n, 6]
+            )
+    for ci in range(nC):
+        for n in range(nO):
+            d = coarse_env[link[ci], n]
+            if d < thr:
+                fine = (
+                    _segment_distance(w1[ci], w2[ci], obstacles[n, 0:3], obstacles[n, 3:6])
+                    - radius[ci]
+                    - obstacles[n, 6]
+                )
+                d = max(fine, d)
+            env[ci, n] = d
+    for k in range(cpairs.shape[0]):  # self: coarse link pairs, then their capsule pairs
+        a, b = cpairs[k, 0], cpairs[k, 1]
+        coarse_self[k] = _segment_distance(c1[a], c2[a], c1[b], c2[b]) - cradius[a] - cradius[b]
+    for k in range(sp_i.shape[0]):
+        d = coarse_self[sp_lp[k]]
+        if d < thr:
+            fine = _segment_distance(w1[sp_i[k]], w2[sp_i[k]], w1[sp_j[k]], w2[sp_j[k]])
+            d = max(fine - r_self[k], d)
+        slf[k] = d
+    nF1, nF2 = floor_p1.shape[0], floor_p2.shape[0]  # table: endpoints, tabulated upper arm
+    for k in range(nF1):
+        flr[k] = w1[floor_p1[k], 2] - r_floor[k]
+    for k in range(nF2):
+        flr[nF1 + k] = w2[floor_p2[k], 2] - r_floor[nF1 + k]
+    G = lift.shape[0] - 1
+    u = (min(max(q[1], -math.pi), math.pi) + math.pi) * (G / (2 * math.pi))
+    i0 = min(max(math.floor(u), 0.0), G - 1.0)
+    w = u - i0
+    i = int(i0)
+    flr[nF1 + nF2] = lift[i] * (1 - w) + lift[i + 1] * w
+
+
+@njit(cache=True)
+def _buffers(nC, nL, nO, nP):
+    return (
+        np.empty((7, 3, 3)), np.empty((7, 3)), np.empty((nC, 3)), np.empty((nC, 3)),
+        np.empty((nL, 3)), np.empty((nL, 3)), np.empty((nL, nO)), np.empty(nP),
+    )  # fmt: skip
+
+
+@njit(cache=True)
 def _reasons(
-    qs,
-    lower,
-    upper,
-    A,
-    B,
-    C,
-    p0,
-    joint,
-    p1,
-    p2,
-    radius,
-    link,
-    exact_env,
-    cjoint,
-    cp1,
-    cp2,
-    cradius,
-    cpairs,
-    sp_i,
-    sp_j,
-    sp_lp,
-    r_self,
-    floor_p1,
-    floor_p2,
-    r_floor,
-    exact_floor,
-    lift,
-    obstacles,
-    tol,
-    fine_below,
-    band,
-    first_only,
-    reason,
-    near,
-    low_out,
-) -> int:
+    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, exact_env, cjoint, cp1, cp2,
+    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, exact_floor,
+    lift, obstacles, tol, fine_below, band, first_only, reason, near, low_out,
+) -> int:  # fmt: skip
     """Fill ``reason [M]`` (-1 valid, else index into REASONS), ``near [M]`` and
     ``low_out [M]`` (the smallest capsule lower bound, m) for the configurations
     ``qs [M, 6]``; a link pair's fitted capsules are measured where its broad-phase distance
     is below ``fine_below`` (>= ``tol``). With ``first_only`` stop after the first
     configuration that fails for certain (not a near miss) and return its index (else ``M``)."""
-    nC, nL, nO = p1.shape[0], cp1.shape[0], obstacles.shape[0]
-    rot = np.empty((7, 3, 3))
-    pos = np.empty((7, 3))
-    w1 = np.empty((nC, 3))
-    w2 = np.empty((nC, 3))
-    c1 = np.empty((nL, 3))
-    c2 = np.empty((nL, 3))
-    coarse_env = np.empty((nL, nO))
-    coarse_self = np.empty(cpairs.shape[0])
-    G = lift.shape[0] - 1
-    nF1 = floor_p1.shape[0]
+    nC, nO, nP = p1.shape[0], obstacles.shape[0], sp_i.shape[0]
+    nF = floor_p1.shape[0] + floor_p2.shape[0]
+    buf = _buffers(nC, cp1.shape[0], nO, cpairs.shape[0])
+    env, slf, flr = np.empty((nC, nO)), np.empty(nP), np.empty(nF + 1)
     for m in range(qs.shape[0]):
         reason[m] = -1
         near[m] = False
@@ -167,84 +193,39 @@ def _reasons(
         for k in range(6):
             if q[k] < lower[k] or q[k] > upper[k]:
                 lim = True
-        _frames(q, A, B, C, p0, rot, pos)
-        _place(rot, pos, joint, p1, w1)
-        _place(rot, pos, joint, p2, w2)
-        _place(rot, pos, cjoint, cp1, c1)
-        _place(rot, pos, cjoint, cp2, c2)
+        _config_distances(
+            q, A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2, cradius, cpairs,
+            sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, lift, obstacles,
+            fine_below, *buf, env, slf, flr,
+        )  # fmt: skip
         low = np.inf
-        env = False
-        slf = False
-        flr = False
-        exact_fail = False
-        # environment: coarse link capsule, then each fitted capsule of a close link
-        for li in range(nL):
-            for n in range(nO):
-                coarse_env[li, n] = (
-                    _segment_distance(c1[li], c2[li], obstacles[n, 0:3], obstacles[n, 3:6])
-                    - cradius[li]
-                    - obstacles[n, 6]
-                )
+        e_fail = s_fail = f_fail = exact_fail = False
         for ci in range(nC):
             for n in range(nO):
-                d = coarse_env[link[ci], n]
-                if d < fine_below:
-                    fine = (
-                        _segment_distance(w1[ci], w2[ci], obstacles[n, 0:3], obstacles[n, 3:6])
-                        - radius[ci]
-                        - obstacles[n, 6]
-                    )
-                    d = max(fine, d)
-                    if d < tol:
-                        env = True
-                        if exact_env[ci]:
-                            exact_fail = True
-                low = min(low, d)
-        # self: coarse link pairs, then the capsule pairs of the close ones
-        for k in range(cpairs.shape[0]):
-            a, b = cpairs[k, 0], cpairs[k, 1]
-            coarse_self[k] = (
-                _segment_distance(c1[a], c2[a], c1[b], c2[b]) - cradius[a] - cradius[b]
-            )
-        for k in range(sp_i.shape[0]):
-            d = coarse_self[sp_lp[k]]
-            if d < fine_below:
-                fine = _segment_distance(w1[sp_i[k]], w2[sp_i[k]], w1[sp_j[k]], w2[sp_j[k]])
-                d = max(fine - r_self[k], d)
+                d = env[ci, n]
                 if d < tol:
-                    slf = True
-            low = min(low, d)
-        # table: checked endpoints, then the tabulated upper arm
-        for k in range(nF1):
-            d = w1[floor_p1[k], 2] - r_floor[k]
-            if d < tol:
-                flr = True
-                if exact_floor[k]:
+                    e_fail = True
+                    if exact_env[ci]:
+                        exact_fail = True
+                low = min(low, d)
+        for k in range(nP):
+            if slf[k] < tol:
+                s_fail = True
+            low = min(low, slf[k])
+        for k in range(nF + 1):
+            if flr[k] < tol:
+                f_fail = True
+                # the tabulated upper arm (last) is the mesh's height, not a bound
+                if k == nF or exact_floor[k]:
                     exact_fail = True
-            low = min(low, d)
-        for k in range(floor_p2.shape[0]):
-            d = w2[floor_p2[k], 2] - r_floor[nF1 + k]
-            if d < tol:
-                flr = True
-                if exact_floor[nF1 + k]:
-                    exact_fail = True
-            low = min(low, d)
-        u = (min(max(q[1], -math.pi), math.pi) + math.pi) * (G / (2 * math.pi))
-        i0 = min(max(math.floor(u), 0.0), G - 1.0)
-        w = u - i0
-        i = int(i0)
-        d = lift[i] * (1 - w) + lift[i + 1] * w
-        if d < tol:
-            flr = True
-            exact_fail = True  # the upper arm's mesh height, not a bound
-        low = min(low, d)
+            low = min(low, flr[k])
         if lim:
             reason[m] = 0
-        elif env:
+        elif e_fail:
             reason[m] = 1
-        elif slf:
+        elif s_fail:
             reason[m] = 2
-        elif flr:
+        elif f_fail:
             reason[m] = 3
         near[m] = reason[m] > 0 and low >= tol - band and not exact_fail
         low_out[m] = low
@@ -255,100 +236,19 @@ def _reasons(
 
 @njit(cache=True)
 def _distances(
-    qs,
-    lower,
-    upper,
-    A,
-    B,
-    C,
-    p0,
-    joint,
-    p1,
-    p2,
-    radius,
-    link,
-    exact_env,
-    cjoint,
-    cp1,
-    cp2,
-    cradius,
-    cpairs,
-    sp_i,
-    sp_j,
-    sp_lp,
-    r_self,
-    floor_p1,
-    floor_p2,
-    r_floor,
-    exact_floor,
-    lift,
-    obstacles,
-    thr,
-    env_out,
-    self_out,
-    floor_out,
-) -> None:
-    """The capsule model's :class:`Distances` of ``qs [M, 6]`` into ``env_out [M, C, N]``,
-    ``self_out [M, P]``, ``floor_out [M, F]``: the scalar port of
-    :meth:`hatraj.robot.collision.CollisionModel.distances` (broad phase, then the fitted
-    capsules of the pairs whose broad-phase distance is below ``thr``; the larger bound)."""
-    nC, nL, nO = p1.shape[0], cp1.shape[0], obstacles.shape[0]
-    rot = np.empty((7, 3, 3))
-    pos = np.empty((7, 3))
-    w1 = np.empty((nC, 3))
-    w2 = np.empty((nC, 3))
-    c1 = np.empty((nL, 3))
-    c2 = np.empty((nL, 3))
-    coarse_env = np.empty((nL, nO))
-    coarse_self = np.empty(cpairs.shape[0])
-    G = lift.shape[0] - 1
-    nF1 = floor_p1.shape[0]
-    nF2 = floor_p2.shape[0]
+    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, exact_env, cjoint, cp1, cp2,
+    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, exact_floor,
+    lift, obstacles, thr, env_out, self_out, floor_out,
+) -> None:  # fmt: skip
+    """:func:`_config_distances` of every configuration of ``qs [M, 6]`` into
+    ``env_out [M, C, N]``, ``self_out [M, P]``, ``floor_out [M, F]``."""
+    buf = _buffers(p1.shape[0], cp1.shape[0], obstacles.shape[0], cpairs.shape[0])
     for m in range(qs.shape[0]):
-        q = qs[m]
-        _frames(q, A, B, C, p0, rot, pos)
-        _place(rot, pos, joint, p1, w1)
-        _place(rot, pos, joint, p2, w2)
-        _place(rot, pos, cjoint, cp1, c1)
-        _place(rot, pos, cjoint, cp2, c2)
-        for li in range(nL):
-            for n in range(nO):
-                coarse_env[li, n] = (
-                    _segment_distance(c1[li], c2[li], obstacles[n, 0:3], obstacles[n, 3:6])
-                    - cradius[li]
-                    - obstacles[n, 6]
-                )
-        for ci in range(nC):
-            for n in range(nO):
-                d = coarse_env[link[ci], n]
-                if d < thr:
-                    fine = (
-                        _segment_distance(w1[ci], w2[ci], obstacles[n, 0:3], obstacles[n, 3:6])
-                        - radius[ci]
-                        - obstacles[n, 6]
-                    )
-                    d = max(fine, d)
-                env_out[m, ci, n] = d
-        for k in range(cpairs.shape[0]):
-            a, b = cpairs[k, 0], cpairs[k, 1]
-            coarse_self[k] = (
-                _segment_distance(c1[a], c2[a], c1[b], c2[b]) - cradius[a] - cradius[b]
-            )
-        for k in range(sp_i.shape[0]):
-            d = coarse_self[sp_lp[k]]
-            if d < thr:
-                fine = _segment_distance(w1[sp_i[k]], w2[sp_i[k]], w1[sp_j[k]], w2[sp_j[k]])
-                d = max(fine - r_self[k], d)
-            self_out[m, k] = d
-        for k in range(nF1):
-            floor_out[m, k] = w1[floor_p1[k], 2] - r_floor[k]
-        for k in range(nF2):
-            floor_out[m, nF1 + k] = w2[floor_p2[k], 2] - r_floor[nF1 + k]
-        u = (min(max(q[1], -math.pi), math.pi) + math.pi) * (G / (2 * math.pi))
-        i0 = min(max(math.floor(u), 0.0), G - 1.0)
-        w = u - i0
-        i = int(i0)
-        floor_out[m, nF1 + nF2] = lift[i] * (1 - w) + lift[i + 1] * w
+        _config_distances(
+            qs[m], A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2, cradius,
+            cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, lift, obstacles,
+            thr, *buf, env_out[m], self_out[m], floor_out[m],
+        )  # fmt: skip
 
 
 def _f64(a) -> np.ndarray:
