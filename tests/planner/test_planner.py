@@ -272,7 +272,7 @@ def test_a_failed_plan_carries_no_trajectory_but_the_reason(ckpts, collision, tm
 
     scene, start, end = _blocked_line(collision)  # the straight line hits a cup midway
     assert not collision.is_segment_valid(start, end, scene.capsules)
-    r = planner.plan(scene, n_candidates=1, seed=1, refine=False, fallback="none")
+    r = planner.plan(scene, n_candidates=1, seed=1, refine=False, fallback="none", deadline_ms=0)
     assert not r.success_strict and r.trajectory is None
     assert r.failure.startswith("no candidate"), r.failure
     if r.rejected_trajectory is not None:
