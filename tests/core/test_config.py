@@ -1,3 +1,4 @@
+import copy
 import dataclasses
 from pathlib import Path
 
@@ -9,6 +10,7 @@ from hatraj.core.config import (
     IKConfig,
     RobotConfig,
     SceneConfig,
+    check_params,
     from_params,
     load_params,
 )
@@ -107,3 +109,12 @@ def test_the_root_model_types_every_section_and_names_what_is_wrong():
     bad["evaluate"]["n_candidates"] = "many"
     with pytest.raises(ConfigError, match=r"evaluate\.n_candidates"):
         check_params(bad)
+
+
+def test_a_controller_rate_faster_than_the_physics_step_names_both_keys(params):
+    """``execution.sim_timestep`` must fit in one controller period: raising
+    ``execution.rate_hz`` past it names the rate too, with the fix."""
+    p = copy.deepcopy(params)
+    p["execution"]["rate_hz"] = 1001.0
+    with pytest.raises(ConfigError, match=r"execution\.rate_hz"):
+        check_params(p)

@@ -676,7 +676,8 @@ class ExecutionConfig:
         _require(
             0 < self.sim_timestep <= 1.0 / self.rate_hz,
             f"{name}.sim_timestep",
-            "must be > 0 and at most one controller period",
+            f"must be > 0 and at most one controller period (1 / {name}.rate_hz): lower it "
+            f"or lower {name}.rate_hz",
         )
 
 
