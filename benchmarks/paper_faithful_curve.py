@@ -57,19 +57,25 @@ PAPER_TRAIN = 42_000  # the paper's training trajectories
 
 
 def build_pool(params: dict[str, Any], pool: Path, n_scenes: int) -> int:
-    """Generate the pool (resumable by shard) unless it has shards; returns its rows."""
-    if not sorted(pool.glob("*.parquet")):
+    """Generate the pool (resumable by shard) unless it is complete (``generate.json``
+    written after its last shard); returns its rows."""
+    marker = pool / "generate.json"
+    if not marker.exists():
         p = copy.deepcopy(params)
         p["generate"].update(n_scenes=n_scenes, seed=p["generate"]["seed"] + 1)
         print(f"generating the pool: {n_scenes} scenes -> {pool}", flush=True)
-        run_generate(check_params(p), pool, None)
-    return sum(pq.read_metadata(f).num_rows for f in sorted(pool.glob("*.parquet")))
+
+        def progress(stats: dict[str, Any], done: int, total: int) -> None:
+            print(f"  pool shard {done}/{total}", flush=True)
+
+        write_json_atomic(run_generate(check_params(p), pool, progress), marker)
+    return sum(pq.read_metadata(f).num_rows for f in sorted(pool.glob("shard-*.parquet")))
 
 
 def write_subset(pool: Path, val: Path, dst: Path, n: int, seed: int) -> None:
     """``dst/{train,val}.parquet``: ``n`` pool rows (a seeded permutation; nested: the
     first ``n`` of the same permutation for every size) and the validation split."""
-    table = pa.concat_tables([pq.read_table(f) for f in sorted(pool.glob("*.parquet"))])
+    table = pa.concat_tables([pq.read_table(f) for f in sorted(pool.glob("shard-*.parquet"))])
     if n > table.num_rows:
         raise SystemExit(f"--sizes {n}: the pool {pool} has only {table.num_rows} trajectories")
     order = np.random.default_rng(seed).permutation(table.num_rows)[:n]

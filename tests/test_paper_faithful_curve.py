@@ -47,6 +47,7 @@ def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
     pool = tmp_path / "pool"
     pool.mkdir()
     (pool / "shard-00000.parquet").write_bytes((tiny_splits / "train.parquet").read_bytes())
+    (pool / "generate.json").write_text("{}")  # a complete pool: nothing to generate
     out = tmp_path / "curve"
     argv = ["--params", str(params), "--pool", str(pool), "--sizes", "8,16"]
     argv += ["--steps-per-1000", "125", "--distill-steps-per-1000", "125", "--scenes", "2"]
