@@ -242,3 +242,32 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   refine_patience: 3            # refinement stops after this many iterations without a better
   refine_min_improvement: 0.01  #   cost (this relative decrease), as cuRobo's L-BFGS does
   threads: 0                    # torch CPU threads of the network; 0 = torch's default
+
+moving:                         # moving humans (hatraj scenes --moving, the follow stage)
+  rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach
+  rest_shoulder_abduction_deg: [5.0, 15.0]
+  rest_elbow_flexion_deg: [5.0, 25.0]
+  peak_hand_speed: [0.5, 2.0]   # m/s; a minimum-jerk reach of length L lasts 1.875 L / peak
+  onset_s: [0.0, 0.3]           # s at rest before the reach starts
+  keyframes: 21                 # of the reach (+ 1 at t = 0 when the onset is > 0)
+  arm_fit_tol: 0.001            # m: the arm must put the hand on the straight path this well
+  max_tries: 200                # draws per moving scene before giving up
+
+follow:                         # closed-loop replanning (Planner.replan, hatraj follow)
+  rate_hz: 10.0                 # replans per second; a new motion takes over one period later
+  deadline_ms: 80.0             # each replan's planner deadline
+  first_candidates: 8           # sampled when the warm start does not pass
+  order: [fallback]             # then, while none passes (planner.order's steps)
+  fallback_reserve_ms: 40.0     # of the replan deadline kept for the fallback
+  prediction_horizon_s: 0.2     # the human's capsules swept at constant velocity over this
+  prediction_samples: 3         #   (copies at 0, 0.1, 0.2 s: the period being executed and the next)
+  warm_timestep: 60             # SDEdit: the shifted previous plan noised to this timestep
+  warm_candidates: 4            #   and denoised by one consistency step (0: shifted plan only)
+  blend_s: [0.1, 0.2, 0.4, 0.8] # s: cross-fade into the new motion (C2), shortest within limits
+  brake_s: [0.2, 0.4, 0.8]      # s: stop along the executing path when nothing valid is found
+  keep_tolerance_m: 0.01        # the previous plan is kept while it ends this close to the goal
+  keep_tolerance_deg: 2.0
+  settle_s: 20.0                # s simulated after the human's last keyframe (the time budget;
+                                #   motions toward a hand under the SSM bound last 5-16 s)
+  n_scenes: 50                  # moving test scenes of the follow stage
+  seed: 9090                    # their draw (hatraj scenes --moving --seed 9090)

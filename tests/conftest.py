@@ -41,6 +41,8 @@ def shrink(params: dict) -> dict:
         )
     if "viewer" in p:
         p["viewer"].update(scenes=1)
+    if "follow" in p:
+        p["follow"].update(warm_timestep=6, n_scenes=2, settle_s=4.0)
     return p
 
 

@@ -727,6 +727,85 @@ class PlannerConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class MovingConfig:
+    """``moving:`` moving humans (``hatraj scenes --moving``, the ``follow`` stage): the
+    torso fixed, the arm reaching from a rest posture to the handover posture of ``scene:``
+    along a straight minimum-jerk hand path (metres, degrees, seconds)."""
+
+    rest_shoulder_flexion_deg: tuple[float, float]  # the rest posture before the reach
+    rest_shoulder_abduction_deg: tuple[float, float]
+    rest_elbow_flexion_deg: tuple[float, float]
+    peak_hand_speed: tuple[float, float]  # m/s; minimum jerk: peak = 1.875 L / duration
+    onset_s: tuple[float, float]  # s the human holds the rest posture before reaching
+    keyframes: int  # keyframes of the reach (the onset adds one)
+    arm_fit_tol: float  # m: a keyframe whose arm cannot put the hand on the line is redrawn
+    max_tries: int  # draws per moving scene before giving up
+
+    def check(self, name: str) -> None:
+        for key in (
+            "rest_shoulder_flexion_deg",
+            "rest_shoulder_abduction_deg",
+            "rest_elbow_flexion_deg",
+            "onset_s",
+        ):
+            _range(getattr(self, key), f"{name}.{key}", lo=0.0)
+        _range(self.peak_hand_speed, f"{name}.peak_hand_speed", lo=1e-3)
+        _require(self.keyframes >= 2, f"{name}.keyframes", "must be >= 2")
+        _require(self.arm_fit_tol > 0, f"{name}.arm_fit_tol", "must be > 0 (m)")
+        _require(self.max_tries >= 1, f"{name}.max_tries", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class FollowConfig:
+    """``follow:`` closed-loop replanning for a moving human (``Planner.replan``,
+    ``hatraj follow``, the ``follow`` stage)."""
+
+    rate_hz: float  # replans per second; each new motion takes over one period later
+    deadline_ms: float  # each replan's planner deadline
+    first_candidates: int  # sampled in a replan when the warm start does not pass
+    order: tuple[str, ...]  # a replan's steps while none passes (as planner.order)
+    fallback_reserve_ms: float  # of the replan deadline kept for the fallback
+    prediction_horizon_s: float  # the human's capsules swept at constant velocity over this
+    prediction_samples: int  # capsule copies along the sweep (>= 2: now and the horizon)
+    warm_timestep: int  # the previous plan noised to this timestep, one consistency step
+    warm_candidates: int  # such candidates per replan (0: the shifted plan alone)
+    blend_s: tuple[float, ...]  # cross-fade lengths tried, shortest first (C2 junction)
+    brake_s: tuple[float, ...]  # stop along the executing path: durations tried
+    keep_tolerance_m: float  # the previous plan is kept while it ends this close to the goal
+    keep_tolerance_deg: float
+    settle_s: float  # simulated after the human's last keyframe (the time budget)
+    n_scenes: int  # moving scenes of the follow stage
+    seed: int  # their draw (disjoint from generate.seed's scenes)
+
+    def check(self, name: str) -> None:
+        _require(self.rate_hz > 0, f"{name}.rate_hz", "must be > 0 (Hz)")
+        _require(self.deadline_ms > 0, f"{name}.deadline_ms", "must be > 0 (ms)")
+        _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
+        steps = ("more_candidates", "refine", "fallback")
+        _require(
+            all(st in steps for st in self.order) and len(set(self.order)) == len(self.order),
+            f"{name}.order",
+            f"must list distinct steps among {', '.join(steps)}",
+        )
+        _require(self.fallback_reserve_ms >= 0, f"{name}.fallback_reserve_ms", "must be >= 0")
+        _require(self.prediction_horizon_s >= 0, f"{name}.prediction_horizon_s", "must be >= 0")
+        _require(self.prediction_samples >= 2, f"{name}.prediction_samples", "must be >= 2")
+        _require(self.warm_timestep >= 0, f"{name}.warm_timestep", "must be >= 0")
+        _require(self.warm_candidates >= 0, f"{name}.warm_candidates", "must be >= 0")
+        for key in ("blend_s", "brake_s"):
+            v = getattr(self, key)
+            _require(
+                len(v) >= 1 and all(x > 0 for x in v) and list(v) == sorted(v),
+                f"{name}.{key}",
+                "must list increasing durations > 0 (s)",
+            )
+        _require(self.keep_tolerance_m > 0, f"{name}.keep_tolerance_m", "must be > 0 (m)")
+        _require(self.keep_tolerance_deg > 0, f"{name}.keep_tolerance_deg", "must be > 0")
+        _require(self.settle_s > 0, f"{name}.settle_s", "must be > 0 (s)")
+        _require(self.n_scenes >= 1, f"{name}.n_scenes", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
 class Params:
     """The whole ``params.yaml``: one typed section per component (the root model). Built by
     :func:`check_params`; every stage validates all of it first, so a bad value anywhere is
@@ -752,6 +831,8 @@ class Params:
     viewer: ViewerConfig
     execution: ExecutionConfig
     planner: PlannerConfig
+    moving: MovingConfig
+    follow: FollowConfig
 
     def section(self, name: str) -> dict[str, Any]:
         """Section ``name`` as plain JSON values (lists for tuples), e.g. what a checkpoint
@@ -796,4 +877,11 @@ def check_params(params: Mapping[str, Any]) -> Params:
         raise ConfigError(
             f"params.yaml: unknown section(s) {', '.join(unknown)}; allowed: {', '.join(names)}"
         )
-    return Params(**{n: from_params(hints[n], params.get(n), n) for n in names})
+    out = Params(**{n: from_params(hints[n], params.get(n), n) for n in names})
+    _require(
+        out.follow.warm_timestep < out.diffusion.steps,
+        "follow.warm_timestep",
+        f"must be < diffusion.steps ({out.diffusion.steps}): the timestep the previous plan "
+        "is noised to",
+    )
+    return out
