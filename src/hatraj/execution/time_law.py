@@ -16,6 +16,7 @@ polyline, and the planner checks them with the strict verdict.
 from __future__ import annotations
 
 import dataclasses
+import logging
 import math
 from typing import Any
 
@@ -117,11 +118,15 @@ def time_law(
     cfg: ExecutionConfig,
     rate_hz: float | None = None,
     separation: SeparationProfile | None = None,
+    start_velocity: np.ndarray | None = None,
 ) -> Motion:
     """The motion of ``path [T, 6]`` (rad) sampled at ``rate_hz`` (default
     ``execution.rate_hz``), within ``execution``'s limits, at rest at both ends, starting
     exactly at ``path[0]``; ``separation``: the path's :class:`SeparationProfile`, a
-    constraint when ``execution.separation``."""
+    constraint when ``execution.separation``. ``start_velocity [6]`` (rad/s, a robot
+    already moving): the motion starts with its component along the path's tangent where
+    TOPP-RA finds that feasible (else at rest; the jerk stretch divides it too), for a
+    junction (:mod:`hatraj.execution.junction`) to blend the rest."""
     import toppra as ta
     import toppra.algorithm as algo
     import toppra.constraint as constraint
@@ -168,7 +173,22 @@ def time_law(
         gridpoints=grid,
         parametrizer="ParametrizeConstAccel",
     )
-    sd = inst.compute_parameterization(0.0, 0.0)[1]
+    sd0 = 0.0
+    if start_velocity is not None:
+        tangent = spline(np.array([0.0]), 1)[0]
+        sd0 = max(0.0, float(np.dot(start_velocity, tangent)) / max(tangent @ tangent, 1e-12))
+    sd = None
+    if sd0 > 0.0:  # an infeasible start speed is expected here (then from rest): no warning
+        quiet = logging.getLogger("toppra")
+        level = quiet.level
+        quiet.setLevel(logging.ERROR)
+        try:
+            sd = inst.compute_parameterization(sd0, 0.0)[1]
+        finally:
+            quiet.setLevel(level)
+    if sd is None or not np.all(np.isfinite(sd)):
+        sd0 = 0.0
+        sd = inst.compute_parameterization(0.0, 0.0)[1]
     if sd is None or not np.all(np.isfinite(sd)):
         raise TimeLawError("TOPP-RA found no feasible time parameterization of the path")
     jt = _ConstAccel(spline, np.asarray(inst.problem_data.gridpoints), np.maximum(sd, 0.0))
@@ -181,8 +201,9 @@ def time_law(
         t = np.arange(n) * period
         u = np.minimum(t / k, dur)
         qd, qdd = jt(u, 1) / k, jt(u, 2) / k**2
-        qd[0] = qd[-1] = 0.0
-        qdd[0] = qdd[-1] = 0.0
+        qd[-1] = qdd[-1] = 0.0
+        if sd0 == 0.0:
+            qd[0] = qdd[0] = 0.0
         j = np.diff(qdd, axis=0) / period
         r = max(
             1.0,
@@ -248,20 +269,21 @@ def timed_motion(
     obstacles: np.ndarray | None,
     cfg: ExecutionConfig,
     rate_hz: float | None = None,
+    start_velocity: np.ndarray | None = None,
 ) -> tuple[Motion | None, str]:
     """The motion a robot runs for the checked ``path [T, 6]``: :func:`time_law` with the
     speed-and-separation bound (when ``execution.separation``), its executed positions
     checked by the strict verdict of ``collision`` among ``obstacles [N, 7]``. A motion
     whose spline leaves the checked path's clearance (at a corner of a polyline) is timed
     again on the path densified at ``collision.resolution`` (a spline that hugs it).
-    Returns ``(motion, "")`` or ``(None, reason)``."""
+    ``start_velocity``: as :func:`time_law`'s. Returns ``(motion, "")`` or ``(None, reason)``."""
     from hatraj.execution.separation import separation_profile
 
     why = ""
     for p in (path, collision.densify(np.asarray(path, float)[None])[0]):
         sep = separation_profile(collision, p, obstacles) if cfg.separation else None
         try:
-            m = time_law(p, cfg, rate_hz, sep)
+            m = time_law(p, cfg, rate_hz, sep, start_velocity)
         except TimeLawError as exc:
             why = str(exc)
             continue
