@@ -26,6 +26,7 @@ import torch
 from hatraj.core.config import (
     CollisionConfig,
     Params,
+    PlannerConfig,
     RobotConfig,
     check_params,
     from_params,
@@ -45,7 +46,7 @@ from hatraj.robot.ik import IKResult, solve_ik
 from hatraj.robot.kinematics import forward_kinematics
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
-__all__ = ["PlanResult", "Planner", "resolve_device"]
+__all__ = ["PlanResult", "Planner", "WarmStart", "resolve_device"]
 
 
 @dataclasses.dataclass
@@ -100,7 +101,22 @@ class PlanResult:
         }
 
 
-_CALL_STAGES = ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
+@dataclasses.dataclass(frozen=True)
+class WarmStart:
+    """A warm start for one scene of :meth:`Planner.plan_batch` (a replan): ``prior
+    [T, 6]`` (rad) a trajectory to try first (its ends set to the scene's start and goal),
+    then ``sdedit`` candidates made from it by the consistency model at ``timestep`` (noised
+    there, one step; SDEdit); ``q_goal_near [6]``: of the IK goal's valid solutions take
+    the closest to it (keeps a moving goal on one IK branch) instead of the most
+    manipulable."""
+
+    prior: np.ndarray | None = None
+    sdedit: int = 0
+    timestep: int = 0
+    q_goal_near: np.ndarray | None = None
+
+
+_CALL_STAGES = ("ik", "warm_start", "sampling", "checks", "refinement", "fallback", "time_law")
 _EXHAUSTIVE_ORDER = ("refine", "fallback")  # anytime=False: every candidate in one round
 
 
@@ -118,6 +134,7 @@ class _Call:
     deadline_ms: float
     anytime: bool
     order: tuple[str, ...]  # the steps after the first batch (planner.order)
+    cfg: PlannerConfig  # the anytime settings of the call (planner:, or a replan's)
 
 
 @dataclasses.dataclass
@@ -306,6 +323,15 @@ class Planner:
         """One scene; keyword arguments as :meth:`plan_batch`."""
         return self.plan_batch([scene], **kwargs)[0]
 
+    def replan(self, scene: Scene, t: float, commanded, previous=None, cfg=None):
+        """One cycle of replanning for a moving ``scene`` at observation time ``t`` (s),
+        from the ``commanded`` motion being executed (a
+        :class:`hatraj.execution.junction.Commanded`), warm-started from ``previous`` (the
+        last :class:`hatraj.planner.replan.Replan`); see :mod:`hatraj.planner.replan`."""
+        from hatraj.planner.replan import replan
+
+        return replan(self, scene, t, commanded, previous, cfg)
+
     def _timesteps(self, steps: Sequence[int] | int | None) -> tuple[int, ...] | None:
         if steps is None:
             return None
@@ -351,6 +377,8 @@ class Planner:
         timed: bool = True,
         deadline_ms: float | None = None,
         anytime: bool = True,
+        warm: Sequence[WarmStart | None] | None = None,
+        anytime_cfg: PlannerConfig | None = None,
     ) -> list[PlanResult]:
         """Plan several scenes; the sampler runs batched over the scenes of each round.
 
@@ -374,25 +402,35 @@ class Planner:
         ``planner.fallback``, or none without ``anytime``); ``full_check`` checks every
         candidate too (pass rates, and the unrefined candidates); ``timed``: time the
         selected trajectory (:func:`hatraj.execution.timed_motion`, sampled at ``rate_hz``,
-        default ``execution.rate_hz``) into ``PlanResult.motion``."""
+        default ``execution.rate_hz``) into ``PlanResult.motion``. ``warm``: a
+        :class:`WarmStart` (or None) per scene, tried before the first batch (stage
+        ``warm_start``); ``anytime_cfg``: the anytime settings instead of ``planner:``."""
         call = self._call(
-            n_candidates, sampler, steps, seed, fallback, refine, deadline_ms, anytime
-        )
+            n_candidates, sampler, steps, seed, fallback, refine, deadline_ms, anytime,
+            anytime_cfg,
+        )  # fmt: skip
         if not scenes:
             return []
+        if warm is not None and len(warm) != len(scenes):
+            raise ValueError(f"warm: {len(warm)} entries for {len(scenes)} scenes")
+        warm = list(warm) if warm is not None else [None] * len(scenes)
         clock = Clock(call.deadline_ms)
-        jobs = [self._goal_stage(s, call, clock) for s in scenes]
+        jobs = [self._goal_stage(s, call, clock, w) for s, w in zip(scenes, warm)]
         live = [j for j in jobs if j.q_goal is not None]
         gen = torch.Generator(device=self.device).manual_seed(call.seed)
+        for j, w in zip(jobs, warm):
+            if w is not None and w.prior is not None and j.q_goal is not None:
+                self._warm_stage(j, w, call, gen, clock)
         # the first batch, then the later steps in their order while nothing passes; the
         # steps before the fallback stop early enough to leave it its reserve
         first, *rest = call.rounds
-        if call.sampler != "rrtconnect" and not clock.expired():
-            self._sample_and_check(live, first, call, gen, clock, 0.0)
+        todo = [j for j in live if not j.found]
+        if call.sampler != "rrtconnect" and todo and not clock.expired():
+            self._sample_and_check(todo, first, call, gen, clock, 0.0)
         for k, step in enumerate(call.order):
             todo = [j for j in live if not j.found]
             later = call.order[k + 1 :]
-            reserve = self.planner_cfg.fallback_reserve_ms if "fallback" in later else 0.0
+            reserve = call.cfg.fallback_reserve_ms if "fallback" in later else 0.0
             if not todo or clock.expired(reserve):
                 break
             if step == "more_candidates" and rest:
@@ -426,8 +464,11 @@ class Planner:
             for j in jobs:
                 self._check_stage(j, clock, reserve_ms)
 
-    def _call(self, n, sampler, steps, seed, fallback, refine, deadline_ms, anytime) -> _Call:
+    def _call(
+        self, n, sampler, steps, seed, fallback, refine, deadline_ms, anytime, cfg=None
+    ) -> _Call:
         """The validated options of one call."""
+        pc = self.planner_cfg if cfg is None else cfg
         if sampler not in ("consistency", "diffusion", "rrtconnect"):
             raise ValueError(
                 f"sampler must be 'consistency', 'diffusion' or 'rrtconnect', got {sampler!r}"
@@ -437,17 +478,17 @@ class Planner:
         if sampler == "consistency" and self.consistency is None:
             raise ValueError("this is a diffusion checkpoint: use sampler='diffusion'")
         if fallback is None:
-            fallback = self.planner_cfg.fallback if anytime else "none"
+            fallback = pc.fallback if anytime else "none"
         if fallback not in ("none", "rrtconnect"):
             raise ValueError(f"fallback must be 'none' or 'rrtconnect', got {fallback!r}")
         n = self.eval_cfg.n_candidates if n is None else int(n)
         if n < 1:
             raise ValueError(f"n_candidates must be >= 1, got {n}")
         if deadline_ms is None:
-            deadline_ms = self.planner_cfg.deadline_ms if anytime else 0.0
+            deadline_ms = pc.deadline_ms if anytime else 0.0
         if deadline_ms < 0:
             raise ValueError(f"deadline_ms must be >= 0 (0 = none), got {deadline_ms}")
-        first = min(self.planner_cfg.first_candidates, n) if anytime else n
+        first = min(pc.first_candidates, n) if anytime else n
         refine_on = self.refine_cfg.enabled if refine is None else bool(refine)
         return _Call(
             n=n,
@@ -463,19 +504,59 @@ class Planner:
             if sampler == "rrtconnect"
             else tuple(
                 st
-                for st in (self.planner_cfg.order if anytime else _EXHAUSTIVE_ORDER)
+                for st in (pc.order if anytime else _EXHAUSTIVE_ORDER)
                 if (st != "refine" or refine_on) and (st != "fallback" or fallback != "none")
             ),
+            cfg=pc,
         )
 
-    def _goal_stage(self, scene: Scene, call: _Call, clock: Clock) -> _Job:
-        """Stage ``ik``: the start on the meshes (a bad one raises), the IK goal."""
+    def _goal_stage(
+        self, scene: Scene, call: _Call, clock: Clock, warm: WarmStart | None = None
+    ) -> _Job:
+        """Stage ``ik``: the start on the meshes (a bad one raises), the IK goal (the valid
+        solution closest to ``warm.q_goal_near`` when given)."""
         job = _Job(scene=scene, sampler=call.sampler)
         with clock.stage("ik", [job.timing]):
             job.warnings = self.check_scene(scene)
             job.ik = self.solve_goal_result(scene, call.seed, stop=clock.expired)
         job.q_goal = job.ik.q if job.ik.success else None
+        if job.q_goal is not None and warm is not None and warm.q_goal_near is not None:
+            sols = job.ik.solutions
+            near = np.abs(sols - np.asarray(warm.q_goal_near)).max(axis=1)
+            job.q_goal = sols[int(np.argmin(near))].copy()
         return job
+
+    def _warm_stage(
+        self, job: _Job, warm: WarmStart, call: _Call, gen: torch.Generator, clock: Clock
+    ) -> None:
+        """Stage ``warm_start``: the prior (its ends set) and its SDEdit copies, checked
+        like a sampled round (the prior first)."""
+        with clock.stage("warm_start", [job.timing]):
+            prior = np.asarray(warm.prior, float)
+            if prior.shape != (self.diffusion.horizon, 6):
+                raise ValueError(
+                    f"warm.prior must be [{self.diffusion.horizon}, 6], got {list(prior.shape)}"
+                )
+            q = torch.as_tensor(prior, dtype=torch.float32, device=self.device)[None].clone()
+            q[0, 0] = torch.as_tensor(job.scene.q_start, dtype=torch.float32)
+            q[0, -1] = torch.as_tensor(job.q_goal, dtype=torch.float32)
+            if warm.sdedit > 0 and self.consistency is not None:
+                cond = Condition.from_scenes([job.scene], job.q_goal[None]).to(self.device)
+                res = sample(
+                    self.consistency,
+                    cond,
+                    warm.sdedit,
+                    generator=gen,
+                    timesteps=(int(warm.timestep),),
+                    precision=self.eval_cfg.precision,
+                    init=q,
+                )
+                more = smoothing_projection(res.trajectories[0], self.smooth_cfg.modes)
+                q = torch.cat([q, more.to(q.dtype)])
+            raw = q.double().cpu().numpy()
+            raw[0, -1] = job.q_goal  # the prior aims at this goal, inpainted or not
+            job.add(q, self._fix_ends(raw, job.scene, job.q_goal))
+        self._check_stage(job, clock)
 
     def _sample_stage(
         self, jobs: list[_Job], size: int, call: _Call, gen: torch.Generator, clock: Clock
@@ -556,8 +637,8 @@ class Planner:
             if call.anytime:
                 anytime = {
                     "stop": clock.test(reserve_ms),
-                    "patience": self.planner_cfg.refine_patience,
-                    "min_improvement": self.planner_cfg.refine_min_improvement,
+                    "patience": call.cfg.refine_patience,
+                    "min_improvement": call.cfg.refine_min_improvement,
                 }
             better = refine_trajectories(
                 torch.cat(qs), cost, cfg, fixed_goal=bool(self.diffusion.inpaint_goal), **anytime

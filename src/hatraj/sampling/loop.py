@@ -19,7 +19,7 @@ from hatraj.learning.condition import Condition, EpsFn
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.datamodule import FeatureNormalizer
 from hatraj.learning.ddpm import DiffusionModel, eval_mode
-from hatraj.learning.diffusion import NoiseSchedule
+from hatraj.learning.diffusion import NoiseSchedule, renoise
 from hatraj.sampling.guidance import CostFn, Guide
 from hatraj.sampling.projections import TrajectorySpace
 from hatraj.sampling.steps import ConsistencyStep, DDIMStep, DDPMStep, SamplerStep
@@ -60,8 +60,12 @@ def sample_loop(
     stats: dict[str, float] | None = None,
     inpaint_goal: bool = False,
     smooth_modes: int = 0,
+    init: torch.Tensor | None = None,
 ) -> SampleResult:
     """``n`` candidates per scene of ``cond`` with ``step``: ``trajectories [S, n, T, 6]``.
+
+    ``init [S, T, 6]`` (rad): start from a given trajectory per scene noised to the step's
+    first timestep instead of from pure noise (SDEdit; a warm start from a previous plan).
 
     Hooks: the ends (waypoint 0 = q_start; the last = q_goal with ``inpaint_goal``) and,
     inside the steps, the joint-limit clamp, the smoothing projection (``smooth_modes``
@@ -71,7 +75,15 @@ def sample_loop(
     device = cond.q_start.device
     rep = cond.repeat(n)
     space = TrajectorySpace(normalizer, rep, horizon, inpaint_goal, smooth_modes)
-    x = space.impose(torch.randn(rep.scenes, horizon, 6, generator=generator, device=device))
+    z = torch.randn(rep.scenes, horizon, 6, generator=generator, device=device)
+    if init is None:
+        x = space.impose(z)
+    else:
+        if init.shape != (cond.scenes, horizon, 6):
+            raise ValueError(f"init must be [S, T, 6] = {[cond.scenes, horizon, 6]}")
+        x0 = space.encode(init.to(device, z.dtype).repeat_interleave(n, 0))
+        k0 = torch.full((rep.scenes,), step.timesteps[0], device=device, dtype=torch.long)
+        x = space.impose(renoise(step.schedule, x0, k0, z))
     guide = Guide(
         cost, guidance, space.decode, step.schedule.steps, len(step.timesteps), inpaint_goal, stats
     )
@@ -131,12 +143,14 @@ def sample(
     smooth_modes: int = 0,
     timesteps: tuple[int, ...] | None = None,
     precision: str = "32-true",
+    init: torch.Tensor | None = None,
 ) -> SampleResult:
     """``n`` candidates per scene from a trained model, in eval mode on its device:
     guided DDPM for a :class:`DiffusionModel`, Algorithm 2 with the student at
     ``timesteps`` (default ``distill.sample_timesteps``) for a :class:`ConsistencyModel`.
     ``precision="bf16-mixed"`` runs the network under bfloat16 autocast (its output, the
-    steps, guidance and projections stay float32). ``trajectories [S, n, T, 6]`` rad."""
+    steps, guidance and projections stay float32). ``init``: as :func:`sample_loop`'s.
+    ``trajectories [S, n, T, 6]`` rad."""
     if isinstance(model, ConsistencyModel):
         step: SamplerStep = ConsistencyStep(
             model.sched.to(model.device), timesteps or model.cfg.sample_timesteps
@@ -172,4 +186,5 @@ def sample(
             stats=stats,
             inpaint_goal=model.inpaint_goal,
             smooth_modes=smooth_modes,
+            init=init,
         )

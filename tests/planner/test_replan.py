@@ -1,0 +1,36 @@
+"""One replanning cycle's parts: what the replan predicts of the human, the warm start."""
+
+import numpy as np
+
+from hatraj.data.human_motion import HumanMotion
+from hatraj.data.scene import Scene
+from hatraj.planner.replan import predicted_capsules, shifted_plan
+
+
+def _scene(t, caps):
+    hm = HumanMotion(np.asarray(t, float), np.asarray(caps, float), ("forearm",))
+    return Scene("s", np.zeros(6), np.zeros(3), np.eye(3), hm.at(0.0), ["forearm"], hm)
+
+
+def test_prediction_sweeps_the_observed_velocity_without_the_future():
+    a = [0.5, 0.0, 0.2, 0.5, 0.0, 0.5, 0.05]
+    b = [0.3, 0.0, 0.2, 0.3, 0.0, 0.5, 0.05]  # moves -0.2 m in x over 1 s
+    s = _scene([0.0, 1.0, 2.0], [[a], [b], [a]])  # ... and back: not visible at t = 0.5
+    sweep = predicted_capsules(s, 0.5, 0.2, 3, 0.1)
+    assert sweep.shape == (3, 7)
+    np.testing.assert_allclose(sweep[:, 0], [0.4, 0.38, 0.36])
+    np.testing.assert_allclose(sweep[:, 6], 0.05)
+    # at rest: copies of the capsules where they are
+    still = predicted_capsules(s, 3.0, 0.2, 3, 0.1)
+    np.testing.assert_allclose(still, np.repeat(np.asarray([a]), 3, 0))
+
+
+def test_shifted_plan_starts_here_and_ends_on_the_new_goal():
+    path = np.linspace(0.0, 1.0, 20)[:, None] * np.ones(6)
+    q_now = path[7] + 0.01
+    goal = np.full(6, 1.2)
+    out = shifted_plan(path, q_now, goal, 20, "uniform")
+    assert out.shape == (20, 6)
+    np.testing.assert_array_equal(out[0], q_now)
+    np.testing.assert_array_equal(out[-1], goal)
+    assert np.all(np.diff(out[:, 0]) > 0)  # still going the same way
