@@ -175,6 +175,46 @@ stages:
         cache: false
     - reports/figures/comparison.png:
         cache: false
+  follow:
+    cmd: python pipeline/follow.py
+    deps:
+    - pipeline/follow.py
+    - src/hatraj/__init__.py
+    - src/hatraj/core
+    - src/hatraj/data
+    - src/hatraj/evaluation
+    - src/hatraj/execution
+    - src/hatraj/learning
+    - src/hatraj/planner
+    - src/hatraj/robot
+    - src/hatraj/sampling
+    - src/hatraj/tracking/__init__.py
+    - src/hatraj/tracking/runs.py
+    - models/consistency-jerk.ckpt
+    params:
+    - moving
+    - follow
+    - scene
+    - ik
+    - planner
+    - execution
+    - evaluate
+    - refine
+    - smoothing
+    - guidance
+    - consistency_guidance
+    - jerk.dt
+    - generate.horizon
+    - generate.plan_reversed
+    - generate.goal_bias
+    - generate.resample
+    outs:
+    - reports/follow          # one JSON line per moving scene and method (executed motions)
+    - reports/dynamic.md:
+        cache: false
+    metrics:
+    - reports/dynamic.json:
+        cache: false
 
 # the success-vs-candidates curve of the learned methods (`dvc plots show` / `dvc plots diff`)
 plots:

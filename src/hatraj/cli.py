@@ -1,9 +1,10 @@
-"""``hatraj`` command line: ``hatraj scenes``, ``plan``, ``show`` and ``export``.
+"""``hatraj`` command line: ``hatraj scenes``, ``plan``, ``follow``, ``show`` and ``export``.
 
 Exit codes of ``hatraj plan``: 0 every scene got a strictly valid motion; 1 some scene got
 none (its line has ``"trajectory": null`` and the ``"failure"``; the summary counts them);
 2 bad input (each problem on its own line; the other scenes of a JSONL file are still
-planned and written). Other commands: 0 done, 2 bad input.
+planned and written). ``hatraj follow``: 0 every scene succeeded closed loop, 1 some did
+not, 2 bad input. Other commands: 0 done, 2 bad input.
 """
 
 from __future__ import annotations
@@ -80,6 +81,56 @@ def _plan(args: argparse.Namespace) -> int:
         f"{problems} rejected (bad input) -> {out}"
     )
     return 2 if problems else (1 if failed else 0)
+
+
+def _follow(args: argparse.Namespace) -> int:
+    from hatraj.core.config import ConfigError
+    from hatraj.core.io import write_text_atomic
+    from hatraj.data.scene import SceneError, load_scenes
+    from hatraj.evaluation.follow import follow_scene, follow_summary
+    from hatraj.planner.planner import Planner
+
+    try:
+        items = load_scenes(args.scenes)
+    except (OSError, SceneError) as exc:
+        _err(str(exc))
+        return 2
+    bad = [it for it in items if isinstance(it, SceneError)]
+    for it in bad:
+        _err(str(it))
+    if bad:
+        return 2
+    try:
+        planner = Planner.load(args.checkpoint, device=args.device, params=args.params)
+    except ConfigError as exc:
+        _err(f"{args.params}: {exc}")
+        return 2
+    except Exception as exc:
+        _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
+        return 2
+    rows = []
+    for s in items:
+        try:
+            planner.check_scene(s)
+        except SceneError as exc:
+            _err(str(exc))
+            return 2
+        row = follow_scene(planner, s, args.method)
+        rows.append(row)
+        print(
+            f"hatraj follow: {s.scene_id}: {'ok' if row['success'] else 'FAILED'} "
+            f"({len(row['replans'])} replans, {row['contacts']} contacts, final "
+            f"{100 * row['final_position_error_m']:.1f} cm)",
+            file=sys.stderr,
+        )
+    write_text_atomic("".join(json.dumps(r) + "\n" for r in rows), args.out)
+    sm = follow_summary(rows)
+    print(
+        f"hatraj follow ({args.method}): {sm['success']:.0f} % of {sm['scenes']} scene(s) "
+        f"succeeded, {sm['collisions']} with contact, replan median "
+        f"{sm['replan_ms_p50']:.0f} ms / p95 {sm['replan_ms_p95']:.0f} ms -> {args.out}"
+    )
+    return 0 if all(r["success"] for r in rows) else 1
 
 
 def _export(args: argparse.Namespace) -> int:
@@ -176,6 +227,21 @@ def _show(args: argparse.Namespace) -> int:
             except json.JSONDecodeError as exc:
                 _err(f"{args.result}:{n}: not JSON ({exc.msg})")
                 return 2
+            if (
+                isinstance(r, dict)
+                and r.get("scene_id") == scene.scene_id
+                and isinstance(r.get("executed"), dict)
+            ):  # a line of `hatraj follow`: the executed motion, played at its timing
+                from hatraj.execution.export import motion_from_json
+
+                try:
+                    mo = motion_from_json(r["executed"], f"{args.result}:{n}: executed")
+                except ValueError as exc:
+                    _err(str(exc))
+                    return 2
+                motion_t = (mo["time_from_start"], mo["positions"])
+                traj = mo["positions"]
+                break
             if isinstance(r, dict) and r.get("scene_id") == scene.scene_id and r.get("trajectory"):
                 traj = np.asarray(r["trajectory"], dtype=object)
                 try:
@@ -255,9 +321,16 @@ def _scenes(args: argparse.Namespace) -> int:
     discarded: dict[str, int] = {}
     ik_cfg = None if args.raw else params.ik
     try:
-        scenes = draw_scenes(
-            collision, params.scene, args.n, args.seed, ik_cfg=ik_cfg, discarded=discarded
-        )
+        if args.moving:
+            from hatraj.data.moving import draw_moving_scenes
+
+            scenes = draw_moving_scenes(
+                collision, params.scene, params.moving, args.n, args.seed, ik_cfg=ik_cfg
+            )
+        else:
+            scenes = draw_scenes(
+                collision, params.scene, args.n, args.seed, ik_cfg=ik_cfg, discarded=discarded
+            )
     except ValueError as exc:
         _err(str(exc))
         return 2
@@ -265,6 +338,8 @@ def _scenes(args: argparse.Namespace) -> int:
     write_text_atomic(text, args.out)
     why = ", ".join(f"{k} {v}" for k, v in sorted(discarded.items())) or "none"
     kept = "any goal (--raw)" if args.raw else "a goal with a valid IK solution"
+    if args.moving:
+        kept = "a reaching human, " + ("any final goal" if args.raw else "a reachable handover")
     print(
         f"hatraj scenes: {len(scenes)} scenes with {kept} (seed {args.seed}); "
         f"{sum(discarded.values())} draws discarded ({why}) -> {args.out}"
@@ -287,9 +362,31 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="keep scenes whose goal has no valid IK solution (the raw distribution)",
     )
+    g.add_argument(
+        "--moving",
+        action="store_true",
+        help="a human reaching from rest to the handover (minimum-jerk hand path, moving:)",
+    )
     g.add_argument("--params", default="params.yaml")
     g.add_argument("--out", required=True, help="scenes JSONL")
     g.set_defaults(func=_scenes)
+    f = sub.add_parser(
+        "follow",
+        help="closed-loop replanning for moving scenes, simulated at the controller rate",
+    )
+    f.add_argument("scenes", help="scene JSON or JSONL file (moving or static)")
+    f.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    f.add_argument(
+        "--method",
+        choices=["replan", "plan_once", "rrtconnect"],
+        default="replan",
+        help="replan (the product), plan_once (plan at t = 0, run blindly), rrtconnect "
+        "(RRTConnect from scratch every cycle)",
+    )
+    f.add_argument("--device", default="auto")
+    f.add_argument("--params", default="params.yaml")
+    f.add_argument("--out", required=True, help="results JSONL, one line per scene")
+    f.set_defaults(func=_follow)
     p = sub.add_parser("plan", help="plan trajectories for scenes (JSON or JSONL)")
     p.add_argument("scenes", help="scene JSON file or JSONL file of scenes (see README)")
     p.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
@@ -334,7 +431,9 @@ def main(argv: list[str] | None = None) -> int:
         "show", help="draw a scene (and a planned trajectory): PNG, or an interactive HTML viewer"
     )
     s.add_argument("scene", help="scene JSON or JSONL file")
-    s.add_argument("result", nargs="?", default=None, help="results JSONL of `hatraj plan`")
+    s.add_argument(
+        "result", nargs="?", default=None, help="results JSONL of `hatraj plan` or `follow`"
+    )
     s.add_argument("--scene-id", default=None, help="which scene of a JSONL file (default: first)")
     s.add_argument("--params", default="params.yaml")
     s.add_argument("--out", default=None, help="PNG path (default scene.png unless --html)")

@@ -191,3 +191,21 @@ def test_viewer_in_headless_chromium(collision, scene, viewer_cfg, tmp_path) -> 
     assert share(img, "human") + share(img, "torso") > 0.005
     diff = np.abs(shots[0] - shots[1]).max(-1) > 40
     assert diff.mean() > 0.002  # the robot moved between the first and last frame
+
+
+def test_moving_scene_page_carries_the_human_keyframes(collision, scene, viewer_cfg) -> None:
+    from hatraj.data.human_motion import HumanMotion
+
+    later = scene.capsules.copy()
+    later[:, [0, 3]] -= 0.1  # the human steps 10 cm toward the robot
+    hm = HumanMotion(np.array([0.0, 0.5]), np.stack([scene.capsules, later]),
+                     tuple(scene.capsule_names))  # fmt: skip
+    moving = Scene("moving", scene.q_start, scene.goal_position, scene.goal_rotation,
+                   scene.capsules, list(scene.capsule_names), hm)  # fmt: skip
+    data = _data(viewer_html(collision, moving, {"plan": _traj(scene)}, 0.04, viewer_cfg))
+    human = data["human"]
+    assert human["t"] == [0.0, 0.5] and len(human["traces"]) == len(scene.capsule_names)
+    v0, v1 = (np.asarray(human["vertices"][k][0]) for k in (0, 1))
+    assert v0.shape == v1.shape and v0.shape[1] == 3
+    np.testing.assert_allclose(v1[:, 0] - v0[:, 0], -0.1, atol=1e-3)  # rigidly moved meshes
+    assert _data(viewer_html(collision, scene, {}, 0.04, viewer_cfg))["human"] is None

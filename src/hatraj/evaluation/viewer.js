@@ -33,10 +33,31 @@
     Plotly.restyle(gd, {x: [xs, xs, cx, [ee[0]]], y: [ys, ys, cy, [ee[1]]],
                         z: [zs, zs, cz, [ee[2]]]},
                    [R[0], R[1], D.traces.capsules, D.traces.ee]);
+    if (D.human) poseHuman(t * D.dt);
     clock.textContent = "t = " + (t * D.dt).toFixed(2) + " s (" + (t + 1) + "/" +
       M.transforms.length + ")";
     slider.value = t;
     document.body.dataset.frame = t;
+  }
+
+  function poseHuman(time) {  // keyframe meshes interpolated linearly at time (s)
+    const H = D.human, n = H.t.length;
+    let i = 0;
+    while (i < n - 1 && H.t[i + 1] <= time) i++;
+    const j = Math.min(i + 1, n - 1);
+    const w = (j === i || time <= H.t[i]) ? 0 : Math.min(1, (time - H.t[i]) / (H.t[j] - H.t[i]));
+    const xs = [], ys = [], zs = [];
+    for (let c = 0; c < H.traces.length; c++) {
+      const a = H.vertices[i][c], b = H.vertices[j][c];
+      const x = [], y = [], z = [];
+      for (let v = 0; v < a.length; v++) {
+        x.push(a[v][0] + w * (b[v][0] - a[v][0]));
+        y.push(a[v][1] + w * (b[v][1] - a[v][1]));
+        z.push(a[v][2] + w * (b[v][2] - a[v][2]));
+      }
+      xs.push(x); ys.push(y); zs.push(z);
+    }
+    Plotly.restyle(gd, {x: xs, y: ys, z: zs}, H.traces);
   }
 
   function stop() {

@@ -223,11 +223,30 @@ def viewer_html(
                 visible=i == 0,
             )
         )
+    human_traces = []
     for name, c in zip(scene.capsule_names, scene.capsules):
         v, f = capsule_mesh(c[:3], c[3:6], float(c[6]), cfg.capsule_segments)
         color = COLORS[_HUMAN_PARTS.get(name, "extra")]
+        human_traces.append(len(traces))
         traces.append(_mesh_trace(v, f, color, f"human: {name}" if name in _HUMAN_PARTS else name))
-    gp, gR = np.asarray(scene.goal_position), np.asarray(scene.goal_rotation)
+    human = None
+    if scene.human_motion is not None:  # keyframe meshes, interpolated by the page
+        hm = scene.human_motion
+        human = {
+            "t": hm.t.tolist(),
+            "vertices": [
+                [
+                    np.round(
+                        capsule_mesh(c[:3], c[3:6], float(c[6]), cfg.capsule_segments)[0], 4
+                    ).tolist()
+                    for c in frame
+                ]
+                for frame in hm.capsules
+            ],
+            "traces": human_traces,
+        }
+    final = scene.at(scene.end_time)  # the goal at the handover (a static scene: its goal)
+    gp, gR = np.asarray(final.goal_position), np.asarray(final.goal_rotation)
     for axis, color in enumerate(("#e74c3c", "#2ecc71", "#3498db")):
         end = gp + 0.08 * gR[:, axis]
         traces.append(
@@ -276,6 +295,7 @@ def viewer_html(
             "p2": np.round(caps.p2, 5).tolist(),
         },
         "traces": {"robot": [0, 1], "capsules": 2, "ee": 3, "paths": path_traces},
+        "human": human,
     }
     options = "".join(
         f'<option value="{i}">{_escape(m["label"])}</option>' for i, m in enumerate(methods)
