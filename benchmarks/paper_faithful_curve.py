@@ -56,11 +56,11 @@ from hatraj.tracking.runs import log_metrics, stage_run
 PAPER_TRAIN = 42_000  # the paper's training trajectories
 
 
-def build_pool(params: dict[str, Any], pool: Path, n_scenes: int) -> int:
+def build_pool(params: dict[str, Any], pool: Path, n_scenes: int, as_is: bool = False) -> int:
     """Generate the pool (resumable by shard) unless it is complete (``generate.json``
-    written after its last shard); returns its rows."""
+    written after its last shard) or ``as_is`` (use the shards there); returns its rows."""
     marker = pool / "generate.json"
-    if not marker.exists():
+    if not marker.exists() and not as_is:
         p = copy.deepcopy(params)
         p["generate"].update(n_scenes=n_scenes, seed=p["generate"]["seed"] + 1)
         print(f"generating the pool: {n_scenes} scenes -> {pool}", flush=True)
@@ -196,6 +196,11 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--pool", default="build/paper_faithful_curve/pool")
     ap.add_argument("--pool-scenes", type=int, default=16000)
+    ap.add_argument(
+        "--pool-as-is",
+        action="store_true",
+        help="use the pool's shards as they are (an interrupted pool: its size is reported)",
+    )
     ap.add_argument("--sizes", default="1000,2000,4000,8000")
     ap.add_argument("--steps-per-1000", type=int, default=1900, help="teacher steps per 1000")
     ap.add_argument("--distill-steps-per-1000", type=int, default=640)
@@ -208,7 +213,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     base = load_params(args.params)
     paper = paper_formulation(base)
     pool, work, splits = Path(args.pool), Path(args.work), Path(args.splits)
-    pool_rows = build_pool(base, pool, args.pool_scenes)
+    pool_rows = build_pool(base, pool, args.pool_scenes, args.pool_as_is)
     scenes = load_test_scenes(splits / "test.parquet", args.scenes)
     given = list(argv) if argv is not None else sys.argv[1:]
     cmd = shlex.join(["python", "benchmarks/paper_faithful_curve.py", *given])
