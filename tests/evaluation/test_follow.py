@@ -57,13 +57,20 @@ def test_the_hand_moving_into_the_path_hits_plan_once_not_replanning(planner, co
 
 
 def test_follow_writes_one_line_per_scene_and_static_scenes_plan_as_before(
-    planner, collision, tmp_path
+    planner, collision, ckpts, tmp_path
 ):
+    import yaml
+
+    d, p = ckpts
+    params = tmp_path / "params.yaml"
+    params.write_text(yaml.safe_dump(p))
     scene = _scene(collision, [0.0], [[FAR]], sid="static")
     path = tmp_path / "s.jsonl"
     path.write_text(json.dumps(scene_to_dict(scene)) + "\n")
     out = tmp_path / "follow.jsonl"
-    code = main(["follow", str(path), "--out", str(out), "--method", "plan_once"])
+    argv = ["follow", str(path), "--out", str(out), "--method", "plan_once"]
+    argv += ["--checkpoint", str(d / "consistency-jerk.ckpt"), "--params", str(params)]
+    code = main(argv)
     assert code in (0, 1)
     row = json.loads(out.read_text().splitlines()[0])
     assert set(row) >= {"scene_id", "success", "executed", "replans", "warnings"}
