@@ -21,11 +21,24 @@ def _err(msg: str) -> None:
     print(f"hatraj: error: {msg}", file=sys.stderr)
 
 
-def _plan(args: argparse.Namespace) -> int:
+def _load_planner(args: argparse.Namespace):
+    """``Planner.load`` of ``--checkpoint`` with ``--params`` on ``--device``, or None after
+    one clear error line (a params value names section.key; a bad checkpoint says so)."""
     from hatraj.core.config import ConfigError
+    from hatraj.planner.planner import Planner
+
+    try:
+        return Planner.load(args.checkpoint, device=args.device, params=args.params)
+    except ConfigError as exc:
+        _err(f"{args.params}: {exc}")
+    except Exception as exc:  # unknown or unsafe checkpoint: one clear line
+        _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
+    return None
+
+
+def _plan(args: argparse.Namespace) -> int:
     from hatraj.core.io import write_text_atomic
     from hatraj.data.scene import SceneError, load_scenes
-    from hatraj.planner.planner import Planner
 
     problems = 0
     try:
@@ -33,13 +46,8 @@ def _plan(args: argparse.Namespace) -> int:
     except (OSError, SceneError) as exc:
         _err(str(exc))
         return 2
-    try:
-        planner = Planner.load(args.checkpoint, device=args.device, params=args.params)
-    except ConfigError as exc:  # a params value: the message names section.key
-        _err(f"{args.params}: {exc}")
-        return 2
-    except Exception as exc:  # unknown or unsafe checkpoint: one clear line
-        _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
+    planner = _load_planner(args)
+    if planner is None:
         return 2
     scenes = []
     for it in items:
@@ -84,11 +92,9 @@ def _plan(args: argparse.Namespace) -> int:
 
 
 def _follow(args: argparse.Namespace) -> int:
-    from hatraj.core.config import ConfigError
     from hatraj.core.io import write_text_atomic
     from hatraj.data.scene import SceneError, load_scenes
     from hatraj.evaluation.follow import follow_scene, follow_summary
-    from hatraj.planner.planner import Planner
 
     try:
         items = load_scenes(args.scenes)
@@ -100,13 +106,8 @@ def _follow(args: argparse.Namespace) -> int:
         _err(str(it))
     if bad:
         return 2
-    try:
-        planner = Planner.load(args.checkpoint, device=args.device, params=args.params)
-    except ConfigError as exc:
-        _err(f"{args.params}: {exc}")
-        return 2
-    except Exception as exc:
-        _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
+    planner = _load_planner(args)
+    if planner is None:
         return 2
     rows = []
     for s in items:

@@ -681,6 +681,16 @@ class ExecutionConfig:
         )
 
 
+def _check_order(order: tuple[str, ...], where: str) -> None:
+    """An anytime call's steps after its first batch: distinct, each a known step."""
+    steps = ("more_candidates", "refine", "fallback")
+    _require(
+        all(st in steps for st in order) and len(set(order)) == len(order),
+        where,
+        f"must list distinct steps among {', '.join(steps)}",
+    )
+
+
 @dataclasses.dataclass(frozen=True)
 class PlannerConfig:
     """``planner:`` the product's call (``Planner.plan``, ``hatraj plan``): an anytime
@@ -700,12 +710,7 @@ class PlannerConfig:
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
-        steps = ("more_candidates", "refine", "fallback")
-        _require(
-            all(st in steps for st in self.order) and len(set(self.order)) == len(self.order),
-            f"{name}.order",
-            f"must list distinct steps among {', '.join(steps)}",
-        )
+        _check_order(self.order, f"{name}.order")
         _require(
             self.fallback in ("none", "rrtconnect"),
             f"{name}.fallback",
@@ -781,12 +786,7 @@ class FollowConfig:
         _require(self.rate_hz > 0, f"{name}.rate_hz", "must be > 0 (Hz)")
         _require(self.deadline_ms > 0, f"{name}.deadline_ms", "must be > 0 (ms)")
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
-        steps = ("more_candidates", "refine", "fallback")
-        _require(
-            all(st in steps for st in self.order) and len(set(self.order)) == len(self.order),
-            f"{name}.order",
-            f"must list distinct steps among {', '.join(steps)}",
-        )
+        _check_order(self.order, f"{name}.order")
         _require(self.fallback_reserve_ms >= 0, f"{name}.fallback_reserve_ms", "must be >= 0")
         _require(self.prediction_horizon_s >= 0, f"{name}.prediction_horizon_s", "must be >= 0")
         _require(self.prediction_samples >= 2, f"{name}.prediction_samples", "must be >= 2")
