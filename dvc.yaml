@@ -138,6 +138,7 @@ stages:
     - models/diffusion-nojerk.ckpt
     - models/consistency-jerk.ckpt
     - models/consistency-nojerk.ckpt
+    - reports/dynamic.json      # the follow stage's metrics, merged into metrics.json
     params:
     - evaluate
     - refine

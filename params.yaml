@@ -193,11 +193,16 @@ refine:                         # trajectory optimisation of the sampled candida
 evaluate:
   n_candidates: 150             # per scene per learned method (paper: 150)
   test_scenes: -1               # consistency rows and baselines; -1 = all test scenes
-  diffusion_scenes: 8           # 200-step diffusion rows (~1 min a scene on CPU); -1 = all
+  diffusion_scenes: 4           # 200-step diffusion rows (~2 min a scene on a 2-core CPU, 150
+                                #   guided candidates); -1 = all (configs/paper.yaml)
   position_tol: 0.05            # m (paper: 5 cm)
   orientation_tol_deg: 10.0     # deg (paper: 10 deg)
   seed: 0
   warmup: 1                     # untimed warm-up calls per learned method
+  diffusion_warmup: 0           # of the 200-step teachers (0: the consistency rows' warm-up of
+                                #   the same planner warms every shared part)
+  exec_jerk_candidates: 8       # per scene: this many candidates and strictly valid ones timed
+                                #   by the time law (jerk claim at executable timing); 0 = off
   baselines: [ik_line, ik_line_refined, rrtconnect, rrtstar]
   rrtconnect_iterations: 5000
   device: auto

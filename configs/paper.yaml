@@ -195,6 +195,10 @@ evaluate:
   orientation_tol_deg: 10.0     # deg (paper: 10 deg)
   seed: 0
   warmup: 1                     # untimed warm-up calls per learned method
+  diffusion_warmup: 0           # of the 200-step teachers (0: the consistency rows' warm-up of
+                                #   the same planner warms every shared part)
+  exec_jerk_candidates: 8       # per scene: this many candidates and strictly valid ones timed
+                                #   by the time law (jerk claim at executable timing); 0 = off
   baselines: [ik_line, ik_line_refined, rrtconnect, rrtstar]
   rrtconnect_iterations: 5000
   device: auto

@@ -117,6 +117,12 @@ def main() -> None:
     ap.add_argument("--splits", default="data/splits")
     ap.add_argument("--models", default="models")
     ap.add_argument("--reports", default="reports")
+    ap.add_argument(
+        "--dynamic",
+        default="reports/dynamic.json",
+        help="the follow stage's summaries, merged into metrics.json and the tables "
+        "(skipped with a note when the file does not exist)",
+    )
     args = ap.parse_args()
     # every section typed and checked, so a bad value anywhere stops us before any work
     params = check_params(load_params(args.params))
@@ -129,9 +135,14 @@ def main() -> None:
             bar.update(f"evaluate {name}", done, total, "scenes")
 
         run = run_evaluate(params, collision, test_path, args.models, progress)
-    metrics = flat_metrics(run.summary, run.claims)
+    dynamic = None
+    if Path(args.dynamic).exists():
+        dynamic = json.loads(Path(args.dynamic).read_text())
+    else:
+        print(f"note: {args.dynamic} not found (run the follow stage): no dynamic metrics")
+    metrics = flat_metrics(run.summary, run.claims, dynamic)
     write_json_atomic(metrics, reports / "metrics.json")
-    tables = markdown_tables(run.summary, run.claims, METHOD_LABELS, run.device)
+    tables = markdown_tables(run.summary, run.claims, METHOD_LABELS, run.device, dynamic)
     write_text_atomic(tables, reports / "tables.md")
     with atomic_path(reports / "per_scene.parquet") as tmp:
         pq.write_table(pa.Table.from_pylist(run.rows), tmp)

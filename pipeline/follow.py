@@ -12,7 +12,7 @@ from hatraj.core.config import check_params, load_params
 from hatraj.core.io import atomic_path, write_json_atomic, write_text_atomic
 from hatraj.core.progress import StageProgress
 from hatraj.data.moving import draw_moving_scenes
-from hatraj.evaluation.follow import METHODS, dynamic_markdown, follow_scenes
+from hatraj.evaluation.follow import DYNAMIC_KEYS, METHODS, dynamic_markdown, follow_scenes
 from hatraj.planner.planner import Planner
 from hatraj.tracking.runs import log_metrics, stage_run
 
@@ -38,11 +38,7 @@ def main() -> None:
     for m, lines in rows.items():
         with atomic_path(out / "follow" / f"{m}.jsonl") as tmp:
             Path(tmp).write_text("".join(json.dumps(r) + "\n" for r in lines))
-    metrics = {
-        "dynamic": summary["replan"],
-        "dynamic_plan_once": summary["plan_once"],
-        "dynamic_rrtconnect": summary["rrtconnect"],
-    }
+    metrics = {DYNAMIC_KEYS[m]: summary[m] for m in METHODS}
     write_json_atomic(metrics, out / "dynamic.json")
     machine = f"{platform.machine()}, {os.cpu_count()} cores, CPU"
     write_text_atomic(dynamic_markdown(summary, machine, "dvc repro follow"), out / "dynamic.md")

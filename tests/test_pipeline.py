@@ -60,9 +60,20 @@ def test_tiny_dvc_repro_all_stages(tmp_path, params):
         ):
             assert f"{m}.{k}" in metrics, f"{m}.{k}"
     assert "claims.diffusion_joint_jerk_reduction_pct_strict" in metrics
+    # the jerk claim on the learned distribution, at 40 ms and at the executed timing
+    for fam in ("diffusion", "consistency"):
+        for k in ("candidate", "valid", "exec_candidate", "exec_valid"):
+            for tail in ("smoother_scenes_pct", "scene_reduction_pct"):
+                assert f"claims.{fam}_jerk_{k}_joint_jerk_{tail}" in metrics
+        assert metrics[f"{fam}_jerk.exec_candidate_joint_jerk_median"] > 0
+    # the follow stage's moving-human metrics, merged by evaluate
+    dynamic = json.loads((repo / "reports/dynamic.json").read_text())
+    for m in ("dynamic", "dynamic_plan_once", "dynamic_rrtconnect"):
+        for k in ("success", "collisions", "min_separation_m", "replan_ms_p50", "replan_ms_p95"):
+            assert metrics[f"{m}.{k}"] == dynamic[m][k], f"{m}.{k}"
     tables = (repo / "reports/tables.md").read_text()
     assert "Table I" in tables and "Table II" in tables and "Table III" in tables
-    assert "Table V" in tables
+    assert "Table V" in tables and "Table VI" in tables and "The paper's jerk claim" in tables
     for f in ("scene", "noise_injection", "diffusion_chain", "consistency_steps", "comparison"):
         assert (repo / f"reports/figures/{f}.png").stat().st_size > 1000
     for f in ("diffusion-jerk", "diffusion-nojerk", "consistency-jerk", "consistency-nojerk"):

@@ -12,7 +12,12 @@ from hatraj.data.metrics import (
     select_best,
 )
 from hatraj.data.scene import Scene
-from hatraj.evaluation.evaluate import relative_claims, smoother_share, summarize
+from hatraj.evaluation.evaluate import (
+    paired_reduction,
+    relative_claims,
+    smoother_share,
+    summarize,
+)
 from hatraj.planner.selection import check_and_select
 from hatraj.robot.kinematics import forward_kinematics
 
@@ -153,3 +158,30 @@ def test_jerk_claims_paired_and_median() -> None:
         r["valid_joint_jerk_median"] = -r["joint_jerk_strict"]  # reversed order
     claims = relative_claims(summary, rows)
     assert claims["consistency_jerk_valid_joint_jerk_smoother_scenes_pct"] == 25.0
+    # at the executed timing, with the per-scene median reduction beside the share
+    assert claims["consistency_jerk_exec_candidate_joint_jerk_smoother_scenes_pct"] is None
+    for r in rows:
+        r["exec_candidate_joint_jerk_median"] = r["joint_jerk_strict"]
+    claims = relative_claims(summary, rows)
+    assert claims["consistency_jerk_exec_candidate_joint_jerk_smoother_scenes_pct"] == 75.0
+    # per scene: 1 - a/b = 0.5, 0.5, 0.5, -99 -> median 50 % (the rough scene cannot decide)
+    assert claims["consistency_jerk_exec_candidate_joint_jerk_scene_reduction_pct"] == 50.0
+    assert paired_reduction(rows, "consistency_jerk", "missing", "joint_jerk_strict") is None
+
+
+def test_executed_joint_jerk_times_each_path_within_the_limits(collision) -> None:
+    """A path's jerk at the executed timing: finite and positive for a real motion, the
+    same for the same path, each path timed on its own; a batch is required."""
+    from hatraj.core.config import ExecutionConfig, from_params, load_params
+    from hatraj.evaluation.executed import executed_joint_jerk
+
+    cfg = from_params(ExecutionConfig, load_params()["execution"], "execution")
+    s = np.linspace(0.0, 1.0, 16)[:, None]
+    q0 = np.array([0.0, -1.5, 1.0, -1.0, -1.5, 0.0])
+    short = q0 + s * np.array([0.3, 0.0, 0.0, 0.0, 0.0, 0.0])
+    bent = short + np.sin(np.pi * s) * np.array([0.0, 0.2, -0.3, 0.0, 0.0, 0.0])
+    out = executed_joint_jerk(np.stack([short, short, bent]), cfg)
+    assert np.isfinite(out).all() and (out > 0).all()
+    assert out[0] == out[1] and out[2] != out[0]
+    with pytest.raises(ValueError, match="batch, horizon, 6"):
+        executed_joint_jerk(short, cfg)

@@ -536,6 +536,10 @@ class EvaluateConfig:
     orientation_tol_deg: float  # deg (paper: 10)
     seed: int
     warmup: int  # untimed warm-up calls per learned method
+    diffusion_warmup: int  # of the 200-step diffusion rows (0: the consistency warm-up of the
+    #   same planner warms every shared part; a teacher call is ~2 min on a CPU)
+    exec_jerk_candidates: int  # per scene: candidates (and strictly valid ones) timed by the
+    #   time law for the jerk claim at executable timing; 0 = off
     baselines: tuple[str, ...]  # any of "ik_line", "ik_line_refined", "rrtconnect", "rrtstar"
     rrtconnect_iterations: int
     device: str  # "auto", "cpu" or "cuda"
@@ -563,6 +567,8 @@ class EvaluateConfig:
         _require(self.position_tol > 0, f"{name}.position_tol", "must be > 0")
         _require(self.orientation_tol_deg > 0, f"{name}.orientation_tol_deg", "must be > 0")
         _require(self.warmup >= 0, f"{name}.warmup", "must be >= 0")
+        _require(self.diffusion_warmup >= 0, f"{name}.diffusion_warmup", "must be >= 0")
+        _require(self.exec_jerk_candidates >= 0, f"{name}.exec_jerk_candidates", "must be >= 0")
         for b in self.baselines:
             _require(
                 b in ("ik_line", "ik_line_refined", "rrtconnect", "rrtstar"),

@@ -28,7 +28,7 @@ from hatraj.core.config import EvaluateConfig, ExecutionConfig, Params
 from hatraj.data.dataset import read_table
 from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
 from hatraj.data.scene import Scene
-from hatraj.evaluation.executed import EXECUTED_KEYS, executed_metrics
+from hatraj.evaluation.executed import EXECUTED_KEYS, executed_joint_jerk, executed_metrics
 from hatraj.planner.baselines import BaselinePlanner, baseline_planner
 from hatraj.planner.planner import Planner, PlanResult, resolve_device
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
@@ -38,6 +38,7 @@ __all__ = [
     "METHOD_LABELS",
     "EvaluationRun",
     "load_test_scenes",
+    "paired_reduction",
     "params_baseline",
     "relative_claims",
     "run_baseline",
@@ -148,6 +149,22 @@ def _row(
     return row
 
 
+def _exec_jerk(chk: Selection, cands: np.ndarray, k: int, execution: ExecutionConfig):
+    """The prior's smoothness as the robot runs it: the median executed joint jerk
+    (:func:`executed_joint_jerk`) of the scene's first ``k`` candidates and of its first
+    ``k`` strictly valid ones (candidates are independent draws, so the first k are a
+    random sample; NaN where none)."""
+    out = {}
+    for key, rows in (
+        ("exec_candidate_joint_jerk_median", np.arange(chk.n)[:k]),
+        ("exec_valid_joint_jerk_median", np.nonzero(chk.strict)[0][:k]),
+    ):
+        jerk = executed_joint_jerk(cands[rows], execution) if len(rows) else np.zeros(0)
+        jerk = jerk[np.isfinite(jerk)]
+        out[key] = float(np.median(jerk)) if len(jerk) else float("nan")
+    return out
+
+
 def _success_at(chk: Selection, counts: tuple[int, ...]) -> dict[str, bool]:
     """Strict success with only the first ``c`` candidates, for each ``c`` of ``counts``."""
     return {f"success_strict_at_{c}": bool(chk.strict[:c].any()) for c in counts}
@@ -197,6 +214,9 @@ def run_learned(
             cands = _selected_candidates(res)
             row = _row(name, s, planner.collision, res.selection, cands, elapsed, planner.dt, ex)
             row.update(_success_at(res.selection, planner.eval_cfg.success_at))
+            k = planner.eval_cfg.exec_jerk_candidates
+            if k > 0 and res.candidates is not None and res.selection.checked.all():
+                row.update(_exec_jerk(res.selection, res.candidates, k, ex))
             if res.selection_unrefined is not None:
                 row["success_strict_unrefined"] = res.selection_unrefined.best_strict >= 0
             # the product's strict success includes a motion the time law could time
@@ -314,6 +334,8 @@ def summarize(rows: list[dict[str, Any]]) -> dict[str, Any]:
         "raw_orientation_error_deg_median",
         "candidate_joint_jerk_median",
         "valid_joint_jerk_median",
+        "exec_candidate_joint_jerk_median",
+        "exec_valid_joint_jerk_median",
     ):
         vals = [r[k] for r in rows if k in r and r[k] == r[k]]
         out[k] = float(np.median(vals)) if vals else None
@@ -376,6 +398,24 @@ def smoother_share(rows: list[dict[str, Any]], a: str, b: str, key: str) -> floa
     return 100.0 * float(np.mean(wins))
 
 
+def paired_reduction(rows: list[dict[str, Any]], a: str, b: str, key: str) -> float | None:
+    """Median over the scenes where both ``a`` and ``b`` have ``key`` of the per-scene
+    reduction ``100 * (1 - a / b)`` (%): how much smoother ``a`` is on a typical scene."""
+
+    def values(m: str) -> dict[str, float]:
+        return {
+            r["scene_id"]: r[key]
+            for r in rows
+            if r["method"] == m and r.get(key) is not None and r[key] == r[key]
+        }
+
+    va, vb = values(a), values(b)
+    common = [i for i in sorted(set(va) & set(vb)) if vb[i] > 0]
+    if not common:
+        return None
+    return 100.0 * float(np.median([1.0 - va[i] / vb[i] for i in common]))
+
+
 def relative_claims(
     summary: Mapping[str, Mapping[str, Any]], rows: list[dict[str, Any]] | None = None
 ) -> dict[str, float | None]:
@@ -410,10 +450,16 @@ def relative_claims(
                     )
     if rows is not None:  # the prior itself: each scene's median candidate, paired
         for fam in ("diffusion", "consistency"):
-            for k in ("candidate", "valid"):
-                out[f"{fam}_jerk_{k}_joint_jerk_smoother_scenes_pct"] = smoother_share(
-                    rows, f"{fam}_jerk", f"{fam}_nojerk", f"{k}_joint_jerk_median"
-                )
+            a, b = f"{fam}_jerk", f"{fam}_nojerk"
+            for clock in ("", "exec_"):  # the 40 ms waypoint clock, the executed timing
+                for k in ("candidate", "valid"):
+                    key = f"{clock}{k}_joint_jerk_median"
+                    out[f"{fam}_jerk_{key.removesuffix('_median')}_smoother_scenes_pct"] = (
+                        smoother_share(rows, a, b, key)
+                    )
+                    out[f"{fam}_jerk_{key.removesuffix('_median')}_scene_reduction_pct"] = (
+                        paired_reduction(rows, a, b, key)
+                    )
     for v in ("jerk", "nojerk"):
         red = _pct(val(f"consistency_{v}", "time_ms_mean"), val(f"diffusion_{v}", "time_ms_mean"))
         out[f"inference_time_reduction_pct_{v}"] = None if red is None else -red
@@ -473,9 +519,8 @@ def run_evaluate(
         models[f"diffusion_{v}"] = planner.diffusion
         for kind, subset in (("consistency", scenes), ("diffusion", scenes[:n_diff])):
             if subset:
-                rows += run_learned(
-                    f"{kind}_{v}", planner, kind, subset, cfg.warmup, sync, progress
-                )
+                warmup = cfg.warmup if kind == "consistency" else cfg.diffusion_warmup
+                rows += run_learned(f"{kind}_{v}", planner, kind, subset, warmup, sync, progress)
     if cfg.baselines:
         seed_ompl(cfg.seed)
     for b in cfg.baselines:

@@ -12,7 +12,7 @@ from hatraj.execution.separation import allowed_speed
 from hatraj.execution.time_law import executed_valid
 from hatraj.robot.collision import CollisionModel
 
-__all__ = ["EXECUTED_KEYS", "executed_metrics", "separation_compliance"]
+__all__ = ["EXECUTED_KEYS", "executed_joint_jerk", "executed_metrics", "separation_compliance"]
 
 EXECUTED_KEYS = (
     "exec_duration_s",
@@ -92,3 +92,22 @@ def executed_metrics(
         "sim_max_error_rad": sim.max_error_rad,
         "sim_contacts": float(sim.contacts),
     }
+
+
+def executed_joint_jerk(paths: np.ndarray, cfg: ExecutionConfig) -> np.ndarray:
+    """Mean squared joint jerk (rad²/s⁶) of each path ``[B, T, 6]`` (rad) as the robot runs
+    it: timed by the time law within ``execution``'s velocity / acceleration / jerk limits
+    (no speed-and-separation bound: that is the person's timing, not the path's), sampled
+    at the controller period -> ``[B]``; NaN where the time law finds no timing."""
+    paths = np.asarray(paths, float)
+    if paths.ndim != 3 or paths.shape[-1] != 6:
+        raise ValueError(f"paths must be [batch, horizon, 6], got {paths.shape}")
+    out = np.full(len(paths), np.nan)
+    for i, path in enumerate(paths):
+        try:
+            m = time_law(path, cfg)
+        except TimeLawError:
+            continue
+        q = m.positions[None]
+        out[i] = float(joint_jerk_ms(q, 1.0 / m.rate_hz)[0]) if q.shape[1] >= 4 else 0.0
+    return out

@@ -33,7 +33,16 @@ from hatraj.planner.planner import Planner
 from hatraj.planner.replan import Replan, replan
 from hatraj.robot.kinematics import forward_kinematics, rotation_angle
 
-__all__ = ["METHODS", "dynamic_check", "follow_scene", "follow_scenes", "follow_summary"]
+__all__ = [
+    "DYNAMIC_KEYS",
+    "METHODS",
+    "dynamic_check",
+    "dynamic_markdown",
+    "dynamic_table",
+    "follow_scene",
+    "follow_scenes",
+    "follow_summary",
+]
 
 METHODS = ("replan", "plan_once", "rrtconnect")
 _AT_REST = 1e-3  # rad/s: the robot counts as at rest below this joint speed
@@ -236,19 +245,39 @@ def follow_scenes(
     return rows, {m: follow_summary(rows[m]) for m in methods}
 
 
+DYNAMIC_KEYS = {
+    "replan": "dynamic",
+    "plan_once": "dynamic_plan_once",
+    "rrtconnect": "dynamic_rrtconnect",
+}
+
+
 def dynamic_markdown(summary: dict[str, dict[str, float]], machine: str, command: str) -> str:
     """The table of the ``follow`` stage (``reports/dynamic.md``)."""
-    names = {
-        "replan": "dynamic (replanning)",
-        "plan_once": "dynamic_plan_once",
-        "rrtconnect": "dynamic_rrtconnect",
-    }
     lines = [
         "# Moving humans: closed-loop replanning",
         "",
         f"Moving test scenes (`hatraj scenes --moving`), executed at the controller rate and "
         f"checked on the meshes against the human at the same instant. Machine: {machine}.",
         "",
+        *dynamic_table(summary),
+        "",
+        f"Rerun: `{command}`",
+        "",
+    ]
+    return "\n".join(lines)
+
+
+def dynamic_table(summary: dict[str, dict[str, float]]) -> list[str]:
+    """Markdown lines: one row per method of ``summary`` (keyed ``replan`` / ``plan_once`` /
+    ``rrtconnect``, or by their ``reports/dynamic.json`` names) and what the columns mean."""
+    names = {
+        "replan": "dynamic (replanning)",
+        "plan_once": "dynamic_plan_once",
+        "rrtconnect": "dynamic_rrtconnect",
+    }
+    names |= {v: names[k] for k, v in DYNAMIC_KEYS.items()}
+    lines = [
         "| method | scenes | success % | scenes with contact | clearance-violation scenes | "
         "min separation (m) | median min separation (m) | cycle p50 / p95 / max (ms) | "
         "planning cycle p50 / p95 / max (ms) | kept previous |",
@@ -268,8 +297,5 @@ def dynamic_markdown(summary: dict[str, dict[str, float]], machine: str, command
         "keyframe + `follow.settle_s`, with no contact. A cycle: one replan (a kept plan "
         "included; plan_once plans once); a planning cycle: one that ran the planner (plan, "
         "hold or brake). The loop ends when the human has stopped and the robot rests.",
-        "",
-        f"Rerun: `{command}`",
-        "",
     ]
-    return "\n".join(lines)
+    return lines

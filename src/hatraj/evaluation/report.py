@@ -107,13 +107,54 @@ def table_columns(summary: Mapping[str, Mapping[str, Any]], labels: Mapping[str,
     return cols
 
 
+def _jerk_claim_table(claims: Mapping[str, Any]) -> list[str]:
+    """The paper's jerk claim judged on the learned distribution (each scene's median
+    candidate and median strictly valid candidate, paired across scenes), at the 40 ms
+    waypoint clock and at the executed timing, for teacher and student; the selected
+    trajectory's comparison beside it, labelled as the product's."""
+    cols = [
+        ("candidate_joint_jerk", "median candidate, 40 ms"),
+        ("valid_joint_jerk", "median valid candidate, 40 ms"),
+        ("exec_candidate_joint_jerk", "median candidate, executed"),
+        ("exec_valid_joint_jerk", "median valid candidate, executed"),
+    ]
+    lines = [
+        "",
+        "### The paper's jerk claim: on the learned distribution",
+        "",
+        "Jerk variant vs no-jerk variant on the same scenes: share of scenes on which the jerk "
+        "variant is smoother (50 = no difference) / median per-scene reduction (%). Executed: "
+        "each candidate timed by the time law within the UR5's limits (no SSM bound), jerk "
+        "at the controller period, `evaluate.exec_jerk_candidates` per scene. The last "
+        "column compares the selected trajectories (the product's choice: the smoothest "
+        "valid one after refinement; decided by the few refined scenes).",
+        "",
+        "| model | " + " | ".join(c[1] for c in cols) + " | selected (product) |",
+        "|---|" + "---:|" * (len(cols) + 1),
+    ]
+    for fam, label in (("diffusion", "teacher (diffusion)"), ("consistency", "student")):
+        cells = []
+        for key, _ in cols:
+            share = claims.get(f"{fam}_jerk_{key}_smoother_scenes_pct")
+            red = claims.get(f"{fam}_jerk_{key}_scene_reduction_pct")
+            cells.append(f"{format_value(share)} / {format_value(red)}")
+        share = claims.get(f"{fam}_jerk_joint_jerk_smoother_scenes_pct_strict")
+        red = claims.get(f"{fam}_joint_jerk_median_reduction_pct_strict")
+        cells.append(f"{format_value(share)} / {format_value(red)}")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def markdown_tables(
     summary: Mapping[str, Mapping[str, Any]],
     claims: Mapping[str, Any],
     labels: Mapping[str, str],
     device: str,
+    dynamic: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
-    """Tables I (diffusion), II (consistency), III (all methods) and the relative claims."""
+    """Tables I (diffusion), II (consistency), III (all methods), IV (learned planners),
+    V (the executed motion), the jerk claim on the learned distribution, VI (moving humans,
+    ``dynamic``: ``reports/dynamic.json`` of the follow stage) and the relative claims."""
     out = [
         "# hatraj evaluation",
         "",
@@ -177,6 +218,8 @@ def markdown_tables(
         ("raw_orientation_error_deg_median", "Raw final orient. error (deg)"),
         ("candidate_joint_jerk_median", "Candidate joint jerk, median (rad²/s⁶)"),
         ("valid_joint_jerk_median", "Valid-candidate joint jerk, median (rad²/s⁶)"),
+        ("exec_candidate_joint_jerk_median", "Candidate joint jerk executed, median"),
+        ("exec_valid_joint_jerk_median", "Valid-candidate joint jerk executed, median"),
         ("timing_ik_ms", "IK (ms)"),
         ("timing_sampling_ms", "Sampling (ms)"),
         ("timing_guidance_ms", "of which guidance (ms)"),
@@ -215,6 +258,16 @@ def markdown_tables(
             "(Tables I-III use the fixed 40 ms waypoint clock).",
         ]
         out += _method_table(summary, timed, ex_cols, labels)
+    out += _jerk_claim_table(claims)
+    if dynamic:
+        from hatraj.evaluation.follow import dynamic_table
+
+        out += [
+            "",
+            "### Table VI — Moving humans: closed-loop replanning (the follow stage)",
+            "",
+            *dynamic_table(dict(dynamic)),
+        ]
     out += ["", "### Relative claims (this run; paper values in brackets)", ""]
     paper = {
         "diffusion_joint_jerk_reduction_pct_paper": "36.89",
@@ -241,10 +294,15 @@ def markdown_tables(
     return "\n".join(out)
 
 
-def flat_metrics(summary: Mapping[str, Mapping[str, Any]], claims: Mapping[str, Any]):
-    """``{"consistency_jerk.success_strict": ..., "claims.<name>": ...}`` (None kept)."""
+def flat_metrics(
+    summary: Mapping[str, Mapping[str, Any]],
+    claims: Mapping[str, Any],
+    dynamic: Mapping[str, Mapping[str, Any]] | None = None,
+):
+    """``{"consistency_jerk.success_strict": ..., "claims.<name>": ...,
+    "dynamic.success": ...}`` (None kept; ``dynamic``: the follow stage's summaries)."""
     out: dict[str, Any] = {}
-    for m, s in summary.items():
+    for m, s in {**summary, **(dynamic or {})}.items():
         for k, v in s.items():
             out[f"{m}.{k}"] = v
     for k, v in claims.items():

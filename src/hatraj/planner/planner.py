@@ -74,6 +74,7 @@ class PlanResult:
     rejected_trajectory: np.ndarray | None = None  # [T, 6] rad
     failure: str = ""  # "" when success_strict; else the check that fails, for a user
     motion: Motion | None = None  # the trajectory timed within the limits (execution.*)
+    candidates: np.ndarray | None = None  # [n, T, 6] rad, every candidate (full_check only)
 
     def to_json(self) -> dict[str, Any]:
         """The CLI's output line."""
@@ -780,6 +781,7 @@ class Planner:
             warnings=warnings,
             rejected_trajectory=rejected,
             failure=failure,
+            candidates=cands if full_check else None,
         )
 
     def _time(self, r: PlanResult, scene: Scene, rate_hz: float | None) -> None:
