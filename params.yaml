@@ -261,6 +261,9 @@ moving:                         # moving humans (hatraj scenes --moving, the fol
 follow:                         # closed-loop replanning (Planner.replan, hatraj follow)
   rate_hz: 10.0                 # replans per second; a new motion takes over one period later
   deadline_ms: 80.0             # each replan's planner deadline
+  rest_deadline_ms: 640.0       # at rest with no plan (braked, waiting): the deadline doubles
+                                #   with each cycle that found none, up to this (a robot at rest
+                                #   can wait; a fixed 80 ms may never suffice on a slow CPU)
   first_candidates: 8           # sampled when the warm start does not pass
   order: [fallback]             # then, while none passes (planner.order's steps)
   fallback_reserve_ms: 40.0     # of the replan deadline kept for the fallback

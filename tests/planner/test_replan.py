@@ -6,6 +6,8 @@ from hatraj.data.human_motion import HumanMotion
 from hatraj.data.scene import Scene
 from hatraj.planner.replan import predicted_capsules, shifted_plan
 
+FAR_CAPS = np.array([[2.0, 2.0, 0.0, 2.0, 2.0, 0.3, 0.06]])
+
 
 def _scene(t, caps):
     hm = HumanMotion(np.asarray(t, float), np.asarray(caps, float), ("forearm",))
@@ -34,3 +36,32 @@ def test_shifted_plan_starts_here_and_ends_on_the_new_goal():
     np.testing.assert_array_equal(out[0], q_now)
     np.testing.assert_array_equal(out[-1], goal)
     assert np.all(np.diff(out[:, 0]) > 0)  # still going the same way
+
+
+def test_a_robot_at_rest_without_a_plan_searches_longer_each_cycle(ckpts, monkeypatch):
+    """Braked and waiting, each cycle that finds no plan doubles the next one's deadline up
+    to follow.rest_deadline_ms; a moving robot keeps follow.deadline_ms; a plan resets."""
+    import dataclasses
+
+    from hatraj.execution.junction import Commanded
+    from hatraj.planner.planner import Planner
+    from hatraj.planner.replan import replan
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    cfg = dataclasses.replace(planner.params.follow, deadline_ms=10.0, rest_deadline_ms=35.0)
+    # a goal no IK solution reaches: every replan fails
+    scene = Scene("far", np.zeros(6), np.array([3.0, 0.0, 0.5]), np.eye(3), FAR_CAPS, ["arm"])
+    rest = Commanded.at_rest(np.array([0.0, -1.2, 1.0, -1.4, -1.5, 0.0]), 0, 125.0)
+    prev, used = None, []
+    for k in range(4):
+        r = replan(planner, scene, 0.1 * k, rest if prev is None else prev.commanded, prev, cfg)
+        assert r.action == "brake" and r.misses == k + 1
+        used.append(r.deadline_ms)
+        prev = r
+    assert used == [10.0, 20.0, 35.0, 35.0]
+    # the same misses while moving: no growth
+    q = np.repeat(rest.q, 400, axis=0)
+    moving = Commanded(0, 125.0, q, np.full_like(q, 0.1), np.zeros_like(q))
+    r = replan(planner, scene, 0.5, moving, prev, cfg)
+    assert r.deadline_ms == 10.0

@@ -773,6 +773,7 @@ class FollowConfig:
 
     rate_hz: float  # replans per second; each new motion takes over one period later
     deadline_ms: float  # each replan's planner deadline
+    rest_deadline_ms: float  # at rest with no plan, the deadline doubles per missed cycle to this
     first_candidates: int  # sampled in a replan when the warm start does not pass
     order: tuple[str, ...]  # a replan's steps while none passes (as planner.order)
     fallback_reserve_ms: float  # of the replan deadline kept for the fallback
@@ -791,6 +792,11 @@ class FollowConfig:
     def check(self, name: str) -> None:
         _require(self.rate_hz > 0, f"{name}.rate_hz", "must be > 0 (Hz)")
         _require(self.deadline_ms > 0, f"{name}.deadline_ms", "must be > 0 (ms)")
+        _require(
+            self.rest_deadline_ms >= self.deadline_ms,
+            f"{name}.rest_deadline_ms",
+            f"must be >= {name}.deadline_ms (ms; equal: no growth)",
+        )
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
         _check_order(self.order, f"{name}.order")
         _require(self.fallback_reserve_ms >= 0, f"{name}.fallback_reserve_ms", "must be >= 0")

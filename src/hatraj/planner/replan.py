@@ -18,6 +18,11 @@ replan is done). In order:
    ``follow.blend_s`` within the limits whose executed samples are strictly valid);
 3. **hold**: else the previous motion, if still strictly valid (toward its old goal);
 4. **brake**: else a stop along the executing path (:func:`~hatraj.execution.junction.brake`).
+
+A robot at rest (braked, waiting) with no plan can afford a longer search: its deadline
+doubles with each consecutive cycle that found none (``Replan.misses``), up to
+``follow.rest_deadline_ms`` (the fallback's reserve scaled alike); a moving robot's replan
+keeps ``follow.deadline_ms``.
 """
 
 from __future__ import annotations
@@ -57,6 +62,8 @@ class Replan:
     failure: str = ""  # why no new plan, when action is hold or brake
     plan: PlanResult | None = None
     obstacles: np.ndarray | None = None  # [M, 7] the swept capsules it was checked among
+    misses: int = 0  # consecutive cycles up to this one without a new or kept plan
+    deadline_ms: float = 0.0  # the planner deadline this replan ran under (0: not planned)
 
     @property
     def kept_previous(self) -> bool:
@@ -145,9 +152,17 @@ def replan(
     )
     tail_valid = checked or _valid(planner, np.concatenate([q_s[None], tail.q]), obs)
 
+    misses = previous.misses if previous is not None else 0
+    at_rest = not np.any(v_s) and (a_before is None or not np.any(a_before))
+    deadline = cfg.deadline_ms
+    if at_rest and misses:
+        deadline = min(cfg.deadline_ms * 2.0**misses, cfg.rest_deadline_ms)
+    used = 0.0
+
     def done(cmd: Commanded, path, q_goal, action, failure="", plan=None) -> Replan:
         ms = 1e3 * (time.perf_counter() - tic)
-        return Replan(t, i_s, cmd, path, q_goal, action, ms, failure, plan, obs)
+        miss = 0 if action in ("keep", "plan") else misses + 1
+        return Replan(t, i_s, cmd, path, q_goal, action, ms, failure, plan, obs, miss, used)
 
     prev_path = previous.path if previous is not None else None
     prev_goal = previous.q_goal if previous is not None else None
@@ -178,11 +193,12 @@ def replan(
             )
         anytime = dataclasses.replace(
             planner.planner_cfg,
-            deadline_ms=cfg.deadline_ms,
+            deadline_ms=deadline,
             first_candidates=cfg.first_candidates,
             order=cfg.order,
-            fallback_reserve_ms=cfg.fallback_reserve_ms,
+            fallback_reserve_ms=cfg.fallback_reserve_ms * deadline / cfg.deadline_ms,
         )
+        used = deadline
         res = planner.plan_batch(
             [plan_scene],
             sampler=sampler,
