@@ -377,20 +377,21 @@ def _pct(a: float | None, b: float | None) -> float | None:
     return 100.0 * (a / b - 1.0)
 
 
+def _scene_values(rows: list[dict[str, Any]], method: str, key: str) -> dict[str, float]:
+    """``{scene_id: row[key]}`` of ``method``'s rows whose ``key`` is present (not None, NaN)."""
+    return {
+        r["scene_id"]: r[key]
+        for r in rows
+        if r["method"] == method and r.get(key) is not None and r[key] == r[key]
+    }
+
+
 def smoother_share(rows: list[dict[str, Any]], a: str, b: str, key: str) -> float | None:
     """% of the scenes where both ``a`` and ``b`` succeeded on which ``a``'s ``key`` is lower.
 
     A paired comparison on the same scenes: unlike a ratio of means, a few rough scenes cannot
     decide it (ties count half); rows without ``key`` (or NaN there) take no part."""
-
-    def values(m: str) -> dict[str, float]:
-        return {
-            r["scene_id"]: r[key]
-            for r in rows
-            if r["method"] == m and r.get(key) is not None and r[key] == r[key]
-        }
-
-    va, vb = values(a), values(b)
+    va, vb = _scene_values(rows, a, key), _scene_values(rows, b, key)
     common = sorted(set(va) & set(vb))
     if not common:
         return None
@@ -401,15 +402,7 @@ def smoother_share(rows: list[dict[str, Any]], a: str, b: str, key: str) -> floa
 def paired_reduction(rows: list[dict[str, Any]], a: str, b: str, key: str) -> float | None:
     """Median over the scenes where both ``a`` and ``b`` have ``key`` of the per-scene
     reduction ``100 * (1 - a / b)`` (%): how much smoother ``a`` is on a typical scene."""
-
-    def values(m: str) -> dict[str, float]:
-        return {
-            r["scene_id"]: r[key]
-            for r in rows
-            if r["method"] == m and r.get(key) is not None and r[key] == r[key]
-        }
-
-    va, vb = values(a), values(b)
+    va, vb = _scene_values(rows, a, key), _scene_values(rows, b, key)
     common = [i for i in sorted(set(va) & set(vb)) if vb[i] > 0]
     if not common:
         return None
