@@ -193,8 +193,10 @@ refine:                         # trajectory optimisation of the sampled candida
 evaluate:
   n_candidates: 150             # per scene per learned method (paper: 150)
   test_scenes: -1               # consistency rows and baselines; -1 = all test scenes
-  diffusion_scenes: 4           # 200-step diffusion rows (~2 min a scene on a 2-core CPU, 150
-                                #   guided candidates); -1 = all (configs/paper.yaml)
+  diffusion_scenes: 2           # 200-step diffusion rows (~3 min a scene on a 2-core CPU, 150
+                                #   guided candidates: Table I's time and a check that the
+                                #   teacher plans; its jerk claim on 20 scenes:
+                                #   benchmarks/jerk_claim.py); -1 = all (configs/paper.yaml)
   position_tol: 0.05            # m (paper: 5 cm)
   orientation_tol_deg: 10.0     # deg (paper: 10 deg)
   seed: 0

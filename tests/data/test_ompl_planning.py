@@ -52,3 +52,20 @@ def test_seed_ompl_refuses_a_second_seed():
     seed_ompl(first)  # the same seed again is a no-op
     with pytest.raises(RuntimeError, match="already seeded"):
         seed_ompl(first + 1)
+
+
+def test_reseed_ompl_repeats_the_plans_of_a_fresh_seed(collision):
+    obs = _wall(collision)
+    a, b = UP.copy(), UP.copy()
+    a[0], b[0] = -1.0, 1.0
+
+    def plan():
+        return plan_path(collision, obs, a, b, "rrt", 3000, 0.0, 0.2, False, False, True).path
+
+    planning.reseed_ompl(5)
+    first, second = plan(), plan()
+    planning.reseed_ompl(5)
+    again = plan()
+    assert not np.array_equal(first, second)  # one stream: the next plan draws anew
+    assert np.array_equal(first, again)  # reset: the same draws as after the first seed
+    assert planning._SEEDED == [5]

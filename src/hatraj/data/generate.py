@@ -6,10 +6,11 @@ max-manipulability valid IK goal, plan with OMPL RRT or RRT* (chosen per scene b
 joint-space arc length, re-validate densely, and store. Every rejection is counted by reason.
 
 Determinism: scene ``i`` of shard ``s`` draws its numpy stream from
-``SeedSequence([generate.seed, s, i])``; each shard is planned in a fresh process whose OMPL
-RNG is seeded from ``(generate.seed, s)``. So the same params give the same dataset for any
-worker count, and a killed run resumes from its finished shards (each written to a temp file
-and renamed).
+``SeedSequence([generate.seed, s, i])``; each shard's OMPL seed generator is reset from
+``(generate.seed, s)`` before it plans (:func:`reseed_ompl`; the pool's worker processes are
+reused across shards, a shard is the same as in a fresh process). So the same params give
+the same dataset for any worker count, and a killed run resumes from its finished shards
+(each written to a temp file and renamed).
 """
 
 from __future__ import annotations
@@ -31,7 +32,7 @@ import pyarrow.parquet as pq
 from hatraj.core.config import GenerateConfig, IKConfig, Params, SceneConfig
 from hatraj.core.imports import module_closure
 from hatraj.data.dataset import rows_to_table, write_table_atomic
-from hatraj.data.ompl_planning import plan_path, seed_ompl
+from hatraj.data.ompl_planning import plan_path, reseed_ompl
 from hatraj.data.scene import Scene, goal_pose9, sample_human
 from hatraj.data.trajectory import path_length, resample_path
 from hatraj.robot.collision import REASONS, CollisionModel, RobotCapsules
@@ -200,11 +201,11 @@ def generate_shard(
 ) -> dict[str, Any]:
     """Generate shard ``shard`` (scenes ``shard * shard_size ...``) into ``out_dir``.
 
-    Meant to run in a fresh process (OMPL seeds once per process); ``caps``: the robot
+    Any process (OMPL's seed generator is reset for the shard first); ``caps``: the robot
     capsules fitted once by the parent (fitted here when None). Returns the shard stats,
     also stored in the Parquet file's metadata."""
     gen, scene_cfg, ik_cfg = params.generate, params.scene, params.ik
-    seed_ompl(int(np.random.SeedSequence([gen.seed, shard]).generate_state(1)[0]))
+    reseed_ompl(int(np.random.SeedSequence([gen.seed, shard]).generate_state(1)[0]))
     collision = make_collision_model(params.robot, params.collision, caps)
     t0 = time.perf_counter()
     first = shard * gen.shard_size
@@ -258,8 +259,8 @@ def _run_shards(
 
         yield from ray_shards(params, todo, str(out_dir), caps, gen.workers, gen.max_retries)
         return
-    ctx = mp.get_context("spawn")
-    with ctx.Pool(workers, maxtasksperchild=1) as pool:
+    ctx = mp.get_context("spawn")  # workers reused across shards: one interpreter start each
+    with ctx.Pool(workers) as pool:
         yield from pool.imap_unordered(_worker, [(params, s, str(out_dir), caps) for s in todo])
 
 

@@ -5,8 +5,8 @@ the straight joint-space segment with the project's collision model at
 ``collision.resolution`` rad per joint (the same dense check the dataset and the evaluation
 use), instead of OMPL's extent-fraction resolution. Budgets are iteration counts (a
 ``PlannerTerminationCondition`` that counts its calls), never wall time, so a seeded run is
-reproducible. OMPL's global seed must be set once per process, before any space or planner
-exists: :func:`seed_ompl`.
+reproducible. OMPL's global seed is set before any space or planner exists: :func:`seed_ompl`
+(once per process), or :func:`reseed_ompl` (a generated shard, in a reused process).
 """
 
 from __future__ import annotations
@@ -22,7 +22,14 @@ from ompl import util as ou
 from hatraj.robot.collision import CollisionModel
 from hatraj.robot.ur5 import DOF
 
-__all__ = ["PLANNERS", "DenseMotionValidator", "PlanOutcome", "plan_path", "seed_ompl"]
+__all__ = [
+    "PLANNERS",
+    "DenseMotionValidator",
+    "PlanOutcome",
+    "plan_path",
+    "reseed_ompl",
+    "seed_ompl",
+]
 
 PLANNERS = {"rrt": og.RRT, "rrtstar": og.RRTstar, "rrtconnect": og.RRTConnect}
 _SEEDED: list[int] = []
@@ -36,13 +43,31 @@ def seed_ompl(seed: int, strict: bool = True) -> None:
         return
     if _SEEDED and _SEEDED[0] != seed:
         raise RuntimeError(
-            f"OMPL was already seeded with {_SEEDED[0]} in this process; OMPL cannot reseed "
-            "deterministically (plan each seeded shard in a fresh process)"
+            f"OMPL was already seeded with {_SEEDED[0]} in this process; objects made since "
+            "keep that stream (reseed_ompl resets the generator for the objects made next)"
         )
     if not _SEEDED:
         ou.setLogLevel(ou.LogLevel.LOG_ERROR)
         ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)  # OMPL needs a positive seed
         _SEEDED.append(seed)
+
+
+def reseed_ompl(seed: int) -> None:
+    """Reset OMPL's global seed generator to ``seed``, in a process that may have planned.
+
+    OMPL hands every new RNG (each space's sampler, each planner) the next seed of one global
+    generator; resetting it makes the OMPL objects created afterwards draw exactly what they
+    would in a fresh process seeded with ``seed`` (tested: a shard generated after others in
+    the same process equals the shard of a fresh process). Objects created before keep their
+    streams, so call this before creating any of the next unit of work's spaces or planners.
+    OMPL's "changing seed now" error message is silenced for the call; OMPL then logs
+    errors only (as after :func:`seed_ompl`)."""
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    try:
+        ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)  # OMPL needs a positive seed
+    finally:
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+    _SEEDED[:] = [seed]
 
 
 def _to_np(state) -> np.ndarray:
