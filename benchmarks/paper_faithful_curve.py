@@ -16,9 +16,11 @@ shard). Rows are resumable too: a row whose student checkpoint exists is evaluat
 Writes ``reports/paper_faithful_curve.json`` (``rows``: ``n_train``, ``success_paper``,
 ``success_strict``, ``raw_pos_err_median_m``, ``raw_pos_err_p10_m``,
 ``raw_rot_err_median_deg``, ``raw_rot_err_p10_deg``, ``train_steps``, ``distill_steps``,
-``command``), ``.md`` and a plot, with an extrapolation to 42,000 trajectories (a
-least-squares line of paper success in log N, its spread from leaving one row out), marked
-as such. One MLflow run per row. Run it alone (it trains on both cores)::
+``train_wall_s`` (teacher + student, kept in the row's folder for resumed rows),
+``eval_wall_s``, ``command``), ``.md`` and a plot, with an extrapolation to 42,000
+trajectories (paper success: a least-squares line in log N; the raw errors: a power law in
+N; each with its spread from leaving one row out), marked as such. One MLflow run per row.
+Run it alone (it trains on both cores)::
 
     python benchmarks/paper_faithful_curve.py --pool-scenes 16000 \\
         --sizes 1000,2000,4000,8000 --scenes 50
@@ -111,27 +113,55 @@ def evaluate_row(planner: Planner, scenes, n_candidates: int | None) -> dict[str
     }
 
 
+def _loo_fit(x: np.ndarray, y: np.ndarray, at: float) -> tuple[float, list[float]]:
+    """A least-squares line through ``(x, y)`` evaluated at ``at``, and the values of the
+    leave-one-out refits."""
+
+    def fit(xs: np.ndarray, ys: np.ndarray) -> float:
+        a, b = np.polyfit(xs, ys, 1)
+        return float(a * at + b)
+
+    return fit(x, y), [fit(np.delete(x, i), np.delete(y, i)) for i in range(len(x))]
+
+
+ERROR_KEYS = ("raw_pos_err_median_m", "raw_pos_err_p10_m", "raw_rot_err_median_deg")
+
+
 def extrapolate(rows: list[dict[str, Any]], target: int = PAPER_TRAIN) -> dict[str, Any]:
-    """Paper success at ``target`` from a least-squares line in log10 N (clipped to
-    [0, 100] %), with the range over leave-one-out refits: an extrapolation, not a
-    measurement."""
+    """At ``target`` trajectories: paper success from a line in log10 N (clipped to
+    [0, 100] %), and each raw error of :data:`ERROR_KEYS` from a power law (a line in
+    log N, log error), each with the range over leave-one-out refits: extrapolations, not
+    measurements."""
     n = np.array([r["n_train"] for r in rows], float)
-    y = np.array([r["success_paper"] for r in rows], float)
     if len(rows) < 3 or np.ptp(np.log10(n)) == 0:
         return {"target": target, "note": "fewer than 3 sizes: no extrapolation"}
-    x = np.log10(n)
-
-    def fit(xs, ys) -> float:
-        a, b = np.polyfit(xs, ys, 1)
-        return float(np.clip(a * math.log10(target) + b, 0.0, 100.0))
-
-    loo = [fit(np.delete(x, i), np.delete(y, i)) for i in range(len(x))]
+    x, at = np.log10(n), math.log10(target)
+    y = np.array([r["success_paper"] for r in rows], float)
+    fit, loo = _loo_fit(x, y, at)
+    clip = lambda v: float(np.clip(v, 0.0, 100.0))  # noqa: E731
+    errors = {}
+    for key in ERROR_KEYS:
+        e = np.array([r[key] for r in rows], float)
+        if not np.all(np.isfinite(e) & (e > 0)):
+            continue
+        fe, le = _loo_fit(x, np.log10(e), at)
+        errors[key] = {
+            "value": 10**fe,
+            "leave_one_out_range": [10 ** min(le), 10 ** max(le)],
+            "exponent": float(np.polyfit(x, np.log10(e), 1)[0]),  # error ~ N^exponent
+        }
     return {
         "target": target,
-        "success_paper": fit(x, y),
-        "leave_one_out_range": [min(loo), max(loo)],
-        "note": "extrapolated from a line in log10 N through the measured rows",
+        "success_paper": clip(fit),
+        "leave_one_out_range": [clip(min(loo)), clip(max(loo))],
+        "errors": errors,
+        "note": "success: a line in log10 N; raw errors: a power law in N, "
+        "through the measured rows",
     }
+
+
+def _seconds(v: float | None) -> str:
+    return "n/a" if v is None else f"{v:.0f}"
 
 
 def write_report(report: dict[str, Any], out: Path) -> None:
@@ -146,8 +176,8 @@ def write_report(report: dict[str, Any], out: Path) -> None:
         f"{report['machine']}. Raw errors: every candidate's final pose.",
         "",
         "| N train | teacher steps | student steps | paper % | strict % | raw pos. err. median / "
-        "p10 (m) | raw rot. err. median / p10 (deg) | wall s |",
-        "|---:|---:|---:|---:|---:|---|---|---:|",
+        "p10 (m) | raw rot. err. median / p10 (deg) | training s | evaluation s |",
+        "|---:|---:|---:|---:|---:|---|---|---:|---:|",
     ]
     for r in rows:
         lines.append(
@@ -155,7 +185,7 @@ def write_report(report: dict[str, Any], out: Path) -> None:
             f"{r['success_paper']:.0f} | {r['success_strict']:.0f} | "
             f"{r['raw_pos_err_median_m']:.3f} / {r['raw_pos_err_p10_m']:.3f} | "
             f"{r['raw_rot_err_median_deg']:.1f} / {r['raw_rot_err_p10_deg']:.1f} | "
-            f"{r['wall_s']:.0f} |"
+            f"{_seconds(r['train_wall_s'])} | {r['eval_wall_s']:.0f} |"
         )
     if "success_paper" in ex:
         lines += [
@@ -165,6 +195,12 @@ def write_report(report: dict[str, Any], out: Path) -> None:
             f"{ex['leave_one_out_range'][0]:.0f}–{ex['leave_one_out_range'][1]:.0f} %), "
             f"{ex['note']}.",
         ]
+        for key, e in ex.get("errors", {}).items():
+            lo, hi = e["leave_one_out_range"]
+            lines.append(
+                f"- `{key}`: {e['value']:.3g} (leave-one-out {lo:.3g}–{hi:.3g}; error ∝ "
+                f"N^{e['exponent']:.2f})"
+            )
     else:
         lines += ["", f"Extrapolation: {ex['note']}."]
     lines += ["", f"Rerun: `{report['command']}`", ""]
@@ -228,8 +264,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         p = copy.deepcopy(paper)
         p["train"].update(max_steps=steps, max_epochs=1_000_000)
         p["distill"].update(max_steps=dsteps, max_epochs=1_000_000)
-        t0 = time.perf_counter()
+        wall_file = row_dir / "train_wall_s.txt"  # teacher + student, kept for resumed rows
         if not student.exists():
+            t0 = time.perf_counter()
             seed = base["split"]["seed"]
             write_subset(pool, splits / "val.parquet", row_dir / "splits", n, seed)
             (row_dir / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
@@ -242,6 +279,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 check_params(p), "jerk", row_dir / "diffusion-jerk.ckpt", row_dir / "splits",
                 student, row_dir / "distill",
             )  # fmt: skip
+            write_text_atomic(f"{time.perf_counter() - t0:.1f}\n", wall_file)
+        t0 = time.perf_counter()
         planner = Planner.load(student, device="cpu", params=p)
         row = {
             "n_train": n,
@@ -249,7 +288,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "distill_steps": dsteps,
             **evaluate_row(planner, scenes, args.candidates),
             "checkpoint": str(student),
-            "wall_s": time.perf_counter() - t0,
+            "train_wall_s": float(wall_file.read_text()) if wall_file.exists() else None,
+            "eval_wall_s": time.perf_counter() - t0,
             "command": cmd,
         }
         rows.append(row)

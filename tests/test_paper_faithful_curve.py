@@ -18,8 +18,47 @@ KEYS = {
     "raw_rot_err_p10_deg",
     "train_steps",
     "distill_steps",
+    "train_wall_s",
+    "eval_wall_s",
     "command",
 }
+
+
+def _curve_module():
+    spec = importlib.util.spec_from_file_location(
+        "paper_faithful_curve", ROOT / "benchmarks" / "paper_faithful_curve.py"
+    )
+    curve = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(curve)
+    return curve
+
+
+def test_the_extrapolation_fits_a_power_law_to_the_raw_errors():
+    curve = _curve_module()
+    ns = [1000, 2000, 4000]
+    rows = [
+        {
+            "n_train": n,
+            "success_paper": 10.0 * np.log10(n / 1000),  # a line in log N
+            "raw_pos_err_median_m": 0.5 * (n / 1000) ** -0.5,  # exact power laws
+            "raw_pos_err_p10_m": 0.2 * (n / 1000) ** -0.25,
+            "raw_rot_err_median_deg": 100.0 * (n / 1000) ** -0.1,
+        }
+        for n in ns
+    ]
+    ex = curve.extrapolate(rows, target=16000)
+    assert np.isclose(ex["success_paper"], 10.0 * np.log10(16))
+    e = ex["errors"]
+    assert np.isclose(e["raw_pos_err_median_m"]["value"], 0.5 * 16**-0.5)
+    assert np.isclose(e["raw_pos_err_median_m"]["exponent"], -0.5)
+    assert np.isclose(e["raw_pos_err_p10_m"]["value"], 0.2 * 16**-0.25)
+    lo, hi = e["raw_rot_err_median_deg"]["leave_one_out_range"]
+    assert np.isclose(lo, hi) and np.isclose(lo, 100.0 * 16**-0.1)
+    rows[1]["raw_pos_err_median_m"] *= 2  # off the law: the leave-one-out refits spread
+    lo, hi = curve.extrapolate(rows, 16000)["errors"]["raw_pos_err_median_m"][
+        "leave_one_out_range"
+    ]
+    assert hi > lo * 1.5
 
 
 def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
@@ -34,11 +73,7 @@ def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
     rows = synthetic_rows(200, 16, seed=5)
     ok = [r for r in rows if collision.is_valid(np.array(r["q_start"]), np.array(r["capsules"]))]
     write_table_atomic(rows_to_table(ok[:2]), splits / "test.parquet")
-    spec = importlib.util.spec_from_file_location(
-        "paper_faithful_curve", ROOT / "benchmarks" / "paper_faithful_curve.py"
-    )
-    curve = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(curve)
+    curve = _curve_module()
     monkeypatch.setenv("MLFLOW_TRACKING_URI", f"sqlite:///{tmp_path / 'mlflow.db'}")
     p = json.loads(json.dumps(tiny_train_params))
     p["distill"].update(batch_size=8, sample_timesteps=[19, 13, 6, 0])
@@ -66,3 +101,8 @@ def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
     # resumed: the rows' students exist, so a rerun evaluates only
     again = curve.main([*argv, "--out", str(out)])
     assert [r["n_train"] for r in again["rows"]] == [8, 16]
+    # the training wall time is kept for the resumed rows
+    assert [r["train_wall_s"] for r in again["rows"]] == [
+        r["train_wall_s"] for r in report["rows"]
+    ]
+    assert all(r["train_wall_s"] > 0 for r in again["rows"])

@@ -57,11 +57,12 @@ def reseed_ompl(seed: int) -> None:
 
     OMPL hands every new RNG (each space's sampler, each planner) the next seed of one global
     generator; resetting it makes the OMPL objects created afterwards draw exactly what they
-    would in a fresh process seeded with ``seed`` (tested: a shard generated after others in
-    the same process equals the shard of a fresh process). Objects created before keep their
-    streams, so call this before creating any of the next unit of work's spaces or planners.
-    OMPL's "changing seed now" error message is silenced for the call; OMPL then logs
-    errors only (as after :func:`seed_ompl`)."""
+    would in a fresh process seeded with ``seed`` (the default dataset's 80 shards from reused
+    workers equal those from one fresh process per shard, but for the wall-clock
+    ``plan_time_s``). Objects created before keep their streams, so call this before creating
+    any of the next unit of work's spaces or planners. OMPL's "changing seed now" error
+    message is silenced for the call; OMPL then logs errors only (as after
+    :func:`seed_ompl`)."""
     ou.setLogLevel(ou.LogLevel.LOG_NONE)
     try:
         ou.RNG.setSeed(int(seed) % (2**31 - 1) + 1)  # OMPL needs a positive seed

@@ -2,8 +2,9 @@
 tasks, on the cluster named by ``RAY_ADDRESS`` or on a local Ray instance.
 
 Each task runs :func:`hatraj.data.generate.generate_shard` in a fresh worker process
-(``max_calls=1``: OMPL's seed is set once per process, as in the local pool), so a shard's
-content depends only on the params and the shard id, whatever the backend, the worker count
+(``max_calls=1``: a worker that dies takes one shard with it; the shard resets OMPL's seed
+generator first, as in the local pool's reused workers), so a shard's content depends only
+on the params and the shard id, whatever the backend, the worker count
 or the node. A worker that dies (killed, out of memory, node lost) is retried up to
 ``generate.max_retries`` times by Ray; a shard that still fails, or raises, is reported by id
 (:class:`ShardFailedError`) after the other shards have finished, never dropped. Ray is an
