@@ -12,7 +12,9 @@ orientation error of every candidate (median, 10th percentile).
 The pool: ``--pool`` (a folder of generated ``shard-*.parquet``), made first when missing by
 the ``generate`` stage's function with ``generate.n_scenes = --pool-scenes`` and
 ``generate.seed + 1`` (scenes disjoint from the pipeline's; generation is resumable by
-shard). Rows are resumable too: a row whose student checkpoint exists is evaluated only.
+shard). Rows are resumable too: a row whose student checkpoint exists is evaluated only, and
+its evaluation (``evaluation.json`` in the row's folder, for the same scenes, candidates and
+student) is reused unless ``--reevaluate``.
 Writes ``reports/paper_faithful_curve.json`` (``rows``: ``n_train``, ``success_paper``,
 ``success_strict``, ``raw_pos_err_median_m``, ``raw_pos_err_p10_m``,
 ``raw_rot_err_median_deg``, ``raw_rot_err_p10_deg``, ``train_steps``, ``distill_steps``,
@@ -30,6 +32,7 @@ from __future__ import annotations
 
 import argparse
 import copy
+import json
 import math
 import os
 import platform
@@ -113,6 +116,15 @@ def evaluate_row(planner: Planner, scenes, n_candidates: int | None) -> dict[str
     }
 
 
+def evaluation_key(scenes, n_candidates: int | None, student: Path) -> dict[str, Any]:
+    """What a row's stored evaluation depends on: the scenes, the candidates, the student."""
+    return {
+        "scenes": [s.scene_id for s in scenes],
+        "candidates": n_candidates,
+        "checkpoint_bytes": student.stat().st_size,
+    }
+
+
 def _loo_fit(x: np.ndarray, y: np.ndarray, at: float) -> tuple[float, list[float]]:
     """A least-squares line through ``(x, y)`` evaluated at ``at``, and the values of the
     leave-one-out refits."""
@@ -185,7 +197,7 @@ def write_report(report: dict[str, Any], out: Path) -> None:
             f"{r['success_paper']:.0f} | {r['success_strict']:.0f} | "
             f"{r['raw_pos_err_median_m']:.3f} / {r['raw_pos_err_p10_m']:.3f} | "
             f"{r['raw_rot_err_median_deg']:.1f} / {r['raw_rot_err_p10_deg']:.1f} | "
-            f"{_seconds(r['train_wall_s'])} | {r['eval_wall_s']:.0f} |"
+            f"{_seconds(r['train_wall_s'])} | {_seconds(r['eval_wall_s'])} |"
         )
     if "success_paper" in ex:
         lines += [
@@ -245,6 +257,12 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap.add_argument("--splits", default="data/splits")
     ap.add_argument("--work", default="build/paper_faithful_curve")
     ap.add_argument("--out", default="reports/paper_faithful_curve")
+    ap.add_argument(
+        "--reevaluate",
+        action="store_true",
+        help="evaluate every row again (default: a row's stored evaluation of the same "
+        "scenes, candidates and student is reused)",
+    )
     args = ap.parse_args(argv)
     base = load_params(args.params)
     paper = paper_formulation(base)
@@ -280,16 +298,24 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 student, row_dir / "distill",
             )  # fmt: skip
             write_text_atomic(f"{time.perf_counter() - t0:.1f}\n", wall_file)
-        t0 = time.perf_counter()
-        planner = Planner.load(student, device="cpu", params=p)
+        eval_file = row_dir / "evaluation.json"  # reused while its key holds
+        key = evaluation_key(scenes, args.candidates, student)
+        stored = json.loads(eval_file.read_text()) if eval_file.exists() else {}
+        if stored.get("key") == key and not args.reevaluate:
+            measured = stored["row"]
+        else:
+            t0 = time.perf_counter()
+            planner = Planner.load(student, device="cpu", params=p)
+            measured = evaluate_row(planner, scenes, args.candidates)
+            measured["eval_wall_s"] = time.perf_counter() - t0
+            write_json_atomic({"key": key, "row": measured}, eval_file)
         row = {
             "n_train": n,
             "train_steps": steps,
             "distill_steps": dsteps,
-            **evaluate_row(planner, scenes, args.candidates),
+            **measured,
             "checkpoint": str(student),
             "train_wall_s": float(wall_file.read_text()) if wall_file.exists() else None,
-            "eval_wall_s": time.perf_counter() - t0,
             "command": cmd,
         }
         rows.append(row)

@@ -106,3 +106,8 @@ def test_the_curve_on_a_tiny_pool_writes_rows_with_every_key(
         r["train_wall_s"] for r in report["rows"]
     ]
     assert all(r["train_wall_s"] > 0 for r in again["rows"])
+    # ... and its stored evaluation (the same scenes, candidates, student) is reused
+    assert [r["eval_wall_s"] for r in again["rows"]] == [r["eval_wall_s"] for r in report["rows"]]
+    fresh = curve.main([*argv, "--out", str(out), "--reevaluate"])
+    assert fresh["rows"][0]["eval_wall_s"] != report["rows"][0]["eval_wall_s"]
+    assert fresh["rows"][0]["success_paper"] == report["rows"][0]["success_paper"]
