@@ -1,13 +1,12 @@
 """``benchmarks/paper_faithful_curve.py`` on a tiny pool: two sizes, every key written."""
 
-import importlib.util
 import json
-from pathlib import Path
 
 import numpy as np
 import yaml
 
-ROOT = Path(__file__).resolve().parents[1]
+from tests.conftest import load_benchmark
+
 KEYS = {
     "n_train",
     "success_paper",
@@ -25,12 +24,7 @@ KEYS = {
 
 
 def _curve_module():
-    spec = importlib.util.spec_from_file_location(
-        "paper_faithful_curve", ROOT / "benchmarks" / "paper_faithful_curve.py"
-    )
-    curve = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(curve)
-    return curve
+    return load_benchmark("paper_faithful_curve")
 
 
 def test_the_extrapolation_fits_a_power_law_to_the_raw_errors():

@@ -1,24 +1,17 @@
 """The consistency network compiled (``torch.compile``) and exported (ONNX Runtime) gives the
 eager network's output to float32 tolerance (``benchmarks/bench_network.py`` times them)."""
 
-import importlib.util
-
 import numpy as np
 import pytest
 import torch
 
 from hatraj.planner.planner import Planner
-from tests.conftest import ROOT
+from tests.conftest import load_benchmark
 from tests.planner.test_planner import _scene
 
 
 def _bench():
-    spec = importlib.util.spec_from_file_location(
-        "bench_network", ROOT / "benchmarks" / "bench_network.py"
-    )
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_benchmark("bench_network")
 
 
 @pytest.fixture(scope="module")
