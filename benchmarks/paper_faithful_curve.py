@@ -136,6 +136,10 @@ def _loo_fit(x: np.ndarray, y: np.ndarray, at: float) -> tuple[float, list[float
     return fit(x, y), [fit(np.delete(x, i), np.delete(y, i)) for i in range(len(x))]
 
 
+def _percent(v: float) -> float:
+    return float(np.clip(v, 0.0, 100.0))
+
+
 ERROR_KEYS = ("raw_pos_err_median_m", "raw_pos_err_p10_m", "raw_rot_err_median_deg")
 
 
@@ -150,7 +154,6 @@ def extrapolate(rows: list[dict[str, Any]], target: int = PAPER_TRAIN) -> dict[s
     x, at = np.log10(n), math.log10(target)
     y = np.array([r["success_paper"] for r in rows], float)
     fit, loo = _loo_fit(x, y, at)
-    clip = lambda v: float(np.clip(v, 0.0, 100.0))  # noqa: E731
     errors = {}
     for key in ERROR_KEYS:
         e = np.array([r[key] for r in rows], float)
@@ -164,8 +167,8 @@ def extrapolate(rows: list[dict[str, Any]], target: int = PAPER_TRAIN) -> dict[s
         }
     return {
         "target": target,
-        "success_paper": clip(fit),
-        "leave_one_out_range": [clip(min(loo)), clip(max(loo))],
+        "success_paper": _percent(fit),
+        "leave_one_out_range": [_percent(min(loo)), _percent(max(loo))],
         "errors": errors,
         "note": "success: a line in log10 N; raw errors: a power law in N, "
         "through the measured rows",
