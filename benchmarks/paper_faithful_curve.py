@@ -9,22 +9,26 @@ is evaluated by the user's ``Planner`` (the paper's exhaustive call) on the same
 ``--scenes`` test scenes: paper and strict success, and the raw final position /
 orientation error of every candidate (median, 10th percentile).
 
-The pool: ``--pool`` (a folder of generated ``shard-*.parquet``), made first when missing by
-the ``generate`` stage's function with ``generate.n_scenes = --pool-scenes`` and
-``generate.seed + 1`` (scenes disjoint from the pipeline's; generation is resumable by
-shard). Rows are resumable too: a row whose student checkpoint exists is evaluated only, and
-its evaluation (``evaluation.json`` in the row's folder, for the same scenes, candidates and
+The pool: ``--pool``, parts ``part-000``, ``part-001``, ... of ``--pool-part-scenes`` scenes
+(``--pool-scenes`` in all), each made when missing by the ``generate`` stage's function with
+``generate.seed + 1 + k`` (scenes disjoint from the pipeline's and from each other; each part
+resumable by shard), so raising ``--pool-scenes`` adds parts and keeps the ones made. A row
+draws its subset from the smallest first parts that hold it (``pool_rows_drawn``);
+``--pool-only`` makes the pool and stops. Rows are resumable too: training resumes from
+its last epoch checkpoint, a row whose student checkpoint exists is evaluated only, and its
+evaluation (``evaluation.json`` in the row's folder, for the same scenes, candidates and
 student) is reused unless ``--reevaluate``.
 Writes ``reports/paper_faithful_curve.json`` (``rows``: ``n_train``, ``success_paper``,
 ``success_strict``, ``raw_pos_err_median_m``, ``raw_pos_err_p10_m``,
 ``raw_rot_err_median_deg``, ``raw_rot_err_p10_deg``, ``train_steps``, ``distill_steps``,
-``train_wall_s`` (teacher + student, kept in the row's folder for resumed rows),
+``train_wall_s`` (teacher + student, kept in the row's folder for resumed rows) and
+``train_resumed`` (then the time since the last restart), ``pool_rows_drawn``,
 ``eval_wall_s``, ``command``), ``.md`` and a plot, with an extrapolation to 42,000
 trajectories (paper success: a least-squares line in log N; the raw errors: a power law in
 N; each with its spread from leaving one row out), marked as such. One MLflow run per row.
 Run it alone (it trains on both cores)::
 
-    python benchmarks/paper_faithful_curve.py --pool-scenes 16000 \\
+    python benchmarks/paper_faithful_curve.py --pool-scenes 17600 \\
         --sizes 1000,2000,4000,8000 --scenes 50
 """
 
@@ -61,32 +65,72 @@ from hatraj.tracking.runs import log_metrics, stage_run
 PAPER_TRAIN = 42_000  # the paper's training trajectories
 
 
-def build_pool(params: dict[str, Any], pool: Path, n_scenes: int, as_is: bool = False) -> int:
-    """Generate the pool (resumable by shard) unless it is complete (``generate.json``
-    written after its last shard) or ``as_is`` (use the shards there); returns its rows."""
-    marker = pool / "generate.json"
-    if not marker.exists() and not as_is:
-        p = copy.deepcopy(params)
-        p["generate"].update(n_scenes=n_scenes, seed=p["generate"]["seed"] + 1)
-        print(f"generating the pool: {n_scenes} scenes -> {pool}", flush=True)
-
-        def progress(stats: dict[str, Any], done: int, total: int) -> None:
-            print(f"  pool shard {done}/{total}", flush=True)
-
-        write_json_atomic(run_generate(check_params(p), pool, progress), marker)
-    return sum(pq.read_metadata(f).num_rows for f in sorted(pool.glob("shard-*.parquet")))
+def pool_parts(n_scenes: int, part_scenes: int) -> list[int]:
+    """Scenes of each part of a pool of ``n_scenes``: parts of ``part_scenes`` (the last
+    one smaller), so a pool grows by adding parts and never regenerates the ones it has."""
+    if n_scenes < 1 or part_scenes < 1:
+        raise SystemExit("--pool-scenes and --pool-part-scenes must be >= 1")
+    full, rest = divmod(n_scenes, part_scenes)
+    return [part_scenes] * full + ([rest] if rest else [])
 
 
-def write_subset(pool: Path, val: Path, dst: Path, n: int, seed: int) -> None:
-    """``dst/{train,val}.parquet``: ``n`` pool rows (a seeded permutation; nested: the
-    first ``n`` of the same permutation for every size) and the validation split."""
-    table = pa.concat_tables([pq.read_table(f) for f in sorted(pool.glob("shard-*.parquet"))])
-    if n > table.num_rows:
-        raise SystemExit(f"--sizes {n}: the pool {pool} has only {table.num_rows} trajectories")
+def part_dir(pool: Path, k: int) -> Path:
+    return pool / f"part-{k:03d}"
+
+
+def build_pool(
+    params: dict[str, Any],
+    pool: Path,
+    n_scenes: int,
+    part_scenes: int,
+    as_is: bool = False,
+) -> list[int]:
+    """Generate the pool's parts (each resumable by shard) unless complete (a part's
+    ``generate.json`` is written after its last shard) or ``as_is`` (use the shards there).
+    Part ``k`` is the ``generate`` stage's function with ``generate.n_scenes`` = its scenes
+    and ``generate.seed + 1 + k`` (scenes disjoint from the pipeline's and from the other
+    parts'). Returns the trajectories of each part, in order."""
+    counts = []
+    sizes = pool_parts(n_scenes, part_scenes)
+    for k, n in enumerate(sizes):
+        part = part_dir(pool, k)
+        marker = part / "generate.json"
+        if not marker.exists() and not as_is:
+            p = copy.deepcopy(params)
+            p["generate"].update(n_scenes=n, seed=p["generate"]["seed"] + 1 + k)
+            print(f"generating pool part {k + 1}/{len(sizes)}: {n} scenes -> {part}", flush=True)
+
+            def progress(stats: dict[str, Any], done: int, total: int, k: int = k) -> None:
+                print(f"  pool part {k + 1} shard {done}/{total}", flush=True)
+
+            write_json_atomic(run_generate(check_params(p), part, progress), marker)
+        shards = sorted(part.glob("shard-*.parquet"))
+        counts.append(sum(pq.read_metadata(f).num_rows for f in shards))
+    return counts
+
+
+def write_subset(
+    pool: Path, counts: Sequence[int], val: Path, dst: Path, n: int, seed: int
+) -> dict[str, int]:
+    """``dst/{train,val}.parquet``: ``n`` rows of the smallest first parts of the pool that
+    hold ``n`` (a seeded permutation; nested: the first ``n`` of the same permutation for
+    every size drawn from the same parts) and the validation split. Returns what it drew
+    from (``pool_parts``, ``pool_rows``), also written to ``dst/subset.json``."""
+    total, k = 0, 0
+    while k < len(counts) and total < n:
+        total += counts[k]
+        k += 1
+    if n > total:
+        raise SystemExit(f"--sizes {n}: the pool {pool} has only {total} trajectories")
+    files = [f for i in range(k) for f in sorted(part_dir(pool, i).glob("shard-*.parquet"))]
+    table = pa.concat_tables([pq.read_table(f) for f in files])
     order = np.random.default_rng(seed).permutation(table.num_rows)[:n]
     dst.mkdir(parents=True, exist_ok=True)
     pq.write_table(table.take(pa.array(order)), dst / "train.parquet")
     pq.write_table(pq.read_table(val), dst / "val.parquet")
+    drawn = {"pool_parts": k, "pool_rows": table.num_rows}
+    write_json_atomic(drawn, dst / "subset.json")
+    return drawn
 
 
 def evaluate_row(planner: Planner, scenes, n_candidates: int | None) -> dict[str, float]:
@@ -175,8 +219,28 @@ def extrapolate(rows: list[dict[str, Any]], target: int = PAPER_TRAIN) -> dict[s
     }
 
 
-def _seconds(v: float | None) -> str:
-    return "n/a" if v is None else f"{v:.0f}"
+def _train_wall(row_dir: Path) -> dict[str, Any]:
+    """``train_wall_s`` (teacher + student) and ``train_resumed`` (then the time since the
+    last restart); None where not recorded."""
+    f = row_dir / "train_wall.json"
+    if f.exists():
+        return json.loads(f.read_text())
+    old = row_dir / "train_wall_s.txt"  # the earlier record: one uninterrupted run
+    if old.exists():
+        return {"train_wall_s": float(old.read_text()), "train_resumed": False}
+    return {"train_wall_s": None, "train_resumed": None}
+
+
+def _subset(subset_file: Path) -> dict[str, Any]:
+    """What the row's training subset was drawn from (``pool_rows_drawn``: trajectories of
+    the pool parts it drew from); None where not recorded."""
+    if not subset_file.exists():
+        return {"pool_rows_drawn": None}
+    return {"pool_rows_drawn": json.loads(subset_file.read_text())["pool_rows"]}
+
+
+def _seconds(v: float | None, resumed: bool | None = False) -> str:
+    return "n/a" if v is None else f"{v:.0f}" + (" †" if resumed else "")
 
 
 def write_report(report: dict[str, Any], out: Path) -> None:
@@ -186,21 +250,27 @@ def write_report(report: dict[str, Any], out: Path) -> None:
         "# The paper's formulation vs training trajectories",
         "",
         f"Paper-faithful setting (`hatraj.core.config.paper_formulation`), pool "
-        f"`{report['pool']}` ({report['pool_rows']} trajectories), evaluated on the first "
+        f"`{report['pool']}` ({report['pool_rows']} trajectories in parts of "
+        f"{report['pool_part_rows']}), evaluated on the first "
         f"{report['scenes']} test scenes by the `Planner`'s exhaustive call. Machine: "
-        f"{report['machine']}. Raw errors: every candidate's final pose.",
+        f"{report['machine']}. Raw errors: every candidate's final pose. *Drawn from*: the "
+        "trajectories of the pool (parts) the row's training subset was drawn from. "
+        "† resumed: training time since the last restart only.",
         "",
-        "| N train | teacher steps | student steps | paper % | strict % | raw pos. err. median / "
-        "p10 (m) | raw rot. err. median / p10 (deg) | training s | evaluation s |",
-        "|---:|---:|---:|---:|---:|---|---|---:|---:|",
+        "| N train | drawn from | teacher steps | student steps | paper % | strict % | raw pos. "
+        "err. median / p10 (m) | raw rot. err. median / p10 (deg) | training s | evaluation s |",
+        "|---:|---:|---:|---:|---:|---:|---|---|---:|---:|",
     ]
     for r in rows:
+        drawn = r.get("pool_rows_drawn")
         lines.append(
-            f"| {r['n_train']} | {r['train_steps']} | {r['distill_steps']} | "
+            f"| {r['n_train']} | {'n/a' if drawn is None else drawn} | {r['train_steps']} | "
+            f"{r['distill_steps']} | "
             f"{r['success_paper']:.0f} | {r['success_strict']:.0f} | "
             f"{r['raw_pos_err_median_m']:.3f} / {r['raw_pos_err_p10_m']:.3f} | "
             f"{r['raw_rot_err_median_deg']:.1f} / {r['raw_rot_err_p10_deg']:.1f} | "
-            f"{_seconds(r['train_wall_s'])} | {_seconds(r['eval_wall_s'])} |"
+            f"{_seconds(r['train_wall_s'], r.get('train_resumed'))} | "
+            f"{_seconds(r['eval_wall_s'])} |"
         )
     if "success_paper" in ex:
         lines += [
@@ -246,7 +316,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--pool", default="build/paper_faithful_curve/pool")
-    ap.add_argument("--pool-scenes", type=int, default=16000)
+    ap.add_argument("--pool-scenes", type=int, default=17600, help="scenes of all parts")
+    ap.add_argument(
+        "--pool-part-scenes",
+        type=int,
+        default=8800,
+        help="scenes per pool part (a larger --pool-scenes adds parts, keeps the ones made)",
+    )
+    ap.add_argument("--pool-only", action="store_true", help="make the pool, then stop")
     ap.add_argument(
         "--pool-as-is",
         action="store_true",
@@ -270,7 +347,10 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     base = load_params(args.params)
     paper = paper_formulation(base)
     pool, work, splits = Path(args.pool), Path(args.work), Path(args.splits)
-    pool_rows = build_pool(base, pool, args.pool_scenes, args.pool_as_is)
+    counts = build_pool(base, pool, args.pool_scenes, args.pool_part_scenes, args.pool_as_is)
+    print(f"pool: {sum(counts)} trajectories in {len(counts)} part(s) {counts}", flush=True)
+    if args.pool_only:
+        return {"pool": str(pool), "pool_rows": sum(counts), "pool_part_rows": counts}
     scenes = load_test_scenes(splits / "test.parquet", args.scenes)
     given = list(argv) if argv is not None else sys.argv[1:]
     cmd = shlex.join(["python", "benchmarks/paper_faithful_curve.py", *given])
@@ -285,11 +365,14 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
         p = copy.deepcopy(paper)
         p["train"].update(max_steps=steps, max_epochs=1_000_000)
         p["distill"].update(max_steps=dsteps, max_epochs=1_000_000)
-        wall_file = row_dir / "train_wall_s.txt"  # teacher + student, kept for resumed rows
+        wall_file = row_dir / "train_wall.json"  # teacher + student, kept for resumed rows
+        subset_file = row_dir / "splits" / "subset.json"
         if not student.exists():
             t0 = time.perf_counter()
-            seed = base["split"]["seed"]
-            write_subset(pool, splits / "val.parquet", row_dir / "splits", n, seed)
+            resumed = (row_dir / "train").exists() or (row_dir / "distill").exists()
+            if not subset_file.exists():  # a resumed row keeps the subset it trained on
+                seed = base["split"]["seed"]
+                write_subset(pool, counts, splits / "val.parquet", row_dir / "splits", n, seed)
             (row_dir / "params.yaml").write_text(yaml.safe_dump(p, sort_keys=False))
             print(f"[N={n}] teacher: {steps} steps; student: {dsteps} steps", flush=True)
             train_diffusion(
@@ -300,7 +383,9 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
                 check_params(p), "jerk", row_dir / "diffusion-jerk.ckpt", row_dir / "splits",
                 student, row_dir / "distill",
             )  # fmt: skip
-            write_text_atomic(f"{time.perf_counter() - t0:.1f}\n", wall_file)
+            # resumed: the time since the last restart, not the whole training
+            wall = {"train_wall_s": time.perf_counter() - t0, "train_resumed": resumed}
+            write_json_atomic(wall, wall_file)
         eval_file = row_dir / "evaluation.json"  # reused while its key holds
         key = evaluation_key(scenes, args.candidates, student)
         stored = json.loads(eval_file.read_text()) if eval_file.exists() else {}
@@ -318,7 +403,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "distill_steps": dsteps,
             **measured,
             "checkpoint": str(student),
-            "train_wall_s": float(wall_file.read_text()) if wall_file.exists() else None,
+            **_train_wall(row_dir),
+            **_subset(subset_file),
             "command": cmd,
         }
         rows.append(row)
@@ -329,7 +415,8 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
             "command": cmd,
             "machine": machine,
             "pool": str(pool),
-            "pool_rows": pool_rows,
+            "pool_rows": sum(counts),
+            "pool_part_rows": counts,
             "scenes": len(scenes),
             "rows": rows,
             "extrapolation": extrapolate(rows),
