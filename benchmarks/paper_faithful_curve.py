@@ -296,15 +296,31 @@ def write_report(report: dict[str, Any], out: Path) -> None:
 
         matplotlib.use("Agg")
         import matplotlib.pyplot as plt
+        from matplotlib.ticker import NullFormatter
 
-        fig, ax = plt.subplots(figsize=(5, 3.2))
+        fig, (ax, ae) = plt.subplots(1, 2, figsize=(9, 3.4))
         ns = [r["n_train"] for r in rows]
         ax.semilogx(ns, [r["success_paper"] for r in rows], "o-", label="paper criterion")
         ax.semilogx(ns, [r["success_strict"] for r in rows], "s-", label="strict")
-        ax.set_xlabel("training trajectories")
         ax.set_ylabel("success (%)")
         ax.set_ylim(-2, 102)
-        ax.legend()
+        for key, label in (("raw_pos_err_median_m", "median"), ("raw_pos_err_p10_m", "p10")):
+            (line,) = ae.loglog(ns, [r[key] for r in rows], "o-", label=f"{label} (measured)")
+            e = ex.get("errors", {}).get(key)
+            if e is not None:  # the fitted power law out to the target: an extrapolation
+                xs = np.geomspace(ns[0], ex["target"], 32)
+                ys = e["value"] * (xs / ex["target"]) ** e["exponent"]
+                ae.loglog(xs, ys, "--", color=line.get_color(), label=f"{label} (power law)")
+                lo, hi = e["leave_one_out_range"]
+                ae.vlines(ex["target"], lo, hi, color=line.get_color(), alpha=0.5)
+        ae.axhline(0.05, color="grey", lw=0.8, ls=":", label="5 cm tolerance")
+        ae.set_ylabel("raw final position error (m)")
+        for a in (ax, ae):
+            ticks = ns + ([ex["target"]] if a is ae and "errors" in ex else [])
+            a.set_xticks(ticks, [f"{t:,}" for t in ticks], rotation=45)
+            a.xaxis.set_minor_formatter(NullFormatter())
+            a.set_xlabel("training trajectories")
+            a.legend(fontsize=7)
         fig.tight_layout()
         fig.savefig(out.with_suffix(".png"), dpi=120)
         plt.close(fig)
