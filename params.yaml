@@ -23,8 +23,9 @@ collision:
   mesh_max_edge: 0.01           # m, triangles subdivided to this before fitting
   fit_cuts: [0.2, 0.35, 0.5, 0.65, 0.8]  # quantiles where a link's triangles may be split
   exact_check: true             # verdicts on the real meshes (coal), capsules as pre-filter
-  exact_band: 0.02              # m: a capsule failure less than this below the clearance
-                                #   is re-decided on the meshes (0 = capsules alone)
+  margin_slack: 0.0005          # m: a path out of a start inside the clearance (near the
+                                #   table, itself, a person) may close in by at most this
+                                #   while in the margin (its mesh distance must not decrease)
 
 scene:
   torso_radius: 0.15
@@ -47,6 +48,27 @@ scene:
   extra_distance: [0.35, 0.90]
   extra_height: [0.10, 0.80]       # centre height above the table
   max_start_tries: 1000
+
+families:                       # shifted scene families of the new-scene benchmark, beyond the
+                                #   scene: ranges the data is drawn from (hatraj scenes --family;
+                                #   src/hatraj/data/families.py, docs/evaluation.md)
+  wide_torso_distance: [0.45, 1.0]            # wide: the person anywhere around the table
+  wide_torso_azimuth_deg: [-100.0, 100.0]
+  wide_shoulder_flexion_deg: [-20.0, 100.0]
+  wide_shoulder_abduction_deg: [0.0, 60.0]
+  wide_elbow_flexion_deg: [10.0, 140.0]
+  seated_torso_bottom_height: [-0.45, -0.25]  # seated: the pelvis below the table top
+  seated_torso_length: [0.50, 0.65]
+  clutter_count: [1, 3]         # clutter: 1-3 of a shelf edge, a post, a second person's arm
+  clutter_distance: [0.35, 0.85]
+  clutter_height: [0.15, 0.75]
+  shelf_length: [0.40, 0.80]
+  shelf_radius: [0.015, 0.04]
+  post_radius: [0.03, 0.06]
+  post_height: [0.40, 0.90]
+  second_person_distance: [0.75, 1.10]
+  near_distance: [0.002, 0.012] # near_start: the start this close (m, on the meshes) to
+  near_kinds: [table, self, human, tool]  #   each of these in turn
 
 ik:
   damping: 0.001                # lambda of the damped least-squares step
@@ -249,6 +271,12 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   refine_patience: 3            # refinement stops after this many iterations without a better
   refine_min_improvement: 0.01  #   cost (this relative decrease), as cuRobo's L-BFGS does
   threads: 0                    # torch CPU threads of the network; 0 = torch's default
+  line_candidate: true          # the straight joint line start -> IK goal checked with the
+                                #   first batch (the smoothest: chosen wherever it is valid;
+                                #   false = the learned prior alone, reports/prior_ablation.md)
+  escape_steps: [0.05, 0.1, 0.2, 0.4]  # rad (largest joint move): straight moves tried out of
+                                #   a start inside the clearance margin before the fallback
+  escape_directions: 16         #   plans (the cost's descent first, then this many random)
 
 moving:                         # moving humans (hatraj scenes --moving, the follow stage)
   rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach

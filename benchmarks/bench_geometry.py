@@ -137,7 +137,7 @@ def main() -> None:
     args = ap.parse_args()
     params = check_params(load_params(args.params))
     cm = make_collision_model(params.robot, params.collision)
-    caps_only = CollisionModel(cm.robot, dataclasses.replace(cm.cfg, exact_band=0.0), cm.caps)
+    caps_only = CollisionModel(cm.robot, dataclasses.replace(cm.cfg, exact_check=False), cm.caps)
     mesh = cm.exact
     tol = cm.cfg.clearance
     print(
@@ -166,7 +166,7 @@ def main() -> None:
         )
         print(f"{label:13s}: inflation ceiling (meshes + delta accept, of mesh-valid): {ceiling}")
         for count in (int(c) for c in args.counts.split(",") if c):
-            cfg = dataclasses.replace(cm.cfg, capsules_per_link=count, exact_band=0.0)
+            cfg = dataclasses.replace(cm.cfg, capsules_per_link=count, exact_check=False)
             ok = make_collision_model(params.robot, cfg).is_valid(q, o)
             print(
                 f"{label:13s}: capsules alone, {count} per link, accept "

@@ -328,6 +328,12 @@ def _scenes(args: argparse.Namespace) -> int:
             scenes = draw_moving_scenes(
                 collision, params.scene, params.moving, args.n, args.seed, ik_cfg=ik_cfg
             )
+        elif args.family:
+            from hatraj.data.families import draw_family
+
+            scenes = draw_family(
+                collision, params, args.family, args.n, args.seed, discarded, not args.raw
+            )
         else:
             scenes = draw_scenes(
                 collision, params.scene, args.n, args.seed, ik_cfg=ik_cfg, discarded=discarded
@@ -339,6 +345,8 @@ def _scenes(args: argparse.Namespace) -> int:
     write_text_atomic(text, args.out)
     why = ", ".join(f"{k} {v}" for k, v in sorted(discarded.items())) or "none"
     kept = "any goal (--raw)" if args.raw else "a goal with a valid IK solution"
+    if args.family:
+        kept += f", family {args.family}"
     if args.moving:
         kept = "a reaching human, " + ("any final goal" if args.raw else "a reachable handover")
     print(
@@ -367,6 +375,11 @@ def main(argv: list[str] | None = None) -> int:
         "--moving",
         action="store_true",
         help="a human reaching from rest to the handover (minimum-jerk hand path, moving:)",
+    )
+    g.add_argument(
+        "--family",
+        choices=["nominal", "wide", "seated", "clutter", "near_start"],
+        help="a shifted scene family (families: in params.yaml; docs/evaluation.md)",
     )
     g.add_argument("--params", default="params.yaml")
     g.add_argument("--out", required=True, help="scenes JSONL")

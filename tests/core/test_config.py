@@ -118,3 +118,22 @@ def test_a_controller_rate_faster_than_the_physics_step_names_both_keys(params):
     p["execution"]["rate_hz"] = 1001.0
     with pytest.raises(ConfigError, match=r"execution\.rate_hz"):
         check_params(p)
+
+
+def test_overrides_set_typed_values_and_name_a_bad_key(params):
+    from hatraj.core.config import apply_overrides
+
+    before = copy.deepcopy(params)
+    p = apply_overrides(params, ["planner.first_candidates=16", "planner.order=[fallback]"])
+    typed = check_params(p)
+    assert typed.planner.first_candidates == 16 and typed.planner.order == ("fallback",)
+    assert params == before  # the input is not changed
+    for bad, what in (
+        ("planner.first_candidate=3", "unknown key planner.first_candidate"),
+        ("planer.deadline_ms=3", "unknown key planer.deadline_ms"),
+        ("planner.deadline_ms", "expected section.key=value"),
+    ):
+        with pytest.raises(ConfigError, match=what):
+            apply_overrides(params, [bad])
+    with pytest.raises(ConfigError, match=r"planner\.first_candidates"):
+        check_params(apply_overrides(params, ["planner.first_candidates=0"]))

@@ -354,12 +354,15 @@ def test_a_tiny_deadline_returns_within_one_bounded_step_with_the_reason(ckpts, 
     wall = 1e3 * (time.perf_counter() - t)
     assert r.trajectory is None and "deadline of 1 ms" in r.failure, r.failure
     assert "before any candidate" in r.failure and r.timing_ms["sampling"] == 0.0
-    assert wall < 1.0 + 150.0  # the IK goal is the one step past it
+    # the IK goal is the one step past it; bounds relative to the call's own stage times,
+    # so that they hold on a loaded machine too (every stage slows down alike)
+    assert wall < 1.0 + r.timing_ms["ik"] + 50.0
     t = time.perf_counter()
     r = planner.plan(scene, n_candidates=64, seed=1, deadline_ms=40.0)
     wall = 1e3 * (time.perf_counter() - t)
     assert r.success_strict or "deadline" in r.failure
-    assert wall < 40.0 + 400.0
+    stages = ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
+    assert wall < 40.0 + max(r.timing_ms[k] for k in stages) + 100.0  # one stage's overrun
 
 
 def test_anytime_search_equals_the_exhaustive_selection_when_it_has_the_time(ckpts, collision):
@@ -368,8 +371,10 @@ def test_anytime_search_equals_the_exhaustive_selection_when_it_has_the_time(ckp
     with a small first batch its early-exit choice is the exhaustive choice over the
     candidates it sampled (``full_check`` raises otherwise)."""
     d, p = ckpts
-    whole = Planner.load(
-        d / "consistency-jerk.ckpt", device="cpu", params=_with_planner(p, first_candidates=8)
+    whole = Planner.load(  # the learned candidates only: the exhaustive call has no line
+        d / "consistency-jerk.ckpt",
+        device="cpu",
+        params=_with_planner(p, first_candidates=8, line_candidate=False),
     )
     scene = _scene(collision, "anytime")
     a = whole.plan(scene, n_candidates=8, seed=3, deadline_ms=1e6, fallback="none")
@@ -378,7 +383,9 @@ def test_anytime_search_equals_the_exhaustive_selection_when_it_has_the_time(ckp
     if b.trajectory is not None:
         np.testing.assert_array_equal(a.trajectory, b.trajectory)
     small = Planner.load(
-        d / "consistency-jerk.ckpt", device="cpu", params=_with_planner(p, first_candidates=2)
+        d / "consistency-jerk.ckpt",
+        device="cpu",
+        params=_with_planner(p, first_candidates=2, line_candidate=False),
     )
     r = small.plan(scene, n_candidates=8, seed=3, deadline_ms=1e6, full_check=True)
     assert r.selection.n in (2, 8) or r.fallback_used
@@ -411,3 +418,75 @@ def test_the_fallback_is_planned_within_the_deadline_and_smoothed(ckpts, collisi
             for k in ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
         )
     )
+
+
+def test_a_start_3_mm_from_the_table_is_planned_out_of(ckpts, collision):
+    """A start collision-free but 3 mm (on the meshes) from the table: the start check
+    warns with the pair, and the call returns a strictly valid motion that leaves the margin
+    without closing in (the candidates, or the fallback after a straight way out)."""
+    from hatraj.robot.boundary import config_near
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    rng = np.random.default_rng(3)
+    q = config_near(collision, None, "table", 0.003, rng)
+    goal = forward_kinematics(collision.chain, UP + np.array([0.4, 0.3, -0.5, 0.2, 0.3, 0.1]))
+    far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
+    scene = Scene("near-table", q, goal.ee_pos, goal.ee_rot, far, ["far"])
+    warnings = planner.check_scene(scene)
+    assert len(warnings) == 1 and "|table" in warnings[0] and "3.0 mm" in warnings[0]
+    r = planner.plan(scene, n_candidates=4, seed=0, deadline_ms=0.0)
+    assert r.success_strict and r.motion is not None, r.failure
+    assert collision.trajectories_verdict(r.trajectory[None], far)[0] == -1
+    assert collision.trajectories_verdict(r.motion.positions[None], far)[0] == -1
+    only = planner.plan(scene, n_candidates=1, sampler="rrtconnect", seed=0, deadline_ms=0.0)
+    assert only.success_strict and only.fallback_used, only.failure
+
+
+def test_a_motion_the_time_law_rejects_falls_through_to_the_next_candidate(
+    ckpts, collision, monkeypatch
+):
+    """The selected candidate's motion is rejected (constructed: the time law refuses the
+    first one it is given): the call goes on to the next strictly valid candidate (or the
+    fallback) instead of failing, and says so in a warning."""
+    import hatraj.planner.planner as planner_module
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    scene = _scene(collision, "rejected")
+    opts = {"n_candidates": 4, "seed": 2, "fallback": "rrtconnect", "deadline_ms": 0.0}
+    first = planner.plan(scene, **opts)
+    assert first.success_strict
+    real, seen = planner_module.timed_motion, []
+
+    def refuse_first(collision_, path, *args, **kwargs):
+        seen.append(np.array(path))
+        if len(seen) == 1:
+            return None, "the timed motion leaves the checked path's clearance"
+        return real(collision_, path, *args, **kwargs)
+
+    monkeypatch.setattr(planner_module, "timed_motion", refuse_first)
+    r = planner.plan(scene, **opts)
+    assert r.success_strict and r.motion is not None, r.failure
+    assert len(seen) >= 2 and not np.array_equal(r.trajectory, seen[0])
+    np.testing.assert_array_equal(seen[0], first.trajectory)
+    assert any("rejected by the time law" in w for w in r.warnings)
+
+
+def test_the_joint_line_joins_the_first_batch_and_is_chosen_where_valid(ckpts, collision):
+    """``planner.line_candidate``: the straight joint line start -> IK goal is checked with
+    the first batch; being the smoothest, it is the plan wherever it passes; without it the
+    plan is a sampled candidate."""
+    d, p = ckpts
+    scene = _scene(collision, "line")
+    on = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    r = on.plan(scene, n_candidates=4, seed=0, fallback="none", full_check=True)
+    line = np.linspace(scene.q_start, r.q_goal, r.trajectory.shape[0])
+    assert collision.trajectories_verdict(line[None], scene.capsules)[0] == -1
+    np.testing.assert_allclose(r.trajectory, line, atol=1e-6)
+    assert r.selection.n == 5  # the line and the 4 sampled
+    off = Planner.load(
+        d / "consistency-jerk.ckpt", device="cpu", params=_with_planner(p, line_candidate=False)
+    )
+    r = off.plan(scene, n_candidates=4, seed=0, fallback="none", full_check=True)
+    assert r.selection.n == 4

@@ -123,14 +123,23 @@ def _obstacle_at_distance(collision, q, target):
 
 
 def test_start_inside_the_margin_may_be_left_but_not_kept(collision):
+    """A path out of a start inside the clearance margin is accepted while its clearance
+    never decreases and it never re-enters; one that grazes closer on the way out, stays,
+    comes back or starts in contact is not."""
     up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
     obs = _obstacle_at_distance(collision, up, 0.5 * collision.cfg.clearance)
     v = collision.exact.check(up[None], obs)
     assert REASONS[v.reason[0]] == "environment" and 0 < v.distance[0] < 0.01
     away = up.copy()
-    away[0] += 0.6  # swing the base away from the obstacle
+    away[1] += 0.3  # lift the arm off the obstacle
     leaves = np.linspace(up, away, 16)[None]
     assert collision.trajectories_verdict(leaves, obs).tolist() == [-1]
+    swing = up.copy()
+    swing[0] += 0.6  # swing the base: the tool grazes the obstacle closer before it is clear
+    dense = collision.densify(np.linspace(up, swing, 16)[None])[0]
+    d = collision.exact.check(dense, obs).distance
+    assert d[1:8].min() < d[0] - collision.cfg.margin_slack  # it closes in, then leaves
+    assert collision.trajectories_verdict(np.linspace(up, swing, 16)[None], obs)[0] == 1
     stays = np.repeat(up[None, None], 16, axis=1)
     assert collision.trajectories_verdict(stays, obs).tolist() == [REASONS.index("environment")]
     back = np.concatenate([leaves[0], leaves[0][::-1]])[None]  # leaves, then re-enters
@@ -139,27 +148,33 @@ def test_start_inside_the_margin_may_be_left_but_not_kept(collision):
     assert collision.trajectories_verdict(leaves, touching)[0] >= 0
 
 
-def test_near_misses_are_re_decided_on_the_meshes(collision, rng):
-    """``collision.exact_band``: capsule failures just below the clearance go to the meshes.
-    The validity check then accepts (nearly) every mesh-valid configuration, never a
-    mesh-invalid one, and more than the capsules alone."""
+def test_every_capsule_failure_is_re_decided_on_the_meshes(collision, rng):
+    """The one verdict: the per-configuration check (OMPL, IK, start sampling) accepts
+    exactly the configurations the meshes keep ``collision.clearance`` from everything, on
+    random and near-contact configurations, alone or in a batch; the capsules alone
+    (``exact_check: false``) accept a subset."""
     import dataclasses
 
     from hatraj.robot.collision import CollisionModel
 
-    caps_only = CollisionModel(collision.robot, dataclasses.replace(collision.cfg, exact_band=0.0))
-    q = rng.uniform(-np.pi, np.pi, (300, 6))
+    caps_only = CollisionModel(
+        collision.robot, dataclasses.replace(collision.cfg, exact_check=False), collision.caps
+    )
+    q = np.concatenate(
+        [rng.uniform(-np.pi, np.pi, (300, 6)), _near_contact(collision, collision.exact, rng, 40)]
+    )
     full = np.min(np.stack(list(collision.exact.pair_distances(q).values())), axis=0)
     mesh_ok = full >= collision.cfg.clearance
     ok, ok_caps = collision.is_valid(q), caps_only.is_valid(q)
-    assert not (ok & ~mesh_ok).any() and not (ok_caps & ~mesh_ok).any()
-    assert (ok_caps & ~ok).sum() == 0
-    assert (ok & mesh_ok).sum() >= 0.95 * mesh_ok.sum()
-    assert ok.sum() > ok_caps.sum()
-    # a single configuration gives the same verdict as in a batch
-    m = int(np.nonzero(ok & ~ok_caps)[0][0])
+    np.testing.assert_array_equal(ok, mesh_ok)
+    assert not (ok_caps & ~mesh_ok).any() and ok.sum() > ok_caps.sum()
+    m = int(np.nonzero(ok & ~ok_caps)[0][0])  # a single configuration: the same verdict
     assert collision.is_valid(q[m]) is True and caps_only.is_valid(q[m]) is False
     assert collision.invalid_reason(q[m]) == -1
+    # the validity-only mesh verdict is the full mesh check's
+    np.testing.assert_array_equal(
+        collision.exact.verdict(q) < 0, collision.exact.check(q).reason < 0
+    )
 
 
 def _verdict_all_at_once(collision, traj, obs):
@@ -170,11 +185,15 @@ def _verdict_all_at_once(collision, traj, obs):
     if not bad.any():
         return -1
     clear = np.nonzero(~bad)[0]
+    end = clear[0] if len(clear) else len(bad)
+    d = v.distance[:end]
+    before = np.concatenate([[-np.inf], d[:-1]])
+    run_ok = (v.reason[:end] > 0) & (d > 0.0) & (d >= before - collision.cfg.margin_slack)
+    if not run_ok.all():
+        return int(v.reason[np.nonzero(~run_ok)[0][0]])
     if not len(clear):  # never leaves the margin
-        real = np.nonzero(~((v.reason > 0) & (v.distance > 0.0)))[0]
-        return int(v.reason[real[0]]) if len(real) else int(v.reason[0])
-    lead = np.arange(len(bad)) < clear[0]
-    bad &= ~(lead & (v.reason > 0) & (v.distance > 0.0))
+        return int(v.reason[0])
+    bad[:end] = False
     idx = np.nonzero(bad)[0]
     return int(v.reason[idx[0]]) if len(idx) else -1
 
@@ -182,9 +201,10 @@ def _verdict_all_at_once(collision, traj, obs):
 def test_early_exit_path_verdict_equals_the_verdict_of_every_configuration(collision, rng):
     up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
     obs = _obstacle_at_distance(collision, up, 0.5 * collision.cfg.clearance)
-    away = up.copy()
-    away[0] += 0.6
-    paths = [np.linspace(up, away, 16), np.repeat(up[None], 16, axis=0)]
+    away, swing = up.copy(), up.copy()
+    away[1] += 0.3
+    swing[0] += 0.6
+    paths = [np.linspace(up, away, 16), np.linspace(up, swing, 16), np.repeat(up[None], 16, 0)]
     for _ in range(12):  # random paths, many longer than one chunk when densified
         a, b = rng.uniform(-np.pi, np.pi, (2, 6))
         mid = 0.5 * (a + b) + rng.normal(0, 0.5, 6)

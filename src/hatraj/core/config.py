@@ -19,11 +19,13 @@ from typing import Any, TypeVar
 import yaml
 
 __all__ = [
+    "BOUNDARIES",
     "CollisionConfig",
     "ConfigError",
     "DiffusionConfig",
     "DistillConfig",
     "EvaluateConfig",
+    "FamiliesConfig",
     "GenerateConfig",
     "GuidanceConfig",
     "IKConfig",
@@ -39,6 +41,7 @@ __all__ = [
     "TrainConfig",
     "TrainerConfig",
     "ViewerConfig",
+    "apply_overrides",
     "check_params",
     "from_params",
     "load_params",
@@ -186,7 +189,7 @@ class CollisionConfig:
     mesh_max_edge: float  # m, mesh triangles are subdivided to this edge length before fitting
     fit_cuts: tuple[float, ...]  # quantiles where a capsule's triangle group may be split
     exact_check: bool  # verdicts (dataset, strict check, start) on the real meshes (coal)
-    exact_band: float  # m: capsule failures this close below the clearance -> mesh decides
+    margin_slack: float  # m a path leaving a start inside the clearance may close in by
 
     def check(self, name: str) -> None:
         _require(self.capsules_per_link >= 1, f"{name}.capsules_per_link", "must be >= 1")
@@ -197,7 +200,11 @@ class CollisionConfig:
             f"{name}.fit_cuts",
             "must be a non-empty list of quantiles in (0, 1)",
         )
-        _require(self.exact_band >= 0, f"{name}.exact_band", "must be >= 0 m (0 = capsules alone)")
+        _require(
+            0 <= self.margin_slack <= self.clearance,
+            f"{name}.margin_slack",
+            "must be in [0, collision.clearance] m",
+        )
         _require(0 < self.resolution <= 0.5, f"{name}.resolution", "must be in (0, 0.5] rad")
         _require(self.clearance >= 0, f"{name}.clearance", "must be >= 0")
         _require(self.cost_margin >= 0, f"{name}.cost_margin", "must be >= 0")
@@ -255,6 +262,46 @@ class SceneConfig:
         _require(self.extra_obstacles >= 0, f"{name}.extra_obstacles", "must be >= 0")
         _require(self.extra_radius[0] > 0, f"{name}.extra_radius", "must be > 0")
         _require(self.max_start_tries >= 1, f"{name}.max_start_tries", "must be >= 1")
+
+
+BOUNDARIES = ("table", "self", "human", "tool")  # what a configuration can be near
+
+
+@dataclasses.dataclass(frozen=True)
+class FamiliesConfig:
+    """``families:`` shifted scene families of the new-scene benchmark (``hatraj scenes
+    --family``): ranges beyond the ``scene:`` ones the data is drawn from (metres,
+    degrees); see :mod:`hatraj.data.families`."""
+
+    wide_torso_distance: tuple[float, float]
+    wide_torso_azimuth_deg: tuple[float, float]
+    wide_shoulder_flexion_deg: tuple[float, float]
+    wide_shoulder_abduction_deg: tuple[float, float]
+    wide_elbow_flexion_deg: tuple[float, float]
+    seated_torso_bottom_height: tuple[float, float]  # a seated person: pelvis below the top
+    seated_torso_length: tuple[float, float]
+    clutter_count: tuple[int, int]  # extra obstacles per scene (inclusive range)
+    clutter_distance: tuple[float, float]  # horizontal distance of a shelf edge / post
+    clutter_height: tuple[float, float]  # height of a shelf edge above the table
+    shelf_length: tuple[float, float]
+    shelf_radius: tuple[float, float]
+    post_radius: tuple[float, float]
+    post_height: tuple[float, float]
+    second_person_distance: tuple[float, float]  # torso distance of a second person's arm
+    near_distance: tuple[float, float]  # m: mesh distance of a near_start start
+    near_kinds: tuple[str, ...]  # boundaries the near_start starts are near (in turn)
+
+    def check(self, name: str) -> None:
+        for f in dataclasses.fields(self):
+            if f.name != "near_kinds":
+                _range(getattr(self, f.name), f"{name}.{f.name}")
+        _require(self.clutter_count[0] >= 1, f"{name}.clutter_count", "must be >= 1")
+        _require(self.near_distance[0] > 0, f"{name}.near_distance", "must be > 0 m")
+        _require(
+            len(self.near_kinds) >= 1 and set(self.near_kinds) <= set(BOUNDARIES),
+            f"{name}.near_kinds",
+            f"must list boundaries among {', '.join(BOUNDARIES)}",
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -712,6 +759,9 @@ class PlannerConfig:
     refine_patience: int  # refinement stops after this many iterations without a better cost
     refine_min_improvement: float  # relative decrease of the cost that counts as better
     threads: int  # torch CPU threads for the network; 0 = torch's default
+    line_candidate: bool  # the straight joint line start -> IK goal joins the first batch
+    escape_steps: tuple[float, ...]  # rad: straight moves tried out of a start in the margin
+    escape_directions: int  # random directions tried at each step (after the cost gradient)
 
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
@@ -728,6 +778,12 @@ class PlannerConfig:
             f"{name}.fallback_modes",
             "must list sine-mode counts >= 1 ([] = the shortcut path only)",
         )
+        _require(
+            len(self.escape_steps) >= 1 and all(0 < x <= math.pi for x in self.escape_steps),
+            f"{name}.escape_steps",
+            "must list joint moves in (0, pi] rad",
+        )
+        _require(self.escape_directions >= 0, f"{name}.escape_directions", "must be >= 0")
         _require(self.refine_patience >= 1, f"{name}.refine_patience", "must be >= 1")
         _require(
             0 <= self.refine_min_improvement < 1,
@@ -826,6 +882,7 @@ class Params:
     robot: RobotConfig
     collision: CollisionConfig
     scene: SceneConfig
+    families: FamiliesConfig
     ik: IKConfig
     generate: GenerateConfig
     split: SplitConfig
@@ -873,6 +930,23 @@ def paper_formulation(params: Mapping[str, Any]) -> dict[str, Any]:
     K = int(p["diffusion"]["steps"])  # M = 4 evenly spaced: [199, 132, 66, 0] for K = 200
     p["distill"]["sample_timesteps"] = [int((K - 1) * (3 - i) / 3) for i in range(4)]
     p["consistency_guidance"].update(scale=0.5, last_steps=-1)
+    return p
+
+
+def apply_overrides(params: Mapping[str, Any], items: typing.Iterable[str]) -> dict[str, Any]:
+    """A copy of a loaded ``params.yaml`` mapping with each ``section.key=value`` set (the
+    value parsed as YAML, as ``dvc exp run -S`` spells it); an unknown section or key, or an
+    item without ``=``, is a :class:`ConfigError` naming it (types and ranges are checked by
+    :func:`check_params`)."""
+    p = json.loads(json.dumps(dict(params)))
+    for item in items:
+        key, eq, value = item.partition("=")
+        section, _, name = key.partition(".")
+        if not eq or not name:
+            raise ConfigError(f"override {item!r}: expected section.key=value")
+        if section not in p or not isinstance(p[section], dict) or name not in p[section]:
+            raise ConfigError(f"override {item!r}: unknown key {key} (see params.yaml)")
+        p[section][name] = yaml.safe_load(value)
     return p
 
 

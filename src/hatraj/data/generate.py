@@ -73,11 +73,18 @@ def _scene_seed(seed: int, shard: int, index: int) -> int:
 
 
 def draw_scene(
-    collision: CollisionModel, scene_cfg: SceneConfig, rng: np.random.Generator
+    collision: CollisionModel,
+    scene_cfg: SceneConfig,
+    rng: np.random.Generator,
+    sample: Callable[[SceneConfig, np.random.Generator], dict[str, Any]] = sample_human,
+    start: Callable[[np.ndarray, np.random.Generator], np.ndarray | None] | None = None,
 ) -> tuple[dict[str, Any], np.ndarray | None]:
-    """A human (:func:`hatraj.data.scene.sample_human`) and a uniformly drawn valid start
-    ``q_start [6]`` rad (rejection sampling, ``scene.max_start_tries``; None if none)."""
-    scene = sample_human(scene_cfg, rng)
+    """A human (``sample``: :func:`hatraj.data.scene.sample_human`'s dict) and a uniformly
+    drawn valid start ``q_start [6]`` rad (rejection sampling, ``scene.max_start_tries``;
+    None if none), or ``start(capsules, rng)``'s."""
+    scene = sample(scene_cfg, rng)
+    if start is not None:
+        return scene, start(scene["capsules"], rng)
     for _ in range(scene_cfg.max_start_tries):
         q = rng.uniform(collision.lower, collision.upper)
         if collision.is_valid(q, scene["capsules"]):
@@ -93,6 +100,8 @@ def draw_scenes(
     prefix: str = "scene",
     ik_cfg: IKConfig | None = None,
     discarded: dict[str, int] | None = None,
+    sample: Callable[[SceneConfig, np.random.Generator], dict[str, Any]] = sample_human,
+    start: Callable[[np.ndarray, np.random.Generator], np.ndarray | None] | None = None,
 ) -> list[Scene]:
     """``n`` scenes drawn as the dataset draws them (human, goal near the hand, valid start),
     from ``SeedSequence([seed, i])``: with a seed other than ``generate.seed`` they are new
@@ -100,7 +109,9 @@ def draw_scenes(
     are scenes whose goal has no valid IK solution (what the dataset keeps: ``solve_ik``
     seeded by the draw). At most ``10 n`` draws in all (then a ``ValueError`` names the
     params that make such scenes that rare). ``discarded``, when given, counts the skipped
-    draws by reason (``start_invalid``, ``ik_not_converged``, ``ik_no_valid_solution``)."""
+    draws by reason (``start_invalid``, ``ik_not_converged``, ``ik_no_valid_solution``).
+    ``sample`` and ``start``: as :func:`draw_scene`'s (the shifted families,
+    :mod:`hatraj.data.families`)."""
     out: list[Scene] = []
     i = 0
     while len(out) < n:
@@ -110,7 +121,7 @@ def draw_scenes(
                 "scene.max_start_tries or make the human (scene.*) leave the robot more room"
             )
         rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
-        d, q = draw_scene(collision, scene_cfg, rng)
+        d, q = draw_scene(collision, scene_cfg, rng, sample, start)
         i += 1
         why = "start_invalid" if q is None else ""
         if not why and ik_cfg is not None:

@@ -128,16 +128,30 @@ def check_checkpoint_fits(hp: Mapping[str, Any], robot_digest: str, path: str | 
 # Keys added to a stored params section after checkpoint format 2 was fixed, each with the
 # value that every checkpoint written before the key existed was trained with.
 _ADDED_KEYS: dict[str, dict[str, Any]] = {
-    "collision": {"fit_cuts": [0.2, 0.35, 0.5, 0.65, 0.8]},  # hard-coded before 2026-12-15
+    # fit_cuts hard-coded before 2026-12-15; margin_slack (a verdict setting, not a trained
+    # one) added 2026-12-17 with the one mesh verdict
+    "collision": {"fit_cuts": [0.2, 0.35, 0.5, 0.65, 0.8], "margin_slack": 0.0005},
     # linear alpha_bar weighting before 2026-12-15, the raw estimate's jerk before 2026-12-16
     "jerk": {"alpha_bar_power": 1.0, "modes": 0},
 }
 
 
+# Keys removed from a section since checkpoint format 2: dropped from a stored section.
+_REMOVED_KEYS: dict[str, tuple[str, ...]] = {
+    # the near-miss band of the capsule verdict, 2026-12-17: every capsule failure is now
+    # re-decided on the meshes (one verdict for every stage)
+    "collision": ("exact_band",),
+}
+
+
 def stored_section(hp: Mapping[str, Any], name: str) -> dict[str, Any]:
     """Section ``name`` of a checkpoint's stored params, keys added since it was written
-    filled with the value it was trained with (so a format-2 checkpoint stays loadable)."""
-    return {**_ADDED_KEYS.get(name, {}), **dict(hp[name])}
+    filled with the value it was trained with and keys removed since dropped (so a
+    format-2 checkpoint stays loadable)."""
+    out = {**_ADDED_KEYS.get(name, {}), **dict(hp[name])}
+    for k in _REMOVED_KEYS.get(name, ()):
+        out.pop(k, None)
+    return out
 
 
 def safe_load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:

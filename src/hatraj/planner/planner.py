@@ -39,8 +39,14 @@ from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
 from hatraj.planner.clock import Clock
 from hatraj.planner.refinement import refine_trajectories
-from hatraj.planner.selection import Selection, check_and_select, path_clearance
+from hatraj.planner.selection import (
+    Selection,
+    check_and_select,
+    path_clearance,
+    selection_order,
+)
 from hatraj.robot.collision import REASONS, CollisionModel
+from hatraj.robot.escape import margin_escape
 from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import IKResult, solve_ik
 from hatraj.robot.kinematics import forward_kinematics
@@ -136,6 +142,8 @@ class _Call:
     anytime: bool
     order: tuple[str, ...]  # the steps after the first batch (planner.order)
     cfg: PlannerConfig  # the anytime settings of the call (planner:, or a replan's)
+    timed: bool = True  # a selection counts only once the time law accepts its motion
+    rate_hz: float | None = None  # the motion's sample rate (None: execution.rate_hz)
 
 
 @dataclasses.dataclass
@@ -155,6 +163,8 @@ class _Job:
     refined: bool = False
     fallback_used: bool = False
     fallback_failure: str = ""
+    motion: Motion | None = None  # the selected candidate timed (timed calls)
+    time_rejected: list[str] = dataclasses.field(default_factory=list)  # why, per rejection
     timing: dict[str, float] = dataclasses.field(
         default_factory=lambda: dict.fromkeys((*_CALL_STAGES, "guidance", "checks_full"), 0.0)
     )
@@ -173,9 +183,10 @@ class _Job:
         self.cands = np.concatenate([self.cands, cands])
         self.invalid = np.concatenate([self.invalid, np.zeros(len(cands), bool)])
 
-    def use_fallback(self, cands: np.ndarray, selection: Selection) -> None:
+    def use_fallback(self, cands: np.ndarray, selection: Selection, motion: Motion | None) -> None:
         self.cands, self.selection, self.fallback_used = cands, selection, True
         self.invalid = selection.checked & ~selection.strict
+        self.motion = motion
 
 
 def _num(v: float) -> float | None:
@@ -410,6 +421,7 @@ class Planner:
             n_candidates, sampler, steps, seed, fallback, refine, deadline_ms, anytime,
             anytime_cfg,
         )  # fmt: skip
+        call = dataclasses.replace(call, timed=bool(timed), rate_hz=rate_hz)
         if not scenes:
             return []
         if warm is not None and len(warm) != len(scenes):
@@ -441,12 +453,9 @@ class Planner:
             elif step == "fallback":
                 for j in todo:
                     if not clock.expired():
-                        self._fallback_stage(j, clock)
+                        self._fallback_stage(j, call, clock)
         out = [self._result(j, call, clock, full_check) for j in jobs]
-        for j, r in zip(jobs, out):
-            if timed and r.trajectory is not None:
-                with clock.stage("time_law", [r.timing_ms]):
-                    self._time(r, j.scene, rate_hz)
+        for r in out:
             r.timing_ms["total"] = sum(r.timing_ms.get(k, 0.0) for k in _CALL_STAGES)
         return out
 
@@ -463,7 +472,7 @@ class Planner:
         if jobs:
             self._sample_stage(jobs, size, call, gen, clock)
             for j in jobs:
-                self._check_stage(j, clock, reserve_ms)
+                self._check_stage(j, call, clock, reserve_ms)
 
     def _call(
         self, n, sampler, steps, seed, fallback, refine, deadline_ms, anytime, cfg=None
@@ -557,7 +566,7 @@ class Planner:
             raw = q.double().cpu().numpy()
             raw[0, -1] = job.q_goal  # the prior aims at this goal, inpainted or not
             job.add(q, self._fix_ends(raw, job.scene, job.q_goal))
-        self._check_stage(job, clock)
+        self._check_stage(job, call, clock)
 
     def _sample_stage(
         self, jobs: list[_Job], size: int, call: _Call, gen: torch.Generator, clock: Clock
@@ -588,24 +597,61 @@ class Planner:
             q = res.trajectories.reshape(len(jobs) * size, *res.trajectories.shape[2:])
             q = smoothing_projection(q, self.smooth_cfg.modes)
             raw = q.double().cpu().numpy().reshape(len(jobs), size, *q.shape[1:])
+            for j in jobs:
+                if call.anytime and call.cfg.line_candidate and j.q is None:
+                    line = np.linspace(j.scene.q_start, j.q_goal, q.shape[1])[None]
+                    j.add(torch.as_tensor(line, dtype=q.dtype, device=q.device), line)
             for k, j in enumerate(jobs):
                 j.add(q[k * size : (k + 1) * size], self._fix_ends(raw[k], j.scene, j.q_goal))
                 j.timing["guidance"] = j.timing.get("guidance", 0.0) + 1e3 * stats.get(
                     "guidance_s", 0.0
                 ) / len(jobs)
 
-    def _check_stage(self, job: _Job, clock: Clock, reserve_ms: float = 0.0) -> None:
+    def _check_stage(self, job: _Job, call: _Call, clock: Clock, reserve_ms: float = 0.0) -> None:
         """Stage ``checks``: strict checks of the job's unchecked candidates in selection
-        order, until the first pass (or the deadline)."""
-        with clock.stage("checks", [job.timing]):
-            job.selection = self._check(
-                job.scene,
-                job.cands,
-                False,
-                known_invalid=job.invalid,
-                stop=clock.test(reserve_ms),
-            )
-            job.invalid = job.selection.checked & ~job.selection.strict
+        order, until the first pass (or the deadline); in a timed call the pass must also be
+        timed by the time law (stage ``time_law``), else the search goes on."""
+        job.selection, job.motion = self._select_timed(
+            job, job.cands, job.invalid, call, clock, reserve_ms
+        )
+        job.invalid = job.selection.checked & ~job.selection.strict
+
+    def _select_timed(
+        self,
+        job: _Job,
+        cands: np.ndarray,
+        invalid: np.ndarray | None,
+        call: _Call,
+        clock: Clock,
+        reserve_ms: float = 0.0,
+    ) -> tuple[Selection, Motion | None]:
+        """The early-exit selection of ``cands [n, T, 6]`` whose motion the time law
+        accepts: a strictly valid candidate whose timed motion is rejected (it leaves the
+        checked path's clearance, or cannot be timed) is not a failed plan: it counts as
+        invalid (the reason kept in ``job.time_rejected``) and the checks go on with the
+        next one, within the deadline. Returns the selection and the motion (None when
+        nothing passes, or in an untimed call)."""
+        while True:
+            with clock.stage("checks", [job.timing]):
+                sel = self._check(
+                    job.scene, cands, False, known_invalid=invalid, stop=clock.test(reserve_ms)
+                )
+            b = sel.best_strict
+            if b < 0 or not call.timed:
+                return sel, None
+            with clock.stage("time_law", [job.timing]):
+                motion, why = timed_motion(
+                    self.collision, cands[b], job.scene.capsules, self.exec_cfg, call.rate_hz
+                )
+            if motion is not None:
+                return sel, motion
+            job.time_rejected.append(why)
+            strict = sel.strict.copy()
+            strict[b] = False
+            sel = dataclasses.replace(sel, strict=strict, best_strict=-1)
+            invalid = sel.checked & ~sel.strict
+            if invalid.all() or clock.expired(reserve_ms):
+                return sel, None
 
     def _refine_stage(
         self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
@@ -656,13 +702,15 @@ class Planner:
                 j.invalid[idx] = False
                 j.refined = True
         for j in jobs:
-            self._check_stage(j, clock, reserve_ms)
+            self._check_stage(j, call, clock, reserve_ms)
 
-    def _fallback_stage(self, job: _Job, clock: Clock) -> None:
+    def _fallback_stage(self, job: _Job, call: _Call, clock: Clock) -> None:
         """Stage ``fallback``: OMPL RRTConnect + shortcut from the start to the IK goal on the
-        compiled checks (within the time left), resampled to T waypoints; its projections on
+        one verdict (within the time left), resampled to T waypoints; its projections on
         ``planner.fallback_modes`` sine modes and the path itself are the new candidates
-        (checked like the sampled ones: the smoothest valid one is kept)."""
+        (checked like the sampled ones: the smoothest valid one is kept). A start inside
+        the clearance margin is first left along a short straight move that never closes in
+        (:func:`hatraj.robot.escape.margin_escape`); OMPL plans from its end."""
         from hatraj.data.ompl_planning import plan_path, seed_ompl
         from hatraj.data.trajectory import resample_path
 
@@ -672,10 +720,25 @@ class Planner:
                 seed_ompl(self.eval_cfg.seed, strict=False)
                 self._ompl_seeded = True
             q0, qg = np.asarray(job.scene.q_start, float), job.q_goal
-            a, b = (qg, q0) if gen.plan_reversed else (q0, qg)
+            caps = job.scene.capsules
+            prefix = q0[None]
+            if not self.collision.is_valid(q0, caps):
+                rng = np.random.default_rng([call.seed, zlib.crc32(job.scene.scene_id.encode())])
+                prefix = margin_escape(
+                    self.collision, q0, caps, self.planner_cfg.escape_steps,
+                    self.planner_cfg.escape_directions, rng,
+                )  # fmt: skip
+                if prefix is None:
+                    job.fallback_failure = (
+                        "no straight move out of the start's clearance margin that never "
+                        "closes in (planner.escape_steps, planner.escape_directions)"
+                    )
+                    return
+            q_from = prefix[-1]
+            a, b = (qg, q_from) if gen.plan_reversed else (q_from, qg)
             res = plan_path(
                 self.collision,
-                job.scene.capsules,
+                caps,
                 a,
                 b,
                 "rrtconnect",
@@ -691,6 +754,7 @@ class Planner:
                 job.fallback_failure = f"RRTConnect found no path ({res.reason})"
                 return
             path = res.path[::-1] if gen.plan_reversed else res.path
+            path = np.concatenate([prefix[:-1], path])
             raw = resample_path(path, gen.horizon, gen.resample)
             raw[0], raw[-1] = q0, qg
             # the path low-passed in its lowest sine modes (smooth, as the sampled
@@ -701,9 +765,9 @@ class Planner:
             ]
             cands.append(raw)
             fb = np.stack(cands)
-            chk = self._check(job.scene, fb, False, stop=clock.test())
+        chk, motion = self._select_timed(job, fb, None, call, clock)
         if chk.best_strict >= 0:
-            job.use_fallback(fb, chk)
+            job.use_fallback(fb, chk, motion)
 
     def _result(self, job: _Job, call: _Call, clock: Clock, full_check: bool) -> PlanResult:
         """Selection: the chosen candidate, its clearance on the meshes, the failure."""
@@ -725,6 +789,11 @@ class Planner:
         if full_check:  # every candidate, for pass rates (not part of the call's time)
             t = time.perf_counter()
             full = self._check(scene, cands, True)
+            if job.time_rejected:  # strictly valid, but their motions were rejected
+                strict = full.strict & ~(chk.checked & ~chk.strict)
+                order = selection_order(full.manip, full.jerk)
+                first = next((int(i) for i in order if strict[i]), -1)
+                full = dataclasses.replace(full, strict=strict, best_strict=first)
             if not cut and (full.best_strict != best or full.best_paper != chk.best_paper):
                 raise AssertionError("early-exit selection differs from the exhaustive one")
             chk = full
@@ -753,10 +822,20 @@ class Planner:
                         f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
                         f"with no strictly valid candidate yet; {failure}"
                     )
+                if job.time_rejected:
+                    failure += (
+                        f"; {len(job.time_rejected)} strictly valid candidate(s) rejected by "
+                        f"the time law ({job.time_rejected[0]})"
+                    )
                 if job.fallback_failure:
                     failure += f"; fallback: {job.fallback_failure}"
         if cut:
             warnings.append(f"deadline of {call.deadline_ms:.0f} ms reached in {clock.cut}")
+        if job.time_rejected and traj is not None:
+            warnings.append(
+                f"{len(job.time_rejected)} strictly valid candidate(s) before this one were "
+                f"rejected by the time law ({job.time_rejected[0]})"
+            )
         timing = dict(job.timing)
         timing["checks_full"] = 1e3 * t_full
         return PlanResult(
@@ -781,22 +860,9 @@ class Planner:
             warnings=warnings,
             rejected_trajectory=rejected,
             failure=failure,
+            motion=job.motion if traj is not None else None,
             candidates=cands if full_check else None,
         )
-
-    def _time(self, r: PlanResult, scene: Scene, rate_hz: float | None) -> None:
-        """``r.motion``: the selected trajectory timed within ``execution``'s limits
-        (:func:`hatraj.execution.timed_motion`: with the speed-and-separation bound, the
-        executed positions checked again); when no timing passes, the plan fails."""
-        motion, why = timed_motion(
-            self.collision, r.trajectory, scene.capsules, self.exec_cfg, rate_hz
-        )
-        if motion is None:
-            r.rejected_trajectory, r.trajectory = r.trajectory, None
-            r.success_strict = False
-            r.failure = f"time law: {why}"
-            return
-        r.motion = motion
 
     def _failed(self, scene: Scene, sampler: str, warnings: list[str]) -> PlanResult:
         nan = float("nan")

@@ -373,13 +373,6 @@ class CollisionModel:
         self._floor_p1 = c.floor_idx[c.floor_end == 0].copy()
         self._floor_p2 = c.floor_idx[c.floor_end == 1].copy()
         self._r_floor = np.concatenate([c.radius[self._floor_p1], c.radius[self._floor_p2]])
-        # entries that are exact, not a capsule's bound: a failure there is certain (only the
-        # tabulated upper-arm height; the tool's cover is a bound of its cylinder, like the
-        # links' capsules of their meshes, so its near misses are re-decided exactly)
-        self._exact_env = np.zeros(len(c.names), dtype=bool)  # [C]
-        self._exact_floor = np.append(
-            np.zeros(len(self._floor_p1) + len(self._floor_p2), dtype=bool), True
-        )  # [F]
 
     @property
     def lower(self) -> np.ndarray:
@@ -557,14 +550,14 @@ class CollisionModel:
         """Per configuration ``q [..., 6]``: index into :data:`REASONS` of the first failed
         check, or -1 when valid. Checks joint limits, environment, self, then table.
 
-        The capsules decide, except where every capsule distance is at least
-        ``clearance - collision.exact_band`` and every failing one is a fitted link capsule's
-        (not the tool's, nor the tabulated upper-arm height): such a near miss may be a
-        capsule's own excess over its mesh, so the meshes re-decide it
-        (:meth:`MeshChecker.check`; only with ``collision.exact_check``). A verdict is never
-        "valid" where the meshes are within the clearance (the capsules enclose them).
-        ``first_only``: only the first failure in (flattened) order must be exact, as for a
-        path; later entries may stay conservative (never "valid" where unchecked).
+        The one verdict of the project (with ``collision.exact_check``): the meshes'. The
+        capsules enclose the meshes, so a configuration they clear is valid; every capsule
+        failure is re-decided on the meshes (:meth:`MeshChecker.verdict`), so IK, OMPL's
+        validity and motion checks, start sampling and the strict path checks all accept
+        exactly the configurations the meshes accept. Without ``exact_check`` the capsules
+        decide everywhere. ``first_only``: only the first failure in (flattened) order must
+        be exact, as for a path; later entries may stay conservative (never "valid" where
+        unchecked).
 
         One obstacle set ``[N, 7]`` (or none): the compiled per-configuration verdicts
         (:mod:`hatraj.robot.fast_check`); per-configuration obstacle sets ``[..., N, 7]``:
@@ -578,7 +571,7 @@ class CollisionModel:
             reason, near = self.fast.reasons(qf, obstacles, first_only)
         else:
             reason, near = self.reference_reason(q, obstacles)
-        if self.cfg.exact_check and self.cfg.exact_band > 0 and near.any():
+        if self.cfg.exact_check and near.any():
             reason = self._resolve_near_misses(qf, obstacles, lead, reason, near, first_only)
         return reason.reshape(lead)
 
@@ -599,12 +592,7 @@ class CollisionModel:
         reason = np.full(lead, -1, dtype=np.int64)
         for k, bad in reversed(list(enumerate((lim, env, slf, flr)))):
             reason = np.where(bad, k, reason)
-        low = np.minimum(d.self.min(-1), d.floor.min(-1))
-        exact_fail = (d.floor < tol)[..., self._exact_floor].any(-1)
-        if d.env.shape[-1]:
-            low = np.minimum(low, d.env.reshape(*lead, -1).min(-1))
-            exact_fail |= (d.env < tol)[..., self._exact_env, :].any((-1, -2))
-        near = (reason > 0) & (low >= tol - self.cfg.exact_band) & ~exact_fail
+        near = reason > 0  # a capsule failure: the meshes decide it
         return reason.reshape(-1), near.reshape(-1)
 
     def _resolve_near_misses(
@@ -629,14 +617,16 @@ class CollisionModel:
             chunk = _PATH_CHUNK if first_only else max(len(idx), 1)
             for c in range(0, len(idx), chunk):
                 i = idx[c : c + chunk]
-                out[i] = self.exact.check(qf[i], obstacles).reason
+                out[i] = self.exact.verdict(qf[i], obstacles)
                 if first_only and (out[i] >= 0).any():
+                    bad = np.nonzero(out >= 0)[0]
+                    out[bad[0] :] = np.where(out[bad[0] :] >= 0, out[bad[0] :], out[bad[0]])
                     break
             return out
         obs = np.broadcast_to(obstacles, (*lead, *np.shape(obstacles)[-2:]))
         obs = obs.reshape(-1, *obs.shape[-2:])
         for i in idx:  # per-configuration obstacle sets
-            out[i] = self.exact.check(qf[i][None], obs[i]).reason[0]
+            out[i] = self.exact.verdict(qf[i][None], obs[i])[0]
         return out
 
     def is_valid(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> np.ndarray | bool:
@@ -736,8 +726,13 @@ class CollisionModel:
 
         The compiled capsule verdicts (:attr:`fast`) go first: a configuration the capsules
         clear is mesh-valid (they enclose the meshes), so only the capsule failures are
-        measured on the meshes. ``first=False`` with a start the capsules clear (no margin
-        run to accept): those configurations are measured closest first, any failure ends."""
+        decided on the meshes. A path may start inside the clearance margin (a start near
+        the table, the robot itself or a person): the leading run of configurations within
+        the margin is accepted while they are collision-free and their mesh distance never
+        decreases by more than ``collision.margin_slack`` (the path leaves the margin, as
+        MoveIt lets a plan leave a start in contact); after it the path must never re-enter.
+        ``first=False`` with a start the capsules clear (no margin run to accept): those
+        configurations are decided closest first, any failure ends."""
         obs = None if obstacles is None else np.asarray(obstacles, float)
         if obs is not None and obs.ndim != 2:
             raise ValueError(f"obstacles must be [N, 7] for a path, got {obs.shape}")
@@ -746,54 +741,74 @@ class CollisionModel:
             # meshes (an invalid path usually fails there), then every configuration
             sub = np.arange(0, len(dense), _SUBSAMPLE)
             capsule_reason, low = self.fast.lower_bounds(dense[sub], obs)
+            # a start the capsules do not clear but the meshes do: no margin run to accept,
+            # so the closest-first search decides (the start itself counts as clear)
+            start_clear = capsule_reason[0] < 0 or (
+                capsule_reason[0] > 0 and self.exact.verdict(dense[:1], obs)[0] < 0
+            )
+            capsule_reason[0] = -1 if start_clear else capsule_reason[0]
             if capsule_reason[0] < 0:
                 if (capsule_reason == 0).any():
                     return 0
                 rows = np.nonzero(capsule_reason > 0)[0]
                 rows = sub[rows[np.argsort(low[rows], kind="stable")][:_CLOSEST_CHUNK]]
                 if len(rows):
-                    v = self.exact.check(dense[rows], obs)
-                    bad = np.nonzero(v.reason >= 0)[0]
+                    reason = self.exact.verdict(dense[rows], obs)
+                    bad = np.nonzero(reason >= 0)[0]
                     if len(bad):
-                        return int(v.reason[bad[0]])
+                        return int(reason[bad[0]])
             capsule_reason, low = self.fast.lower_bounds(dense, obs)
+            capsule_reason[0] = -1 if start_clear else capsule_reason[0]
             if capsule_reason[0] < 0:
                 if (capsule_reason == 0).any():
                     return 0
                 rows = np.nonzero(capsule_reason > 0)[0]
                 rows = rows[np.argsort(low[rows], kind="stable")]
                 for c in range(0, len(rows), _CLOSEST_CHUNK):
-                    v = self.exact.check(dense[rows[c : c + _CLOSEST_CHUNK]], obs)
-                    bad = np.nonzero(v.reason >= 0)[0]
+                    reason = self.exact.verdict(dense[rows[c : c + _CLOSEST_CHUNK]], obs)
+                    bad = np.nonzero(reason >= 0)[0]
                     if len(bad):
-                        return int(v.reason[bad[0]])
+                        return int(reason[bad[0]])
                 return -1
         else:
             capsule_reason, _ = self.fast.reasons(dense, obs)
+        slack = self.cfg.margin_slack
         left = False  # has the path left the clearance margin yet?
         first_reason = -1  # reason of configuration 0 while the path has not left it
+        prev = -math.inf  # mesh distance of the margin run's last configuration so far
         for c in range(0, len(dense), _VERDICT_CHUNK):
             cr = capsule_reason[c : c + _VERDICT_CHUNK]
             reason = np.where(cr == 0, 0, -1)
-            distance = np.full(len(cr), _MESH_BIG)
             rows = np.nonzero(cr > 0)[0]
+            if left:  # only the verdicts matter now
+                if len(rows):
+                    reason[rows] = self.exact.verdict(dense[c : c + _VERDICT_CHUNK][rows], obs)
+                idx = np.nonzero(reason >= 0)[0]
+                if len(idx):
+                    return int(reason[idx[0]])
+                continue
+            distance = np.full(len(cr), _MESH_BIG)
             if len(rows):
                 v = self.exact.check(dense[c : c + _VERDICT_CHUNK][rows], obs)
                 reason[rows], distance[rows] = v.reason, v.distance
             bad = reason >= 0
-            if not left:
-                clear = np.nonzero(~bad)[0]
-                end = clear[0] if len(clear) else len(bad)
-                if c == 0 and end > 0:
-                    first_reason = int(reason[0])
-                # leading margin run: collision-free and not a joint-limit failure
-                lead_bad = np.nonzero(~((reason[:end] > 0) & (distance[:end] > 0.0)))[0]
-                if len(lead_bad):
-                    return int(reason[lead_bad[0]])
-                if not len(clear):
-                    continue
-                left = True
-                bad[:end] = False
+            clear = np.nonzero(~bad)[0]
+            end = clear[0] if len(clear) else len(bad)
+            if c == 0 and end > 0:
+                first_reason = int(reason[0])
+            # leading margin run: collision-free, not a joint-limit failure, not closing in
+            run = distance[:end]
+            before = np.concatenate([[prev], run[:-1]])
+            ok = (reason[:end] > 0) & (run > 0.0) & (run >= before - slack)
+            lead_bad = np.nonzero(~ok)[0]
+            if len(lead_bad):
+                return int(reason[lead_bad[0]])
+            if end:
+                prev = float(run[-1])
+            if not len(clear):
+                continue
+            left = True
+            bad[:end] = False
             idx = np.nonzero(bad)[0]
             if len(idx):
                 return int(reason[idx[0]])

@@ -6,10 +6,10 @@ mesh-enclosing capsule per link, then the fitted capsules where it is below the 
 written as scalar loops so that one configuration costs microseconds instead of the hundred
 numpy calls of the batched code: OMPL's validity callback, its motion validator and IK
 filtering check configurations one by one. Each configuration gets its reason and whether it
-is a *near miss* (every failing capsule distance within ``collision.exact_band`` of the
-clearance, none of them exact), which the caller re-decides on the meshes exactly as the
-batched code does. ``tests/robot/test_fast_check.py`` checks the verdicts against the
-batched numpy code on random and near-contact configurations.
+is a *near miss* (a capsule failure: the capsules enclose the meshes, so only the meshes can
+confirm it), which the caller re-decides on the meshes exactly as the batched code does.
+``tests/robot/test_fast_check.py`` checks the verdicts against the batched numpy code on
+random and near-contact configurations.
 """
 
 from __future__ import annotations
@@ -87,6 +87,14 @@ def _frames(q, A, B, C, p0, rot, pos) -> None:
                 for m in range(3):
                     acc += rot[k, i, m] * local[m, j]
                 rot[k + 1, i, j] = acc
+
+
+@njit(cache=True)
+def _frames_batch(qs, A, B, C, p0, rot, pos) -> None:
+    """:func:`_frames` of every configuration of ``qs [M, 6]`` into ``rot [M, 7, 3, 3]``,
+    ``pos [M, 7, 3]``."""
+    for m in range(qs.shape[0]):
+        _frames(qs[m], A, B, C, p0, rot[m], pos[m])
 
 
 @njit(cache=True)
@@ -170,15 +178,16 @@ def _buffers(nC, nL, nO, nP):
 
 @njit(cache=True)
 def _reasons(
-    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, exact_env, cjoint, cp1, cp2,
-    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, exact_floor,
-    lift, obstacles, tol, fine_below, band, first_only, reason, near, low_out,
+    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2,
+    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor,
+    lift, obstacles, tol, fine_below, first_only, reason, near, low_out,
 ) -> int:  # fmt: skip
     """Fill ``reason [M]`` (-1 valid, else index into REASONS), ``near [M]`` and
     ``low_out [M]`` (the smallest capsule lower bound, m) for the configurations
     ``qs [M, 6]``; a link pair's fitted capsules are measured where its broad-phase distance
-    is below ``fine_below`` (>= ``tol``). With ``first_only`` stop after the first
-    configuration that fails for certain (not a near miss) and return its index (else ``M``)."""
+    is below ``fine_below`` (>= ``tol``). A capsule failure is a near miss (``near``): the
+    meshes decide it. With ``first_only`` stop after the first configuration that fails for
+    certain (the joint limits) and return its index (else ``M``)."""
     nC, nO, nP = p1.shape[0], obstacles.shape[0], sp_i.shape[0]
     nF = floor_p1.shape[0] + floor_p2.shape[0]
     buf = _buffers(nC, cp1.shape[0], nO, cpairs.shape[0])
@@ -199,14 +208,12 @@ def _reasons(
             fine_below, *buf, env, slf, flr,
         )  # fmt: skip
         low = np.inf
-        e_fail = s_fail = f_fail = exact_fail = False
+        e_fail = s_fail = f_fail = False
         for ci in range(nC):
             for n in range(nO):
                 d = env[ci, n]
                 if d < tol:
                     e_fail = True
-                    if exact_env[ci]:
-                        exact_fail = True
                 low = min(low, d)
         for k in range(nP):
             if slf[k] < tol:
@@ -215,9 +222,6 @@ def _reasons(
         for k in range(nF + 1):
             if flr[k] < tol:
                 f_fail = True
-                # the tabulated upper arm (last) is the mesh's height, not a bound
-                if k == nF or exact_floor[k]:
-                    exact_fail = True
             low = min(low, flr[k])
         if lim:
             reason[m] = 0
@@ -227,7 +231,7 @@ def _reasons(
             reason[m] = 2
         elif f_fail:
             reason[m] = 3
-        near[m] = reason[m] > 0 and low >= tol - band and not exact_fail
+        near[m] = reason[m] > 0
         low_out[m] = low
         if first_only and reason[m] >= 0 and not near[m]:
             return m
@@ -236,8 +240,8 @@ def _reasons(
 
 @njit(cache=True)
 def _distances(
-    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, exact_env, cjoint, cp1, cp2,
-    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, exact_floor,
+    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2,
+    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor,
     lift, obstacles, thr, env_out, self_out, floor_out,
 ) -> None:  # fmt: skip
     """:func:`_config_distances` of every configuration of ``qs [M, 6]`` into
@@ -265,7 +269,6 @@ class FastCheck:
     def __init__(self, collision) -> None:
         c, ch = collision.caps, collision.chain
         self.clearance = float(collision.cfg.clearance)
-        self.band = float(collision.cfg.exact_band)
         self._static = (
             _f64(ch.lower),
             _f64(ch.upper),
@@ -278,7 +281,6 @@ class FastCheck:
             _f64(c.p2),
             _f64(c.radius),
             _i64(c.link),
-            np.ascontiguousarray(collision._exact_env, dtype=np.bool_),
             _i64(c.coarse_joint),
             _f64(c.coarse_p1),
             _f64(c.coarse_p2),
@@ -291,7 +293,6 @@ class FastCheck:
             _i64(collision._floor_p1),
             _i64(collision._floor_p2),
             _f64(collision._r_floor),
-            np.ascontiguousarray(collision._exact_floor, dtype=np.bool_),
             _f64(c.lift_floor),
         )
         self._no_obstacles = np.zeros((0, 7))
@@ -307,6 +308,16 @@ class FastCheck:
         checked and get its reason (conservative: never "valid" unchecked)."""
         reason, near, _ = self._run(q, obstacles, first_only, self.clearance)
         return reason, near
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """World frames of the base and joints 1..6 at ``q [M, 6]``: ``rot [M, 7, 3, 3]``,
+        ``pos [M, 7, 3]`` (the values of :func:`hatraj.robot.kinematics.forward_kinematics`'s
+        ``joint_rot`` / ``joint_pos``, compiled: ~1 us instead of ~0.7 ms a configuration)."""
+        qs = _f64(q).reshape(-1, 6)
+        rot = np.empty((len(qs), 7, 3, 3))
+        pos = np.empty((len(qs), 7, 3))
+        _frames_batch(qs, *self._static[2:6], rot, pos)
+        return rot, pos
 
     def lower_bounds(
         self, q: np.ndarray, obstacles: np.ndarray | None = None, fine_below: float = 0.0
@@ -338,7 +349,7 @@ class FastCheck:
         near = np.empty(len(qs), dtype=np.bool_)
         low = np.empty(len(qs), dtype=np.float64)
         stop = _reasons(
-            qs, *self._static, obs, self.clearance, fine_below, self.band, first_only,
+            qs, *self._static, obs, self.clearance, fine_below, first_only,
             reason, near, low,
         )  # fmt: skip
         if stop < len(qs) - 1:

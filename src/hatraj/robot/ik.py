@@ -281,7 +281,7 @@ def solve_ik(
         batches.append(
             (cfg.retry_attempts, dataclasses.replace(cfg, max_iters=cfg.retry_max_iters))
         )
-    cand_l, pe_l, oe_l, closest = [], [], [], (np.inf, np.inf)
+    cand_l, pe_l, oe_l, valid_l, closest = [], [], [], [], (np.inf, np.inf)
     n_conv = 0
     for b, (attempts, bcfg) in enumerate(batches):
         if b > 0 and stop is not None and stop():
@@ -293,10 +293,13 @@ def solve_ik(
         conv = (pe < cfg.position_tol) & (oe < cfg.orientation_tol)
         n_conv += int(conv.sum())
         if conv.any():
-            valid = collision.is_valid(xi[conv], obstacles)
-            cand_l.append(xi[conv])
-            pe_l.append(pe[conv])
-            oe_l.append(oe[conv])
+            # restarts converge to a few IK branches: each distinct solution checked once
+            idx = np.nonzero(conv)[0][_dedup_index(xi[conv], cfg.dedup_tol)]
+            valid = np.atleast_1d(collision.is_valid(xi[idx], obstacles))
+            cand_l.append(xi[idx])
+            pe_l.append(pe[idx])
+            oe_l.append(oe[idx])
+            valid_l.append(valid)
             if np.any(valid):
                 break
     empty = np.zeros((0, DOF))
@@ -313,7 +316,7 @@ def solve_ik(
             f"{1e2 * closest[0]:.1f} cm / {np.degrees(closest[1]):.1f} deg from the goal",
         )
     cand, cpe, coe = np.concatenate(cand_l), np.concatenate(pe_l), np.concatenate(oe_l)
-    valid = np.atleast_1d(collision.is_valid(cand, obstacles))
+    valid = np.concatenate(valid_l)
     if not valid.any():
         return IKResult(
             None,
@@ -344,10 +347,16 @@ def solve_ik(
     )
 
 
-def _dedup(q: np.ndarray, tol: float) -> np.ndarray:
-    """Rows of ``q [S, 6]`` that differ from every earlier kept row by more than ``tol``."""
+def _dedup_index(q: np.ndarray, tol: float) -> list[int]:
+    """Indices of the rows of ``q [S, 6]`` that differ from every earlier kept row by more
+    than ``tol`` (rad, max norm)."""
     keep: list[int] = []
     for i in range(len(q)):
         if all(np.abs(q[i] - q[j]).max() > tol for j in keep):
             keep.append(i)
-    return q[keep]
+    return keep
+
+
+def _dedup(q: np.ndarray, tol: float) -> np.ndarray:
+    """Rows of ``q [S, 6]`` that differ from every earlier kept row by more than ``tol``."""
+    return q[_dedup_index(q, tol)]

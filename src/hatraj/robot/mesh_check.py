@@ -10,9 +10,11 @@ as the half-space z <= 0). Pairs: robot links vs every obstacle, the self-collis
 :func:`hatraj.robot.collision.self_collision_link_pairs`, every link but the base and shoulder vs
 the table.
 
-Where it is used: dataset re-validation (``generate``), the strict check of planner and
-evaluation candidates, and start validation. OMPL validity, IK filtering and guidance use
-the capsules alone (conservative: what they accept, the meshes accept).
+Where it is used: every verdict (:meth:`MeshChecker.verdict` re-decides each capsule
+failure of :meth:`hatraj.robot.collision.CollisionModel.invalid_reason`: IK filtering,
+OMPL's states and motions, start sampling, the strict path checks), and the distances
+reported (:meth:`MeshChecker.check`: the start check, clearances, failure messages). The
+guidance cost uses the capsules alone (differentiable).
 """
 
 from __future__ import annotations
@@ -29,7 +31,6 @@ from hatraj.robot.collision import (
     Distances,
     self_collision_link_pairs,
 )
-from hatraj.robot.kinematics import forward_kinematics
 from hatraj.robot.ur5 import DOF
 
 __all__ = ["MeshChecker", "MeshVerdict"]
@@ -87,6 +88,8 @@ class MeshChecker:
         self.hulls.append(None)
         self.vertices.append(None)
         self.local.append((R0.copy(), p0 + R0 @ np.array([0.0, 0.0, 0.5 * length])))
+        self._local_R = np.stack([R for R, _ in self.local])  # [G, 3, 3]
+        self._local_p = np.stack([p for _, p in self.local])  # [G, 3]
         index = {n: i for i, n in enumerate(self.links)}
         self.self_pairs = [(index[a], index[b]) for a, b in self_collision_link_pairs(robot)]
         self.floor_links = [i for i, n in enumerate(self.links) if n not in _FLOOR_EXEMPT]
@@ -127,15 +130,15 @@ class MeshChecker:
 
     # ---- pair distances on the meshes ----------------------------------------------------
     def _transforms(self, q: np.ndarray) -> list[list[coal.Transform3s]]:
-        fk = forward_kinematics(self.collision.chain, q)
-        out = []
-        for m in range(len(q)):
-            row = []
-            for j, (R, p) in zip(self.joints, self.local):
-                Rj, oj = fk.joint_rot[m, j], fk.joint_pos[m, j]
-                row.append(coal.Transform3s(Rj @ R, Rj @ p + oj))
-            out.append(row)
-        return out
+        """Each mesh's world frame at ``q [M, 6]`` (the compiled joint frames)."""
+        rot, pos = self.collision.fast.frames(q)
+        Rj = rot[:, self.joints]  # [M, G, 3, 3]
+        R = Rj @ self._local_R  # [M, G, 3, 3]
+        p = (Rj @ self._local_p[..., None])[..., 0] + pos[:, self.joints]  # [M, G, 3]
+        return [
+            [coal.Transform3s(R[m, g], p[m, g]) for g in range(len(self.joints))]
+            for m in range(len(q))
+        ]
 
     def _dist(self, g1, t1, g2, t2) -> float:
         self._res.clear()
@@ -184,21 +187,7 @@ class MeshChecker:
         tol = self.collision.cfg.clearance if clearance is None else float(clearance)
         obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
         M = len(q)
-        d = capsule_distances
-        if d is None:  # the compiled capsule distances (the values of ``distances``)
-            cfg = self.collision.cfg
-            thr = max(cfg.clearance, cfg.cost_margin)
-            d = Distances(*self.collision.fast.distances(q, obs if len(obs) else None, thr))
-        L = self._n_links
-        # capsule lower bounds per (config, link, obstacle), (config, self pair), (config, link)
-        env_lb = np.full((M, L, len(obs)), _BIG)
-        if len(obs):
-            np.minimum.at(env_lb, (slice(None), self._cap_link), d.env)
-        self_lb = np.full((M, len(self.self_pairs)), _BIG)
-        np.minimum.at(self_lb, (slice(None), self._self_pair_id), d.self)
-        floor_lb = np.full((M, L), _BIG)
-        np.minimum.at(floor_lb, (slice(None), self._floor_cap_link), d.floor)
-
+        env_lb, self_lb, floor_lb = self._lower_bounds(q, obs, capsule_distances)
         lim = ~np.all((q >= self.collision.lower) & (q <= self.collision.upper), axis=-1)
         distance = np.full(M, _BIG)
         closest = [""] * M
@@ -226,6 +215,92 @@ class MeshChecker:
                 if dist < tol and reason[m] < 0:
                     reason[m] = why
         return MeshVerdict(distance=distance, reason=reason, closest=closest)
+
+    def verdict(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None, clearance: float | None = None
+    ) -> np.ndarray:
+        """The reasons of :meth:`check` (``[M]``, index into :data:`REASONS` or -1) without
+        the distances: each pair the capsules cannot clear is a ``coal.collide`` with the
+        clearance as its security margin (true exactly where the mesh distance is below it;
+        an early-exit BVH traversal, ~20x cheaper than the distance), stopping at a
+        configuration's first failure: the same valid / invalid verdict as :meth:`check`;
+        where several checks fail, the reason is the first found (table, environment, self:
+        cheapest first) rather than :meth:`check`'s first in order."""
+        q = np.atleast_2d(np.asarray(q, float))
+        if q.ndim != 2 or q.shape[1] != DOF:
+            raise ValueError(f"q must be [M, {DOF}], got {q.shape}")
+        tol = self.collision.cfg.clearance if clearance is None else float(clearance)
+        obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
+        env_lb, self_lb, floor_lb = self._lower_bounds(q, obs)
+        lim = ~np.all((q >= self.collision.lower) & (q <= self.collision.upper), axis=-1)
+        reason = np.where(lim, 0, -1)
+        need = (env_lb < tol).any((1, 2)) | (self_lb < tol).any(1) | (floor_lb < tol).any(1)
+        rows = np.nonzero(need & ~lim)[0]
+        if not len(rows):
+            return reason
+        req = coal.CollisionRequest()
+        req.security_margin = tol
+        req.num_max_contacts = 1
+        res = coal.CollisionResult()
+
+        def hit(g1, t1, g2, t2) -> bool:
+            res.clear()
+            return bool(coal.collide(g1, t1, g2, t2, req, res))
+
+        obs_geoms = self._obstacles(obs)
+        tfs = self._transforms(q[rows])
+        for r, m in enumerate(rows):
+            tf = tfs[r]
+            # cheapest first: the table (vertex heights), then the pairs deepest first (a
+            # deep capsule overlap is the likeliest mesh contact, and a hit ends the search)
+            if any(self._table_hit(i, tf[i], tol, hit) for i in np.nonzero(floor_lb[m] < tol)[0]):
+                reason[m] = 3
+                continue
+            env = np.nonzero(env_lb[m] < tol)
+            for j in np.argsort(env_lb[m][env], kind="stable"):
+                i, k = env[0][j], env[1][j]
+                if hit(self.geoms[i], tf[i], *obs_geoms[k]):
+                    reason[m] = 1
+                    break
+            if reason[m] >= 0:
+                continue
+            pairs = np.nonzero(self_lb[m] < tol)[0]
+            for p in pairs[np.argsort(self_lb[m][pairs], kind="stable")]:
+                a, b = self.self_pairs[p]
+                if hit(self.geoms[a], tf[a], self.geoms[b], tf[b]):
+                    reason[m] = 2
+                    break
+        return reason
+
+    def _table_hit(self, a: int, tf: coal.Transform3s, tol: float, hit) -> bool:
+        """Is link ``a`` (at ``tf``) closer than ``tol`` to the table top? A mesh's table
+        distance is its lowest vertex's height (below 0: in the table); a primitive's is
+        ``hit``'s (a ``coal.collide`` with the clearance as margin)."""
+        verts = self.vertices[a]
+        if verts is None:
+            return hit(self.geoms[a], tf, self._table, self._identity)
+        R, p = tf.getRotation(), tf.getTranslation()
+        return float((verts @ R[2] + p[2]).min()) < tol
+
+    def _lower_bounds(
+        self, q: np.ndarray, obs: np.ndarray, d: Distances | None = None
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The capsule lower bounds of the mesh distances at ``q [M, 6]``, per link pair:
+        ``env [M, L, N]``, ``self [M, P]`` (link pairs), ``floor [M, L]`` (m; 1e3 where no
+        capsule of the pair is measured)."""
+        if d is None:  # the compiled capsule distances (the values of ``distances``)
+            cfg = self.collision.cfg
+            thr = max(cfg.clearance, cfg.cost_margin)
+            d = Distances(*self.collision.fast.distances(q, obs if len(obs) else None, thr))
+        M, L = len(q), self._n_links
+        env_lb = np.full((M, L, len(obs)), _BIG)
+        if len(obs):
+            np.minimum.at(env_lb, (slice(None), self._cap_link), d.env)
+        self_lb = np.full((M, len(self.self_pairs)), _BIG)
+        np.minimum.at(self_lb, (slice(None), self._self_pair_id), d.self)
+        floor_lb = np.full((M, L), _BIG)
+        np.minimum.at(floor_lb, (slice(None), self._floor_cap_link), d.floor)
+        return env_lb, self_lb, floor_lb
 
     def _bounded_distance(self, a: int, b: int, g2, t2, tf, tol: float) -> float:
         """Distance of link ``a`` to link ``b`` (``b >= 0``), to the table (``g2`` the

@@ -1,0 +1,293 @@
+"""Every planner side by side on scene families the model was never trained on.
+
+Per family (:mod:`hatraj.data.families`: ``nominal`` = the data's distribution with a fresh
+seed, ``wide``, ``seated``, ``clutter``, ``near_start``), ``--n`` scenes drawn from ``--seed``
+(not ``generate.seed``), each planned by, in turn on the same scene:
+
+- *line*: the straight joint line start -> IK goal (``T`` waypoints), the strict check;
+- *learned alone*: ``Planner.plan(fallback="none")`` (the anytime call without RRTConnect);
+- *RRTConnect alone*: ``Planner.plan(sampler="rrtconnect")`` (same IK, checks, time law);
+- *default*: ``Planner.plan()`` (``planner:`` as in params.yaml);
+
+and the learned prior's first batch checked exhaustively (``planner.first_candidates``
+candidates, no deadline): candidate pass rate, success@1, success@8. Every returned plan is
+judged again: its trajectory and executed positions by the strict verdict on the meshes,
+the motion against the velocity / acceleration / jerk limits. *Hard*: the scenes whose line
+fails. A default-call failure is named *also RRTConnect@10 s* when RRTConnect with a 10 s
+budget from the same start to the same IK goal fails too. Times are each call's wall time.
+``--busy``: a second process spins one core for the whole run.
+
+    python benchmarks/shifted_scenes.py --n 100 --seed 5150 --busy
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import platform
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from hatraj.core.config import apply_overrides, check_params, load_params
+from hatraj.core.io import write_json_atomic, write_text_atomic
+from hatraj.data.families import FAMILIES, draw_family
+from hatraj.data.scene import load_scenes, scene_to_dict
+from hatraj.planner.planner import Planner
+from hatraj.robot.boundary import boundary_of
+
+CALLS = {
+    "learned alone": {"fallback": "none"},
+    "RRTConnect alone": {"sampler": "rrtconnect"},
+    "default": {},
+}
+
+
+def _pct(xs) -> float | None:
+    xs = list(xs)
+    return round(100.0 * float(np.mean(xs)), 1) if xs else None
+
+
+def _judge(planner: Planner, scene, res) -> dict:
+    """One call's result judged again on the meshes and against the limits."""
+    col, caps = planner.collision, scene.capsules
+    ok = res.trajectory is not None and res.motion is not None
+    peak = None
+    if ok:
+        ok = bool(col.trajectories_verdict(res.trajectory[None], caps)[0] < 0)
+        m = res.motion
+        ok = ok and bool(col.trajectories_verdict(m.positions[None], caps)[0] < 0)
+        lim = m.limits
+        jerk = np.abs(np.diff(m.accelerations, axis=0)) * m.rate_hz
+        peak = max(
+            float((np.abs(m.velocities) / lim["velocity"]).max()),
+            float((np.abs(m.accelerations) / lim["acceleration"]).max()),
+            float((jerk / lim["jerk"]).max()) if len(jerk) else 0.0,
+        )
+    return {
+        "planned": res.trajectory is not None,
+        "valid": ok,
+        "peak_ratio": peak,
+        "fallback": bool(res.fallback_used),
+        "failure": res.failure or None,
+    }
+
+
+def _line_ok(planner: Planner, scene, q_goal) -> bool:
+    T = planner.diffusion.horizon
+    line = np.linspace(scene.q_start, q_goal, T)[None]
+    return bool(planner.collision.trajectories_verdict(line, scene.capsules)[0] < 0)
+
+
+def _first_batch(planner: Planner, scene, seed: int) -> dict:
+    """The learned prior's first batch, every candidate checked (no refinement)."""
+    n = planner.planner_cfg.first_candidates
+    r = planner.plan(
+        scene, n_candidates=n, seed=seed, anytime=False, full_check=True, timed=False,
+        refine=False, fallback="none",
+    )  # fmt: skip
+    if r.selection is None or r.selection.n == 0:
+        return {"pass_rate": 0.0, "at1": False, "at_n": False}
+    strict = r.selection.strict
+    return {"pass_rate": float(strict.mean()), "at1": bool(strict[0]), "at_n": bool(strict.any())}
+
+
+def _scenes(col, params, family: str, n: int, seed: int) -> list:
+    """The family's scenes, drawn once and kept under ``build/shifted_scenes`` (the same
+    draw for every planner setting compared on them)."""
+    f = Path("build/shifted_scenes") / f"{family}-{seed}-{n}.jsonl"
+    if f.exists():
+        return load_scenes(f)
+    scenes = draw_family(col, params, family, n, seed)
+    f.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic("".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes), f)
+    return scenes
+
+
+def _summary(rows: list[dict]) -> dict:
+    hard = [r for r in rows if not r["line_ok"]]
+    out = {
+        "scenes": len(rows),
+        "hard": len(hard),
+        "line": _pct(r["line_ok"] for r in rows),
+        "pass_rate": _pct(r["batch"]["pass_rate"] for r in rows),
+        "success_at_1": _pct(r["batch"]["at1"] for r in rows),
+        "success_at_n": _pct(r["batch"]["at_n"] for r in rows),
+        "calls": {},
+    }
+    for name in CALLS:
+        ms = np.array([r[name]["ms"] for r in rows], float)
+        out["calls"][name] = {
+            "strict": _pct(r[name]["valid"] for r in rows),
+            "strict_hard": _pct(r[name]["valid"] for r in hard),
+            "fallback": _pct(r[name]["fallback"] for r in rows),
+            "rejected_by_meshes": int(
+                sum(r[name]["planned"] and not r[name]["valid"] for r in rows)
+            ),
+            "outside_limits": int(
+                sum(
+                    r[name]["peak_ratio"] is not None and r[name]["peak_ratio"] > 1 + 1e-6
+                    for r in rows
+                )
+            ),
+            "stage_ms_median": {
+                k: round(float(np.median([r[name]["stages"].get(k, 0.0) for r in rows])), 2)
+                for k in ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
+            },
+            "ms_median": round(float(np.median(ms)), 1) if len(ms) else None,
+            "ms_p95": round(float(np.percentile(ms, 95)), 1) if len(ms) else None,
+        }
+    why: dict[str, int] = {}  # what the learned prior's misses hit
+    for r in rows:
+        if not r["learned alone"]["valid"]:
+            m = re.search(
+                r": ([\w]+\|[\w]+(?: \d+)?) at (-?[\d.]+) mm", r["learned alone"]["failure"] or ""
+            )
+            key = (
+                f"{boundary_of(m.group(1))} ({'contact' if float(m.group(2)) <= 0 else 'margin'})"
+                if m
+                else "other"
+            )
+            why[key] = why.get(key, 0) + 1
+    out["learned_misses"] = dict(sorted(why.items()))
+    fails = [r for r in rows if not r["default"]["valid"]]
+    out["default_failures"] = [
+        {"scene_id": r["scene_id"], "failure": r["default"]["failure"], "rrt10s": r["rrt10s"]}
+        for r in fails
+    ]
+    out["default_failures_unexplained"] = int(sum(r["rrt10s"] for r in fails))
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--n", type=int, default=100, help="scenes per family")
+    ap.add_argument("--seed", type=int, default=5150, help="a seed never used before")
+    ap.add_argument("--families", default=",".join(FAMILIES))
+    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--deadline-ms", type=float, default=None, help="default planner.deadline_ms")
+    ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
+    ap.add_argument("--busy", action="store_true", help="spin one core in a second process")
+    ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
+    ap.add_argument("--out", default="reports/shifted_scenes")
+    args = ap.parse_args()
+    if args.threads:
+        torch.set_num_threads(args.threads)
+    params = check_params(apply_overrides(load_params(args.params), args.set))
+    if args.deadline_ms is not None:
+        params = dataclasses.replace(
+            params, planner=dataclasses.replace(params.planner, deadline_ms=args.deadline_ms)
+        )
+    planner = Planner.load(args.checkpoint, device="cpu", params=params)
+    col = planner.collision
+    rrt10 = Planner(
+        planner.consistency,
+        planner.diffusion,
+        col,
+        dataclasses.replace(
+            planner.params,
+            evaluate=dataclasses.replace(planner.params.evaluate, rrtconnect_iterations=10**7),
+        ),
+    )
+    spinner = None
+    if args.busy:
+        spinner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+    results: dict[str, dict] = {}
+    per_scene: dict[str, list[dict]] = {}
+    try:
+        for fam in args.families.split(","):
+            t0 = time.perf_counter()
+            scenes = _scenes(col, planner.params, fam, args.n, args.seed)
+            print(f"[{fam}] {len(scenes)} scenes drawn in {time.perf_counter() - t0:.0f} s")
+            rows = []
+            for i, s in enumerate(scenes):
+                q_goal = planner.solve_goal(s, i)  # the goal the calls below aim at
+                row = {
+                    "scene_id": s.scene_id,
+                    "line_ok": q_goal is not None and _line_ok(planner, s, q_goal),
+                }
+                for name, kw in CALLS.items():
+                    t = time.perf_counter()
+                    res = planner.plan(s, seed=i, **kw)
+                    ms = 1e3 * (time.perf_counter() - t)
+                    row[name] = {**_judge(planner, s, res), "ms": ms, "stages": res.timing_ms}
+                row["batch"] = _first_batch(planner, s, i)
+                row["rrt10s"] = None
+                if not row["default"]["valid"]:
+                    r10 = rrt10.plan(s, sampler="rrtconnect", seed=i, deadline_ms=10000.0)
+                    row["rrt10s"] = bool(r10.success_strict)
+                rows.append(row)
+                if (i + 1) % 20 == 0:
+                    print(f"[{fam}] {i + 1}/{len(scenes)}", flush=True)
+            per_scene[fam] = rows
+            results[fam] = _summary(rows)
+            print(json.dumps({fam: results[fam]["calls"]}, indent=None), flush=True)
+    finally:
+        if spinner is not None:
+            spinner.kill()
+    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    cmd = (
+        f"python benchmarks/shifted_scenes.py --n {args.n} --seed {args.seed} --families "
+        f"{args.families} --checkpoint {args.checkpoint}"
+        + (f" --deadline-ms {args.deadline_ms:g}" if args.deadline_ms is not None else "")
+        + (" --busy" if args.busy else "")
+        + "".join(f" -S {x}" for x in args.set)
+    )
+    out = Path(args.out)
+    write_json_atomic(
+        {"command": cmd, "machine": machine, "families": results, "per_scene": per_scene},
+        out.with_suffix(".json"),
+    )
+    lines = [
+        "# Every planner on shifted scene families\n",
+        f"`{cmd}` on {machine}{' with one core busy' if args.busy else ''}; deadline "
+        f"{planner.planner_cfg.deadline_ms:g} ms. Strict = returned, and the trajectory and "
+        "its executed positions pass the strict verdict on the meshes. Hard = the straight "
+        "joint line start -> IK goal fails it. pass / @1 / @8: the learned first batch, "
+        "every candidate checked.\n",
+        "| family | scenes | hard | line % | learned alone % (hard) | RRTConnect alone % "
+        "(hard) | default % (hard) | fallback % | pass % | @1 % | @8 % | learned ms med / p95 "
+        "| RRTConnect ms med / p95 | default ms med / p95 | rejected by meshes | failures "
+        "RRTConnect@10 s solves |",
+        "|---|" + "---:|" * 15,
+    ]
+    for fam, r in results.items():
+        c = r["calls"]
+        la, rc, df = c["learned alone"], c["RRTConnect alone"], c["default"]
+        lines.append(
+            f"| {fam} | {r['scenes']} | {r['hard']} | {r['line']} | {la['strict']} "
+            f"({la['strict_hard']}) | {rc['strict']} ({rc['strict_hard']}) | {df['strict']} "
+            f"({df['strict_hard']}) | {df['fallback']} | {r['pass_rate']} | "
+            f"{r['success_at_1']} | {r['success_at_n']} | {la['ms_median']} / {la['ms_p95']} "
+            f"| {rc['ms_median']} / {rc['ms_p95']} | {df['ms_median']} / {df['ms_p95']} | "
+            f"{sum(x['rejected_by_meshes'] for x in c.values())} | "
+            f"{r['default_failures_unexplained']} of {len(r['default_failures'])} |"
+        )
+    lines.append(
+        "\nWhat the learned prior's misses hit (the best candidate's first failing pair):\n"
+    )
+    for fam, r in results.items():
+        lines.append(
+            f"- {fam}: "
+            + (", ".join(f"{k} {v}" for k, v in r["learned_misses"].items()) or "none")
+        )
+    lines.append("\nDefault-call failures (RRTConnect@10 s: whether it plans the scene):\n")
+    for fam, r in results.items():
+        for f in r["default_failures"]:
+            lines.append(
+                f"- {fam} `{f['scene_id']}` (RRTConnect@10 s {f['rrt10s']}): {f['failure']}"
+            )
+    write_text_atomic("\n".join(lines) + "\n", out.with_suffix(".md"))
+    print("\n".join(lines))
+
+
+if __name__ == "__main__":
+    main()
