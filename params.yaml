@@ -270,7 +270,8 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   fallback_modes: [4, 8, 16]    # the fallback path low-passed to these sine modes, then as is
   refine_patience: 3            # refinement stops after this many iterations without a better
   refine_min_improvement: 0.01  #   cost (this relative decrease), as cuRobo's L-BFGS does
-  threads: 0                    # torch CPU threads of the network; 0 = torch's default
+  threads: 0                    # torch CPU threads of the network; 0 = torch's default; 1 on a
+                                #   loaded machine (docs/planner.md: 2 threads stall there)
   line_candidate: true          # the straight joint line start -> IK goal checked with the
                                 #   first batch (the smoothest: chosen wherever it is valid;
                                 #   false = the learned prior alone, reports/prior_ablation.md)

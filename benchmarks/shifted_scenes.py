@@ -105,6 +105,9 @@ def _scenes(col, params, family: str, n: int, seed: int) -> list:
     f = Path("build/shifted_scenes") / f"{family}-{seed}-{n}.jsonl"
     if f.exists():
         return load_scenes(f)
+    for g in sorted(f.parent.glob(f"{family}-{seed}-*.jsonl")):
+        if int(g.stem.rsplit("-", 1)[1]) >= n:  # draws are sequential: a prefix is the draw
+            return load_scenes(g)[:n]
     scenes = draw_family(col, params, family, n, seed)
     f.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic("".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes), f)

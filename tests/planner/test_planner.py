@@ -211,6 +211,7 @@ def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_
     from hatraj.evaluation.evaluate import run_learned
 
     d, p = ckpts
+    p = _with_planner(p, line_candidate=False)  # the evaluate rows sample candidates only
     ckpt = d / "consistency-jerk.ckpt"
     planner = Planner.load(ckpt, device="cpu", params=p)
     scene = _scene(collision, "same")

@@ -909,6 +909,9 @@ class Planner:
         where = ""
         if len(bad):
             m = int(bad[0])
+            pair = v.closest[m].partition("|")[2]  # name the check of the pair it names
+            if pair:
+                what = "floor" if pair == "table" else REASONS[1 if pair[:4] == "obst" else 2]
             where = (
                 f": {v.closest[m]} at {1e3 * v.distance[m]:.1f} mm, "
                 f"{100.0 * m / max(len(dense) - 1, 1):.0f} % along the path"
