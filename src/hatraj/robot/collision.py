@@ -554,10 +554,11 @@ class CollisionModel:
         capsules enclose the meshes, so a configuration they clear is valid; every capsule
         failure is re-decided on the meshes (:meth:`MeshChecker.verdict`), so IK, OMPL's
         validity and motion checks, start sampling and the strict path checks all accept
-        exactly the configurations the meshes accept. Without ``exact_check`` the capsules
-        decide everywhere. ``first_only``: only the first failure in (flattened) order must
-        be exact, as for a path; later entries may stay conservative (never "valid" where
-        unchecked).
+        exactly the configurations the meshes accept (where several checks fail on the
+        meshes, the reason is the first the mesh verdict finds). Without ``exact_check`` the
+        capsules decide everywhere. ``first_only``: only the first failure in (flattened)
+        order must be exact, as for a path; later entries may stay conservative (never
+        "valid" where unchecked).
 
         One obstacle set ``[N, 7]`` (or none): the compiled per-configuration verdicts
         (:mod:`hatraj.robot.fast_check`); per-configuration obstacle sets ``[..., N, 7]``:
