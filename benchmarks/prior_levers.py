@@ -37,7 +37,7 @@ from hatraj.core.config import apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic
 from hatraj.data.generate import run_generate
 from hatraj.learning.distill import distill_consistency
-from hatraj.learning.train import train_diffusion
+from hatraj.learning.train import train_diffusion, train_fingerprint
 
 
 def override(params: dict[str, Any], items: list[str]) -> dict[str, Any]:
@@ -90,7 +90,15 @@ def main() -> None:
     print(f"[{args.name}] training on {train.num_rows} trajectories", flush=True)
     typed = check_params(p)
     teacher, student = root / "diffusion-jerk.ckpt", root / "consistency-jerk.ckpt"
-    train_diffusion(typed, "jerk", splits, teacher, root / "train")
+    fp_file = root / "train" / "fingerprint.txt"
+    if (
+        teacher.is_file()
+        and fp_file.is_file()
+        and fp_file.read_text().strip() == train_fingerprint(typed, "jerk", splits)
+    ):
+        print(f"[{args.name}] teacher {teacher} is this lever's: kept", flush=True)
+    else:
+        train_diffusion(typed, "jerk", splits, teacher, root / "train")
     distill_consistency(typed, "jerk", teacher, splits, student, root / "distill")
     record = {
         "name": args.name,

@@ -22,18 +22,66 @@ def _err(msg: str) -> None:
 
 
 def _load_planner(args: argparse.Namespace):
-    """``Planner.load`` of ``--checkpoint`` with ``--params`` on ``--device``, or None after
-    one clear error line (a params value names section.key; a bad checkpoint says so)."""
+    """``Planner.load`` of ``--checkpoint`` on ``--device``, its own params with
+    ``--params`` and ``-S`` over them, or None after one clear error line (a params value
+    names section.key; a bad checkpoint says so)."""
     from hatraj.core.config import ConfigError
     from hatraj.planner.planner import Planner
 
     try:
-        return Planner.load(args.checkpoint, device=args.device, params=args.params)
+        return Planner.load(
+            args.checkpoint, device=args.device, params=args.params, overrides=args.set
+        )
     except ConfigError as exc:
-        _err(f"{args.params}: {exc}")
+        _err(str(exc))
     except Exception as exc:  # unknown or unsafe checkpoint: one clear line
         _err(f"cannot load checkpoint {args.checkpoint}: {exc}")
     return None
+
+
+def _params(args: argparse.Namespace):
+    """The params of a command without a planner: ``--checkpoint``'s stored ones when it is
+    given, else hatraj's packaged defaults; ``--params`` and ``-S`` over them. None after
+    one clear error line."""
+    from hatraj.core.config import ConfigError
+    from hatraj.core.sources import resolve_params
+    from hatraj.learning.ddpm import safe_load_checkpoint, stored_params
+
+    base = None
+    try:
+        if args.checkpoint is not None:
+            if not Path(args.checkpoint).is_file():
+                _err(f"{args.checkpoint}: checkpoint not found")
+                return None
+            base = stored_params(safe_load_checkpoint(args.checkpoint)["hyper_parameters"])
+            if base is None and args.params is None:
+                _err(
+                    f"{args.checkpoint}: this checkpoint carries no params (written before "
+                    "checkpoints stored them): pass --params params.yaml"
+                )
+                return None
+        return resolve_params(base, args.params, args.set)
+    except (ConfigError, ValueError, OSError) as exc:
+        _err(str(exc))
+    return None
+
+
+def _add_params(p: argparse.ArgumentParser, what: str) -> None:
+    """``--params`` and ``-S`` of a subcommand (``what``: where the base params come from)."""
+    p.add_argument(
+        "--params",
+        default=None,
+        help=f"a params file; the keys it names override {what} (default: none)",
+    )
+    p.add_argument(
+        "-S",
+        "--set",
+        dest="set",
+        action="append",
+        default=[],
+        metavar="SECTION.KEY=VALUE",
+        help="override one params key (a YAML value, as `dvc exp run -S` spells it)",
+    )
 
 
 def _plan(args: argparse.Namespace) -> int:
@@ -78,7 +126,7 @@ def _plan(args: argparse.Namespace) -> int:
             rate_hz=args.rate,
             deadline_ms=args.deadline_ms,
         )
-        lines.append(json.dumps(r.to_json()))
+        lines.append(json.dumps({**r.to_json(), "checkpoint": str(args.checkpoint)}))
         if r.trajectory is None:
             failed += 1
             print(f"hatraj plan: scene '{s.scene_id}' failed: {r.failure}", file=sys.stderr)
@@ -116,7 +164,7 @@ def _follow(args: argparse.Namespace) -> int:
         except SceneError as exc:
             _err(str(exc))
             return 2
-        row = follow_scene(planner, s, args.method)
+        row = {**follow_scene(planner, s, args.method), "checkpoint": str(args.checkpoint)}
         rows.append(row)
         print(
             f"hatraj follow: {s.scene_id}: {'ok' if row['success'] else 'FAILED'} "
@@ -135,7 +183,6 @@ def _follow(args: argparse.Namespace) -> int:
 
 
 def _export(args: argparse.Namespace) -> int:
-    from hatraj.core.config import ConfigError, check_params, load_params
     from hatraj.core.io import write_json_atomic, write_text_atomic
     from hatraj.execution.export import joint_trajectory, motion_from_json, urscript
 
@@ -160,6 +207,8 @@ def _export(args: argparse.Namespace) -> int:
         if not rows:
             _err(f"{args.results}: no result with scene id '{args.scene_id}'")
             return 2
+    if args.format == "rosbag2":
+        return _export_rosbag2(args, rows)
     n, row = rows[0]
     sid = row.get("scene_id", "?")
     if row.get("trajectory") is None:
@@ -174,11 +223,10 @@ def _export(args: argparse.Namespace) -> int:
     if args.format == "json":
         write_json_atomic({"scene_id": sid, **joint_trajectory(motion)}, args.out)
     else:
-        try:
-            ex = check_params(load_params(args.params)).execution
-        except (OSError, ConfigError) as exc:
-            _err(f"{args.params}: {exc}")
+        params = _params(args)
+        if params is None:
             return 2
+        ex = params.execution
         write_text_atomic(urscript(motion, ex.servoj_lookahead, ex.servoj_gain), args.out)
     dur = motion["time_from_start"][-1]
     print(
@@ -188,10 +236,62 @@ def _export(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_rosbag2(args: argparse.Namespace, rows: list[tuple[int, dict]]) -> int:
+    """Every planned motion of ``rows`` (results lines) into one rosbag2 folder."""
+    import time
+
+    from hatraj.execution.export import motion_from_json
+    from hatraj.execution.rosbag import write_rosbag2
+
+    plans, skipped = [], 0
+    for n, row in rows:
+        if row.get("trajectory") is None:
+            skipped += 1
+            continue
+        try:
+            plans.append(
+                (row.get("scene_id", "?"), motion_from_json(row.get("motion"), f"line {n}"))
+            )
+        except ValueError as exc:
+            _err(f"{args.results}: {exc}")
+            return 2
+    if not plans:
+        _err(f"{args.results}: no planned motion to export (every result failed)")
+        return 2
+    if not args.gap >= 0:
+        _err("--gap must be >= 0 (s)")
+        return 2
+    given = {"trajectory": args.trajectory_topic, "joint_states": args.joint_states_topic}
+    topics = {k: v for k, v in given.items() if v is not None}
+    try:
+        out = write_rosbag2(plans, args.out, time.time_ns(), topics, args.gap)
+    except (FileExistsError, OSError) as exc:
+        _err(str(exc))
+        return 2
+    print(
+        f"hatraj export: {len(plans)} motion(s) ({skipped} failed plan(s) skipped), rosbag2 "
+        f"(MCAP) -> {out}"
+    )
+    return 0
+
+
+def _method_label(row: dict) -> str:
+    """How a result line was planned, for the viewer's legend: ``follow <method>`` for a
+    line of ``hatraj follow``; else the sampler, ``+ RRTConnect`` when the fallback planned
+    it, and the checkpoint's file name."""
+    if isinstance(row.get("executed"), dict):
+        name = f"follow {row.get('method') or '?'}"
+    else:
+        name = str(row.get("sampler") or "plan")
+        if row.get("fallback_used") and name != "rrtconnect":
+            name += " + RRTConnect"
+    ckpt = row.get("checkpoint")
+    return f"{name} ({Path(str(ckpt)).name})" if ckpt else name
+
+
 def _show(args: argparse.Namespace) -> int:
     import numpy as np
 
-    from hatraj.core.config import ConfigError, check_params, load_params
     from hatraj.data.scene import SceneError, load_scenes
 
     try:
@@ -213,6 +313,7 @@ def _show(args: argparse.Namespace) -> int:
             return 2
         scene = match[0]
     traj = None
+    label = "plan"  # the method of the result drawn: its sampler and checkpoint
     motion_t = None  # the timed motion of the result, when it has one: played at its timing
     if args.result:
         try:
@@ -242,8 +343,10 @@ def _show(args: argparse.Namespace) -> int:
                     return 2
                 motion_t = (mo["time_from_start"], mo["positions"])
                 traj = mo["positions"]
+                label = _method_label(r)
                 break
             if isinstance(r, dict) and r.get("scene_id") == scene.scene_id and r.get("trajectory"):
+                label = _method_label(r)
                 traj = np.asarray(r["trajectory"], dtype=object)
                 try:
                     traj = traj.astype(float)
@@ -268,10 +371,8 @@ def _show(args: argparse.Namespace) -> int:
         if traj is None:
             _err(f"{args.result}: no trajectory for scene '{scene.scene_id}'")
             return 2
-    try:
-        params = check_params(load_params(args.params))
-    except (OSError, ConfigError) as exc:
-        _err(f"{args.params}: {exc}")
+    params = _params(args)
+    if params is None:
         return 2
     viewer_cfg, dt = params.viewer, params.jerk.dt
     if motion_t is not None:  # frames every dt of the executed motion: its real timing
@@ -286,7 +387,6 @@ def _show(args: argparse.Namespace) -> int:
     if args.html is not None:
         from hatraj.evaluation.viewer import viewer_html, write_viewer
 
-        label = "plan" if traj is None else Path(args.result).stem
         try:
             html = viewer_html(
                 collision, scene, {label: traj} if traj is not None else {}, dt, viewer_cfg
@@ -304,7 +404,6 @@ def _show(args: argparse.Namespace) -> int:
 
 
 def _scenes(args: argparse.Namespace) -> int:
-    from hatraj.core.config import ConfigError, check_params, load_params
     from hatraj.core.io import write_text_atomic
     from hatraj.data.generate import draw_scenes
     from hatraj.data.scene import scene_to_dict
@@ -313,12 +412,10 @@ def _scenes(args: argparse.Namespace) -> int:
     if args.n < 1:
         _err("--n must be >= 1")
         return 2
-    try:
-        params = check_params(load_params(args.params))
-        collision = make_collision_model(params.robot, params.collision)
-    except (OSError, ConfigError) as exc:
-        _err(str(exc))
+    params = _params(args)
+    if params is None:
         return 2
+    collision = make_collision_model(params.robot, params.collision)
     discarded: dict[str, int] = {}
     ik_cfg = None if args.raw else params.ik
     try:
@@ -381,7 +478,12 @@ def main(argv: list[str] | None = None) -> int:
         choices=["nominal", "wide", "seated", "clutter", "near_start"],
         help="a shifted scene family (families: in params.yaml; docs/evaluation.md)",
     )
-    g.add_argument("--params", default="params.yaml")
+    g.add_argument(
+        "--checkpoint",
+        default=None,
+        help="take the params this checkpoint carries (default: hatraj's packaged params)",
+    )
+    _add_params(g, "the base params")
     g.add_argument("--out", required=True, help="scenes JSONL")
     g.set_defaults(func=_scenes)
     f = sub.add_parser(
@@ -398,7 +500,7 @@ def main(argv: list[str] | None = None) -> int:
         "(RRTConnect from scratch every cycle)",
     )
     f.add_argument("--device", default="auto")
-    f.add_argument("--params", default="params.yaml")
+    _add_params(f, "the checkpoint's own")
     f.add_argument("--out", required=True, help="results JSONL, one line per scene")
     f.set_defaults(func=_follow)
     p = sub.add_parser("plan", help="plan trajectories for scenes (JSON or JSONL)")
@@ -438,7 +540,7 @@ def main(argv: list[str] | None = None) -> int:
         help="controller rate (Hz) of the timed motion: 125 CB3, 500 e-Series "
         "(default execution.rate_hz)",
     )
-    p.add_argument("--params", default="params.yaml")
+    _add_params(p, "the checkpoint's own")
     p.add_argument("--out", required=True, help="results JSONL, one line per scene")
     p.set_defaults(func=_plan)
     s = sub.add_parser(
@@ -449,7 +551,12 @@ def main(argv: list[str] | None = None) -> int:
         "result", nargs="?", default=None, help="results JSONL of `hatraj plan` or `follow`"
     )
     s.add_argument("--scene-id", default=None, help="which scene of a JSONL file (default: first)")
-    s.add_argument("--params", default="params.yaml")
+    s.add_argument(
+        "--checkpoint",
+        default=None,
+        help="take the params this checkpoint carries (default: hatraj's packaged params)",
+    )
+    _add_params(s, "the base params")
     s.add_argument("--out", default=None, help="PNG path (default scene.png unless --html)")
     s.add_argument("--html", default=None, help="interactive 3-D viewer, one offline HTML file")
     s.set_defaults(func=_show)
@@ -457,10 +564,36 @@ def main(argv: list[str] | None = None) -> int:
         "export", help="a planned motion as a URScript servoj program or JointTrajectory JSON"
     )
     e.add_argument("results", help="results JSONL of `hatraj plan`")
-    e.add_argument("--format", choices=["urscript", "json"], default="urscript")
-    e.add_argument("--scene-id", default=None, help="which result (default: the first)")
-    e.add_argument("--params", default="params.yaml", help="servoj lookahead and gain")
-    e.add_argument("--out", required=True, help="output file (.script or .json)")
+    e.add_argument("--format", choices=["urscript", "json", "rosbag2"], default="urscript")
+    e.add_argument(
+        "--scene-id",
+        default=None,
+        help="which result (default: the first; rosbag2: every planned one)",
+    )
+    e.add_argument(
+        "--trajectory-topic",
+        default=None,
+        help="rosbag2: the JointTrajectory topic (default: the UR driver's "
+        "/scaled_joint_trajectory_controller/joint_trajectory)",
+    )
+    e.add_argument(
+        "--joint-states-topic",
+        default=None,
+        help="rosbag2: the JointState topic, the motion at the controller rate (default: "
+        "/joint_states)",
+    )
+    e.add_argument(
+        "--gap", type=float, default=1.0, help="rosbag2: seconds between two plans' motions"
+    )
+    e.add_argument(
+        "--checkpoint",
+        default=None,
+        help="take the params this checkpoint carries (default: hatraj's packaged params)",
+    )
+    _add_params(e, "the base params (servoj lookahead and gain)")
+    e.add_argument(
+        "--out", required=True, help="output file (.script or .json), or a rosbag2 folder"
+    )
     e.set_defaults(func=_export)
     args = ap.parse_args(argv)
     if getattr(args, "rate", None) is not None and not args.rate > 0:

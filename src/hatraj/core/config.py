@@ -59,7 +59,10 @@ def load_params(path: str | Path = "params.yaml") -> dict[str, Any]:
     """Read ``params.yaml`` into a plain dict (one key per component section)."""
     path = Path(path)
     if not path.is_file():
-        raise ConfigError(f"{path}: params file not found (run from the repository root)")
+        raise ConfigError(
+            f"{path}: params file not found (give an existing file to --params, or leave "
+            "--params out: a checkpoint carries its own params)"
+        )
     with path.open() as fh:
         data = yaml.safe_load(fh)
     if not isinstance(data, dict):
@@ -911,6 +914,11 @@ class Params:
     def sections(self, names: typing.Iterable[str]) -> dict[str, dict[str, Any]]:
         """``{name: self.section(name)}`` for each of ``names``."""
         return {n: self.section(n) for n in names}
+
+    def as_dict(self) -> dict[str, dict[str, Any]]:
+        """Every section as plain JSON values: a ``params.yaml`` mapping (what a checkpoint
+        carries for planning)."""
+        return self.sections(f.name for f in dataclasses.fields(self))
 
 
 def paper_formulation(params: Mapping[str, Any]) -> dict[str, Any]:

@@ -43,6 +43,8 @@ __all__ = [
     "load_checkpoint_module",
     "safe_load_checkpoint",
     "schedule_from_params",
+    "stored_params",
+    "stored_section",
 ]
 
 
@@ -152,6 +154,16 @@ def stored_section(hp: Mapping[str, Any], name: str) -> dict[str, Any]:
     for k in _REMOVED_KEYS.get(name, ()):
         out.pop(k, None)
     return out
+
+
+def stored_params(hp: Mapping[str, Any]) -> dict[str, Any] | None:
+    """Every params section a checkpoint stores (``hp["params"]``, written by ``train`` and
+    ``distill`` since 2026-12-17), each through :func:`stored_section`; None for an older
+    checkpoint, which carries only its model's sections."""
+    if not isinstance(hp.get("params"), Mapping):
+        return None
+    full = hp["params"]
+    return {n: stored_section(full, n) if isinstance(full[n], Mapping) else full[n] for n in full}
 
 
 def safe_load_checkpoint(path: str | Path, map_location: Any = "cpu") -> dict[str, Any]:

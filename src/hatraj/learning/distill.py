@@ -54,7 +54,10 @@ def distill_consistency(
             f"{split_dir}: horizon {dm.horizon} differs from the teacher's {teacher.horizon}"
         )
     hp = dict(teacher.hparams)
+    # the params planning reads: this run's, the teacher's model sections kept
+    model_sections = {n: hp[n] for n in ("model", "diffusion", "train", "robot", "collision")}
     hp.update(
+        params={**params.as_dict(), **model_sections, "jerk": params.section("jerk")},
         distill=params.section("distill"),
         jerk=params.section("jerk"),
         lambda_jerk=lam,

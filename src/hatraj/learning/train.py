@@ -288,6 +288,7 @@ def train_diffusion(
         variant=variant,
         checkpoint_format=CHECKPOINT_FORMAT,
         robot_digest=robot.digest,
+        params=params.as_dict(),  # what planning needs: Planner.load without a params file
     )
     module = DiffusionModel(build_unet(model_cfg, horizon), dm.normalizer, robot.chain, hp)
     fp = train_fingerprint(params, variant, split_dir)

@@ -16,7 +16,7 @@ import dataclasses
 import math
 import time
 import zlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -25,18 +25,23 @@ import torch
 
 from hatraj.core.config import (
     CollisionConfig,
+    ConfigError,
     Params,
     PlannerConfig,
     RobotConfig,
-    check_params,
     from_params,
-    load_params,
 )
+from hatraj.core.sources import resolve_params
 from hatraj.data.scene import Scene, SceneError
 from hatraj.execution import Motion, timed_motion
 from hatraj.learning.condition import Condition
 from hatraj.learning.consistency import ConsistencyModel
-from hatraj.learning.ddpm import DiffusionModel, safe_load_checkpoint, stored_section
+from hatraj.learning.ddpm import (
+    DiffusionModel,
+    safe_load_checkpoint,
+    stored_params,
+    stored_section,
+)
 from hatraj.planner.clock import Clock
 from hatraj.planner.refinement import refine_trajectories
 from hatraj.planner.selection import (
@@ -247,12 +252,15 @@ class Planner:
         cls,
         checkpoint: str | Path,
         device: str = "auto",
-        params: str | Path | Mapping[str, Any] | Params = "params.yaml",
+        params: str | Path | Mapping[str, Any] | Params | None = None,
+        overrides: Iterable[str] = (),
     ) -> Planner:
         """Load a ``.ckpt`` (consistency or diffusion) or an MLflow URI (``runs:/...``,
-        ``models:/...``) whose artifacts hold one; ``params``: a params file, its loaded
-        mapping or typed :class:`Params` (every section checked; ``robot`` and
-        ``collision`` are the checkpoint's own)."""
+        ``models:/...``) whose artifacts hold one. Its params are the ones it was trained
+        with (a checkpoint carries them); ``params``, a params file or loaded mapping, sets
+        the keys it names over them, typed :class:`Params` replace them; ``overrides``
+        (``section.key=value``) go last. ``robot`` and ``collision`` are always the
+        checkpoint's own. An older checkpoint without stored params needs ``params``."""
         checkpoint = str(checkpoint)
         if "://" in checkpoint or checkpoint.startswith(("runs:/", "models:/")):
             import mlflow
@@ -267,12 +275,16 @@ class Planner:
             raise FileNotFoundError(
                 f"{path}: checkpoint not found (train with `dvc repro`, or pass --checkpoint)"
             )
-        if isinstance(params, Params):
-            p = params
-        else:
-            p = check_params(params if isinstance(params, Mapping) else load_params(params))
-        dev = resolve_device(device)
         hp = safe_load_checkpoint(path)["hyper_parameters"]
+        stored = stored_params(hp)
+        if stored is None and params is None:
+            raise ConfigError(
+                f"{path}: this checkpoint carries no params (written before checkpoints "
+                "stored them): pass the params file it was trained with (--params "
+                "params.yaml), or retrain it (`dvc repro`)"
+            )
+        p = resolve_params(stored, params, overrides)
+        dev = resolve_device(device)
         # the robot and collision geometry the model was trained with
         p = dataclasses.replace(
             p,

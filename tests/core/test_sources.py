@@ -1,0 +1,39 @@
+"""Params sources: packaged defaults, a partial file over a base, overrides."""
+
+from __future__ import annotations
+
+import pytest
+
+from hatraj.core.config import ConfigError, check_params, load_params
+from hatraj.core.sources import default_params, merge_params, resolve_params
+from tests.conftest import ROOT
+
+
+def test_the_packaged_defaults_are_the_projects_params():
+    assert default_params() == load_params(ROOT / "params.yaml")
+    assert resolve_params(None) == check_params(load_params(ROOT / "params.yaml"))
+
+
+def test_an_overlay_sets_only_the_keys_it_names(params):
+    out = merge_params(params, {"planner": {"deadline_ms": 123.0}, "scene": None})
+    assert out["planner"]["deadline_ms"] == 123.0
+    assert {k: v for k, v in out.items() if k != "planner"} == {
+        k: v for k, v in params.items() if k != "planner"
+    }
+    assert params["planner"]["deadline_ms"] != 123.0  # the base is not changed
+    with pytest.raises(ConfigError, match=r"planner\.deadline"):
+        merge_params(params, {"planner": {"deadline": 1}})
+    with pytest.raises(ConfigError, match="unknown section 'plannerr'"):
+        merge_params(params, {"plannerr": {}})
+
+
+def test_overrides_go_last_and_typed_params_are_kept(params, tmp_path):
+    f = tmp_path / "p.yaml"
+    f.write_text("planner:\n  deadline_ms: 50\n")
+    p = resolve_params(params, f, ["planner.deadline_ms=70"])
+    assert p.planner.deadline_ms == 70.0
+    typed = check_params(params)
+    assert resolve_params(None, typed) is typed
+    assert resolve_params(None, typed, ["planner.threads=1"]).planner.threads == 1
+    with pytest.raises(ConfigError, match=r"planner\.threads"):
+        resolve_params(params, None, ["planner.threads=many"])
