@@ -64,7 +64,7 @@ def _shard_workers() -> list[int]:
                 cmd = (d / "cmdline").read_bytes()
             except OSError:
                 continue
-            if cmd.startswith(b"ray::_shard_task"):
+            if cmd.startswith(b"ray::generate_shard"):
                 pids.append(int(d.name))
     return pids
 

@@ -450,7 +450,7 @@ def test_a_motion_the_time_law_rejects_falls_through_to_the_next_candidate(
     """The selected candidate's motion is rejected (constructed: the time law refuses the
     first one it is given): the call goes on to the next strictly valid candidate (or the
     fallback) instead of failing, and says so in a warning."""
-    import hatraj.planner.planner as planner_module
+    import hatraj.planner.stages as planner_module  # the stages time the candidates
 
     d, p = ckpts
     planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)

@@ -268,7 +268,9 @@ def _run_shards(
     if gen.backend == "ray":
         from hatraj.data.ray_backend import ray_shards
 
-        yield from ray_shards(params, todo, str(out_dir), caps, gen.workers, gen.max_retries)
+        yield from ray_shards(
+            params, todo, str(out_dir), caps, gen.workers, gen.max_retries, generate_shard
+        )
         return
     ctx = mp.get_context("spawn")  # workers reused across shards: one interpreter start each
     with ctx.Pool(workers) as pool:

@@ -48,12 +48,6 @@ def _import_ray():
     return ray
 
 
-def _shard_task(params: Params, shard: int, out_dir: str, caps: RobotCapsules):
-    from hatraj.data.generate import generate_shard
-
-    return generate_shard(params, shard, out_dir, caps)
-
-
 def ray_shards(
     params: Params,
     shards: list[int],
@@ -61,14 +55,15 @@ def ray_shards(
     caps: RobotCapsules,
     workers: int,
     max_retries: int,
-    task_fn: Callable[..., dict[str, Any]] | None = None,
+    task_fn: Callable[..., dict[str, Any]],
 ) -> Iterator[dict[str, Any]]:
     """Yield the stats of each shard of ``shards`` as its task finishes (any order).
 
     Connects to ``RAY_ADDRESS`` when set (the cluster decides the parallelism); otherwise
     starts a local Ray instance with ``workers`` CPUs (0 = all cores) and stops it at the
     end. Raises :class:`ShardFailedError` naming the shards that failed on every try.
-    ``task_fn(params, shard, out_dir, caps)``: the task (default: ``generate_shard``)."""
+    ``task_fn(params, shard, out_dir, caps)``: the task, ``generate``'s shard function
+    (passed in: this backend does not import ``generate``)."""
     ray = _import_ray()
     started = False
     if not ray.is_initialized():
@@ -79,7 +74,7 @@ def ray_shards(
         ray.init(address=address, **kw)
         started = True
     try:
-        task = ray.remote(num_cpus=1, max_calls=1, max_retries=max_retries)(task_fn or _shard_task)
+        task = ray.remote(num_cpus=1, max_calls=1, max_retries=max_retries)(task_fn)
         p_ref, c_ref = ray.put(params), ray.put(caps)
         pending = {task.remote(p_ref, s, str(out_dir), c_ref): s for s in shards}
         failed: dict[int, str] = {}

@@ -1,4 +1,6 @@
-"""Replanning for a moving human: one cycle of the closed loop (:meth:`Planner.replan`).
+"""Replanning for a moving human: one cycle of the closed loop (:func:`replan`), a layer
+above the :class:`~hatraj.planner.planner.Planner` (it calls the planner; the planner never
+imports it).
 
 At observation time ``t`` the replan sees the human's capsules at ``t`` and estimates their
 velocity from the observation one period earlier (nothing of the future); it plans for the

@@ -20,14 +20,14 @@ guidance cost uses the capsules alone (differentiable).
 from __future__ import annotations
 
 import dataclasses
+from typing import Any
 
 import coal
 import numpy as np
 
-from hatraj.robot.collision import (
+from hatraj.robot.capsules import (
     _FLOOR_EXEMPT,
     REASONS,
-    CollisionModel,
     Distances,
     self_collision_link_pairs,
 )
@@ -52,9 +52,12 @@ class MeshVerdict:
 
 
 class MeshChecker:
-    """Exact mesh distances and validity for one :class:`CollisionModel`'s robot."""
+    """Exact mesh distances and validity for one capsule model's robot."""
 
-    def __init__(self, collision: CollisionModel) -> None:
+    def __init__(self, collision: Any) -> None:
+        """``collision``: the :class:`hatraj.robot.collision.CollisionModel` whose robot,
+        capsules, config and compiled checks this reads (not imported: the mesh check sits
+        below the model, which builds it)."""
         self.collision = collision
         robot = collision.robot
         self.links: list[str] = []

@@ -1,0 +1,469 @@
+"""The stages of a planner call, top to bottom (a mixin of
+:class:`hatraj.planner.planner.Planner`): the IK goal, the warm start, sampling, the strict
+checks with the time law inside them, refinement, the RRTConnect fallback, and the result.
+Each stage reads and writes one scene's ``_Job`` under the call's ``Clock`` (the deadline
+and the stage timers in one place, :mod:`hatraj.planner.clock`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+import zlib
+
+import numpy as np
+import torch
+
+from hatraj.data.scene import Scene
+from hatraj.execution import Motion, timed_motion
+from hatraj.learning.condition import Condition
+from hatraj.planner.clock import Clock
+from hatraj.planner.refinement import refine_trajectories
+from hatraj.planner.selection import (
+    Selection,
+    check_and_select,
+    path_clearance,
+    selection_order,
+)
+from hatraj.planner.state import PlanResult, WarmStart, _Call, _Job
+from hatraj.robot.collision import REASONS
+from hatraj.robot.escape import margin_escape
+from hatraj.sampling import constraint_cost, sample, smoothing_projection
+
+__all__ = ["Stages"]
+
+
+class Stages:
+    """The stage methods of :class:`~hatraj.planner.planner.Planner` (they read its models,
+    collision model and params)."""
+
+    def _goal_stage(
+        self, scene: Scene, call: _Call, clock: Clock, warm: WarmStart | None = None
+    ) -> _Job:
+        """Stage ``ik``: the start on the meshes (a bad one raises), the IK goal (the valid
+        solution closest to ``warm.q_goal_near`` when given)."""
+        job = _Job(scene=scene, sampler=call.sampler)
+        with clock.stage("ik", [job.timing]):
+            job.warnings = self.check_scene(scene)
+            job.ik = self.solve_goal_result(scene, call.seed, stop=clock.expired)
+        job.q_goal = job.ik.q if job.ik.success else None
+        if job.q_goal is not None and warm is not None and warm.q_goal_near is not None:
+            sols = job.ik.solutions
+            near = np.abs(sols - np.asarray(warm.q_goal_near)).max(axis=1)
+            job.q_goal = sols[int(np.argmin(near))].copy()
+        return job
+
+    def _warm_stage(
+        self, job: _Job, warm: WarmStart, call: _Call, gen: torch.Generator, clock: Clock
+    ) -> None:
+        """Stage ``warm_start``: the prior (its ends set) and its SDEdit copies, checked
+        like a sampled round (the prior first)."""
+        with clock.stage("warm_start", [job.timing]):
+            prior = np.asarray(warm.prior, float)
+            if prior.shape != (self.diffusion.horizon, 6):
+                raise ValueError(
+                    f"warm.prior must be [{self.diffusion.horizon}, 6], got {list(prior.shape)}"
+                )
+            q = torch.as_tensor(prior, dtype=torch.float32, device=self.device)[None].clone()
+            q[0, 0] = torch.as_tensor(job.scene.q_start, dtype=torch.float32)
+            q[0, -1] = torch.as_tensor(job.q_goal, dtype=torch.float32)
+            if warm.sdedit > 0 and self.consistency is not None:
+                cond = Condition.from_scenes([job.scene], job.q_goal[None]).to(self.device)
+                res = sample(
+                    self.consistency,
+                    cond,
+                    warm.sdedit,
+                    generator=gen,
+                    timesteps=(int(warm.timestep),),
+                    precision=self.eval_cfg.precision,
+                    init=q,
+                )
+                more = smoothing_projection(res.trajectories[0], self.smooth_cfg.modes)
+                q = torch.cat([q, more.to(q.dtype)])
+            raw = q.double().cpu().numpy()
+            raw[0, -1] = job.q_goal  # the prior aims at this goal, inpainted or not
+            job.add(q, self._fix_ends(raw, job.scene, job.q_goal))
+        self._check_stage(job, call, clock)
+
+    def _sample_stage(
+        self, jobs: list[_Job], size: int, call: _Call, gen: torch.Generator, clock: Clock
+    ) -> None:
+        """Stage ``sampling``: ``size`` more candidates for each of ``jobs``, one batched
+        sampler call (smoothing projection, exact start and inpainted goal)."""
+        dev = self.device
+        with clock.stage("sampling", [j.timing for j in jobs]):
+            cond = Condition.from_scenes(
+                [j.scene for j in jobs], np.stack([j.q_goal for j in jobs])
+            ).to(dev)
+            cost = constraint_cost(self.collision, cond.repeat(size))
+            stats: dict[str, float] = {}
+            in_loop = self.smooth_cfg.modes if self.smooth_cfg.in_sampler else 0
+            opts = {"cost": cost, "generator": gen, "stats": stats, "smooth_modes": in_loop}
+            opts["precision"] = self.eval_cfg.precision
+            if call.sampler == "consistency":
+                res = sample(
+                    self.consistency,
+                    cond,
+                    size,
+                    guidance=self.cm_guidance,
+                    timesteps=call.steps,
+                    **opts,
+                )
+            else:
+                res = sample(self.diffusion, cond, size, guidance=self.guidance, **opts)
+            q = res.trajectories.reshape(len(jobs) * size, *res.trajectories.shape[2:])
+            q = smoothing_projection(q, self.smooth_cfg.modes)
+            raw = q.double().cpu().numpy().reshape(len(jobs), size, *q.shape[1:])
+            for j in jobs:
+                if call.anytime and call.cfg.line_candidate and j.q is None:
+                    line = np.linspace(j.scene.q_start, j.q_goal, q.shape[1])[None]
+                    j.add(torch.as_tensor(line, dtype=q.dtype, device=q.device), line)
+            for k, j in enumerate(jobs):
+                j.add(q[k * size : (k + 1) * size], self._fix_ends(raw[k], j.scene, j.q_goal))
+                j.timing["guidance"] = j.timing.get("guidance", 0.0) + 1e3 * stats.get(
+                    "guidance_s", 0.0
+                ) / len(jobs)
+
+    def _check_stage(self, job: _Job, call: _Call, clock: Clock, reserve_ms: float = 0.0) -> None:
+        """Stage ``checks``: strict checks of the job's unchecked candidates in selection
+        order, until the first pass (or the deadline); in a timed call the pass must also be
+        timed by the time law (stage ``time_law``), else the search goes on."""
+        job.selection, job.motion = self._select_timed(
+            job, job.cands, job.invalid, call, clock, reserve_ms
+        )
+        job.invalid = job.selection.checked & ~job.selection.strict
+
+    def _select_timed(
+        self,
+        job: _Job,
+        cands: np.ndarray,
+        invalid: np.ndarray | None,
+        call: _Call,
+        clock: Clock,
+        reserve_ms: float = 0.0,
+    ) -> tuple[Selection, Motion | None]:
+        """The early-exit selection of ``cands [n, T, 6]`` whose motion the time law
+        accepts: a strictly valid candidate whose timed motion is rejected (it leaves the
+        checked path's clearance, or cannot be timed) is not a failed plan: it counts as
+        invalid (the reason kept in ``job.time_rejected``) and the checks go on with the
+        next one, within the deadline. Returns the selection and the motion (None when
+        nothing passes, or in an untimed call)."""
+        while True:
+            with clock.stage("checks", [job.timing]):
+                sel = self._check(
+                    job.scene, cands, False, known_invalid=invalid, stop=clock.test(reserve_ms)
+                )
+            b = sel.best_strict
+            if b < 0 or not call.timed:
+                return sel, None
+            with clock.stage("time_law", [job.timing]):
+                motion, why = timed_motion(
+                    self.collision, cands[b], job.scene.capsules, self.exec_cfg, call.rate_hz
+                )
+            if motion is not None:
+                return sel, motion
+            job.time_rejected.append(why)
+            strict = sel.strict.copy()
+            strict[b] = False
+            sel = dataclasses.replace(sel, strict=strict, best_strict=-1)
+            invalid = sel.checked & ~sel.strict
+            if invalid.all() or clock.expired(reserve_ms):
+                return sel, None
+
+    def _refine_stage(
+        self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
+    ) -> None:
+        """Stage ``refinement`` for scenes with no passing candidate: the
+        ``refine.candidates`` lowest-cost candidates of each, refined together
+        (:func:`hatraj.planner.refinement.refine_trajectories`; the anytime call stops at
+        the deadline or when the cost stops improving), then checked again."""
+        cfg = self.refine_cfg
+        dev = self.device
+        with clock.stage("refinement", [j.timing for j in jobs]):
+            picks, qs = [], []
+            for j in jobs:
+                m = len(j.q)
+                cond = Condition.from_scenes([j.scene], j.q_goal[None]).to(dev)
+                with torch.no_grad():
+                    c = constraint_cost(self.collision, cond.repeat(m))(j.q)
+                k = m if cfg.candidates < 0 else min(cfg.candidates, m)
+                pick = torch.argsort(c)[:k]
+                picks.append(pick)
+                qs.append(j.q[pick])
+            cond = Condition.from_scenes(
+                [j.scene for j in jobs], np.stack([j.q_goal for j in jobs])
+            ).to(dev)
+            rows = torch.cat(
+                [torch.full((len(p),), i, dtype=torch.long) for i, p in enumerate(picks)]
+            ).to(dev)
+            cost = constraint_cost(self.collision, cond).subset(rows)
+            anytime = {}
+            if call.anytime:
+                anytime = {
+                    "stop": clock.test(reserve_ms),
+                    "patience": call.cfg.refine_patience,
+                    "min_improvement": call.cfg.refine_min_improvement,
+                }
+            better = refine_trajectories(
+                torch.cat(qs), cost, cfg, fixed_goal=bool(self.diffusion.inpaint_goal), **anytime
+            )
+            start = 0
+            for j, pick in zip(jobs, picks):
+                new = better[start : start + len(pick)].double().cpu().numpy()
+                start += len(pick)
+                j.unrefined = j.cands.copy()
+                idx = pick.cpu().numpy()
+                j.cands[idx] = self._fix_ends(new, j.scene, j.q_goal)
+                j.q = j.q.clone()
+                j.q[pick] = better[start - len(pick) : start].to(j.q.dtype)
+                j.invalid[idx] = False
+                j.refined = True
+        for j in jobs:
+            self._check_stage(j, call, clock, reserve_ms)
+
+    def _fallback_stage(self, job: _Job, call: _Call, clock: Clock) -> None:
+        """Stage ``fallback``: OMPL RRTConnect + shortcut from the start to the IK goal on the
+        one verdict (within the time left), resampled to T waypoints; its projections on
+        ``planner.fallback_modes`` sine modes and the path itself are the new candidates
+        (checked like the sampled ones: the smoothest valid one is kept). A start inside
+        the clearance margin is first left along a short straight move that never closes in
+        (:func:`hatraj.robot.escape.margin_escape`); OMPL plans from its end."""
+        from hatraj.data.ompl_planning import plan_path, seed_ompl
+        from hatraj.data.trajectory import resample_path
+
+        gen = self.gen_cfg
+        with clock.stage("fallback", [job.timing]):
+            if not self._ompl_seeded:
+                seed_ompl(self.eval_cfg.seed, strict=False)
+                self._ompl_seeded = True
+            q0, qg = np.asarray(job.scene.q_start, float), job.q_goal
+            caps = job.scene.capsules
+            prefix = q0[None]
+            if not self.collision.is_valid(q0, caps):
+                rng = np.random.default_rng([call.seed, zlib.crc32(job.scene.scene_id.encode())])
+                prefix = margin_escape(
+                    self.collision, q0, caps, self.planner_cfg.escape_steps,
+                    self.planner_cfg.escape_directions, rng,
+                )  # fmt: skip
+                if prefix is None:
+                    job.fallback_failure = (
+                        "no straight move out of the start's clearance margin that never "
+                        "closes in (planner.escape_steps, planner.escape_directions)"
+                    )
+                    return
+            q_from = prefix[-1]
+            a, b = (qg, q_from) if gen.plan_reversed else (q_from, qg)
+            res = plan_path(
+                self.collision,
+                caps,
+                a,
+                b,
+                "rrtconnect",
+                max_iterations=self.eval_cfg.rrtconnect_iterations,
+                range_=0.0,
+                goal_bias=gen.goal_bias,
+                shortcut=True,
+                smooth_bspline=False,
+                stop_at_first=True,
+                time_limit_s=clock.left_s() if clock.bounded else None,
+            )
+            if res.path is None:
+                job.fallback_failure = f"RRTConnect found no path ({res.reason})"
+                return
+            path = res.path[::-1] if gen.plan_reversed else res.path
+            path = np.concatenate([prefix[:-1], path])
+            raw = resample_path(path, gen.horizon, gen.resample)
+            raw[0], raw[-1] = q0, qg
+            # the path low-passed in its lowest sine modes (smooth, as the sampled
+            # candidates are), the shortcut path itself last: checked smoothest first
+            q = torch.as_tensor(raw, dtype=torch.float64)[None]
+            cands = [
+                smoothing_projection(q, m)[0].numpy() for m in self.planner_cfg.fallback_modes
+            ]
+            cands.append(raw)
+            fb = np.stack(cands)
+        chk, motion = self._select_timed(job, fb, None, call, clock)
+        if chk.best_strict >= 0:
+            job.use_fallback(fb, chk, motion)
+
+    def _result(self, job: _Job, call: _Call, clock: Clock, full_check: bool) -> PlanResult:
+        """Selection: the chosen candidate, its clearance on the meshes, the failure."""
+        scene = job.scene
+        if job.q_goal is None:
+            why = f"IK found no valid goal: {job.ik.detail}"
+            r = self._failed(scene, call.sampler, job.warnings + [why])
+            r.failure = why
+            r.timing_ms = dict(job.timing)
+            return r
+        if job.selection is None:  # the deadline came before any candidate was sampled
+            job.cands = np.zeros((0, self.diffusion.horizon, 6))
+            job.selection = self._check(scene, job.cands, False)
+        chk, cands = job.selection, job.cands
+        best = chk.best_strict
+        cut = bool(clock.cut) and best < 0
+        t_full = 0.0
+        before = None
+        if full_check:  # every candidate, for pass rates (not part of the call's time)
+            t = time.perf_counter()
+            full = self._check(scene, cands, True)
+            if job.time_rejected:  # strictly valid, but their motions were rejected
+                strict = full.strict & ~(chk.checked & ~chk.strict)
+                order = selection_order(full.manip, full.jerk)
+                first = next((int(i) for i in order if strict[i]), -1)
+                full = dataclasses.replace(full, strict=strict, best_strict=first)
+            if not cut and (full.best_strict != best or full.best_paper != chk.best_paper):
+                raise AssertionError("early-exit selection differs from the exhaustive one")
+            chk = full
+            if call.refine and not job.fallback_used:
+                before = self._check(scene, job.unrefined, True) if job.refined else full
+            t_full = time.perf_counter() - t
+        sel = best if best >= 0 else chk.best_paper
+        traj = cands[best] if best >= 0 else None
+        rejected = cands[sel] if best < 0 and sel >= 0 else None
+        failure = ""
+        warnings = list(job.warnings)
+        clearance = float("nan")
+        with clock.stage("checks", [job.timing]):
+            if traj is not None:  # reported with the plan: part of the call's checks
+                dense = self.collision.densify(traj[None])[0]
+                clearance = path_clearance(self.collision, dense, scene.capsules)
+            else:
+                failure = self._failure(scene, chk, rejected)
+                if cut and chk.n == 0:
+                    failure = (
+                        f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
+                        "before any candidate was sampled"
+                    )
+                elif cut:
+                    failure = (
+                        f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
+                        f"with no strictly valid candidate yet; {failure}"
+                    )
+                if job.time_rejected:
+                    failure += (
+                        f"; {len(job.time_rejected)} strictly valid candidate(s) rejected by "
+                        f"the time law ({job.time_rejected[0]})"
+                    )
+                if job.fallback_failure:
+                    failure += f"; fallback: {job.fallback_failure}"
+        if cut:
+            warnings.append(f"deadline of {call.deadline_ms:.0f} ms reached in {clock.cut}")
+        if job.time_rejected and traj is not None:
+            warnings.append(
+                f"{len(job.time_rejected)} strictly valid candidate(s) before this one were "
+                f"rejected by the time law ({job.time_rejected[0]})"
+            )
+        timing = dict(job.timing)
+        timing["checks_full"] = 1e3 * t_full
+        return PlanResult(
+            scene_id=scene.scene_id,
+            trajectory=traj,
+            dt=self.dt,
+            success=bool(chk.best_paper >= 0),
+            success_strict=bool(best >= 0),
+            position_error_m=float(chk.pos_err[sel]) if sel >= 0 else float("nan"),
+            orientation_error_deg=math.degrees(float(chk.ang_err[sel]))
+            if sel >= 0
+            else float("nan"),
+            min_clearance_m=clearance,
+            manipulability=float(chk.manip[sel]) if sel >= 0 else float("nan"),
+            n_valid_candidates=int(chk.strict.sum()),
+            timing_ms=timing,
+            fallback_used=job.fallback_used,
+            sampler="rrtconnect" if job.fallback_used else call.sampler,
+            q_goal=job.q_goal,
+            selection=chk,
+            selection_unrefined=before,
+            warnings=warnings,
+            rejected_trajectory=rejected,
+            failure=failure,
+            motion=job.motion if traj is not None else None,
+            candidates=cands if full_check else None,
+        )
+
+    def _failed(self, scene: Scene, sampler: str, warnings: list[str]) -> PlanResult:
+        nan = float("nan")
+        return PlanResult(
+            scene.scene_id,
+            None,
+            self.dt,
+            False,
+            False,
+            nan,
+            nan,
+            nan,
+            nan,
+            0,
+            {"total": 0.0},
+            False,
+            sampler,
+            None,
+            None,
+            None,
+            warnings,
+        )
+
+    def _failure(self, scene: Scene, chk: Selection, rejected: np.ndarray | None) -> str:
+        """Why no candidate passes: the check that fails the best paper-criterion one (on
+        the meshes, with the pair), or the closest miss of the goal."""
+        if rejected is None:
+            k = int(np.argmin(chk.pos_err)) if chk.n else -1
+            miss = (
+                f" (closest {1e2 * chk.pos_err[k]:.1f} cm / "
+                f"{math.degrees(float(chk.ang_err[k])):.1f} deg)"
+                if k >= 0
+                else ""
+            )
+            return (
+                f"no candidate ends within {1e2 * self.eval_cfg.position_tol:.0f} cm / "
+                f"{self.eval_cfg.orientation_tol_deg:.0f} deg of the goal{miss}"
+            )
+        r = int(self.collision.trajectories_verdict(rejected[None], scene.capsules)[0])
+        what = REASONS[r] if r >= 0 else "the start or limits"
+        dense = self.collision.densify(rejected[None])[0]
+        v = self.collision.exact.check(dense, scene.capsules)
+        bad = np.nonzero(v.reason >= 0)[0]
+        where = ""
+        if len(bad):
+            m = int(bad[0])
+            pair = v.closest[m].partition("|")[2]  # name the check of the pair it names
+            if pair:
+                what = "floor" if pair == "table" else REASONS[1 if pair[:4] == "obst" else 2]
+            where = (
+                f": {v.closest[m]} at {1e3 * v.distance[m]:.1f} mm, "
+                f"{100.0 * m / max(len(dense) - 1, 1):.0f} % along the path"
+            )
+        return (
+            f"no candidate passes the strict check (of {chk.n}); the best by the paper "
+            f"criterion fails on {what}{where}"
+        )
+
+    def _fix_ends(self, cands: np.ndarray, scene: Scene, q_goal: np.ndarray) -> np.ndarray:
+        """Bit-exact start (and inpainted goal) on candidates ``[n, T, 6]``, in place (the
+        samplers work in float32)."""
+        cands[:, 0] = scene.q_start
+        if self.diffusion.inpaint_goal:
+            cands[:, -1] = q_goal
+        return cands
+
+    def _check(
+        self,
+        scene: Scene,
+        cands: np.ndarray,
+        full: bool,
+        known_invalid: np.ndarray | None = None,
+        stop=None,
+    ) -> Selection:
+        return check_and_select(
+            self.collision,
+            scene.q_start,
+            scene.goal_position,
+            scene.goal_rotation,
+            scene.capsules,
+            cands,
+            self.eval_cfg,
+            self.dt,
+            full=full,
+            known_invalid=known_invalid,
+            stop=stop,
+        )
