@@ -19,8 +19,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
-import platform
 import shlex
 import sys
 import time
@@ -30,6 +28,7 @@ from typing import Any
 import torch
 import yaml
 
+from harness import machine_specs
 from hatraj.core.config import load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.evaluation.evaluate import load_test_scenes, run_learned, summarize
@@ -179,7 +178,7 @@ def main() -> None:
         summary = summarize(rows)
         results.append({"row": name, "checkpoint": ckpt, "overrides": over, "summary": summary})
         print(name, {k: summary.get(k) for k, _, _ in COLUMNS}, flush=True)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    machine = f"{machine_specs()}, torch {torch.__version__}, CPU"
     cmd = " ".join(shlex.quote(a) for a in [sys.executable.split("/")[-1], *sys.argv])
     lines = [
         "# Inference ablation of the learned planner",

@@ -5,13 +5,12 @@ Usage: python benchmarks/bench_collision.py   (single process, one core's worth 
 
 from __future__ import annotations
 
-import os
-import platform
 import time
 
 import numpy as np
 import torch
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.data.scene import sample_human
 from hatraj.robot.collision import interpolate_segment
@@ -40,7 +39,7 @@ def main() -> None:
     while not cm.is_valid(q, obs):  # a valid start: segments checked to the end
         q = rng.uniform(-np.pi, np.pi, 6)
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"machine: {machine_specs()}, "
         f"torch threads 1, obstacles {len(obs)}, robot capsules {len(cm.caps.names)}, "
         f"self pairs {len(cm.caps.self_pairs)}"
     )

@@ -9,10 +9,10 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
 import tempfile
 import time
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.data.generate import run_generate
 
@@ -39,7 +39,7 @@ def main() -> None:
     print(json.dumps(rep, indent=1, sort_keys=True))
     cores = min(rep["workers"], os.cpu_count() or 1)
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; "
+        f"machine: {machine_specs()}; "
         f"workers {rep['workers']}\n"
         f"stored trajectories: {rep['trajectories']} in {wall:.1f} s wall "
         f"-> {rep['trajectories'] / wall / cores:.2f} per core-second (wall x cores), "

@@ -23,13 +23,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.data.dataset import read_table, trajectories
 from hatraj.data.scene import sample_human
@@ -141,7 +140,7 @@ def main() -> None:
     mesh = cm.exact
     tol = cm.cfg.clearance
     print(
-        f"machine: {platform.machine()}, {os.cpu_count()} cores; capsules per link "
+        f"machine: {machine_specs()}; capsules per link "
         f"{cm.cfg.capsules_per_link}, padding {cm.cfg.capsule_padding} m, clearance {tol} m"
     )
     tool_cover_report(cm, params, 20, max(args.tool_configs // 20, 1))

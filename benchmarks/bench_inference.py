@@ -11,13 +11,12 @@ from __future__ import annotations
 
 import argparse
 import copy
-import os
-import platform
 import time
 
 import numpy as np
 import torch
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.data.scene import Scene, sample_human
 from hatraj.learning.consistency import ConsistencyModel, consistency_distillation_loss
@@ -89,7 +88,7 @@ def main() -> None:
                 scenes.append(sc)
     n = params["evaluate"]["n_candidates"]
     print(
-        f"machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, "
+        f"machine: {machine_specs()}, "
         f"torch {torch.__version__}, device {dev}"
         + (f" ({torch.cuda.get_device_name(dev)})" if dev.type == "cuda" else "")
         + f", threads {torch.get_num_threads()}, U-Net parameters "

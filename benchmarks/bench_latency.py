@@ -27,14 +27,13 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import platform
 import time
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.generate import draw_scenes
@@ -294,7 +293,7 @@ def main() -> None:
                 flush=True,
             )
     report = {
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU torch "
+        "machine": f"{machine_specs()}, CPU torch "
         f"{torch.__version__}, {torch.get_num_threads()} threads",
         "checkpoint": args.checkpoint,
         "deadline_ms": params.planner.deadline_ms,

@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -29,6 +27,7 @@ from typing import Any
 import numpy as np
 import torch
 
+from harness import machine_specs
 from hatraj.core.io import write_json_atomic, write_text_atomic
 
 INPUTS = ("x", "k", "q_start", "goal9", "obstacles", "mask", "q_goal")
@@ -172,7 +171,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
 
     report = {
         "command": "python benchmarks/bench_network.py" + (" " + " ".join(argv) if argv else ""),
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU, torch "
+        "machine": f"{machine_specs()}, CPU, torch "
         f"{torch.__version__}, {torch.get_num_threads()} threads, onnxruntime "
         f"{onnxruntime.__version__}",
         "rows": rows,

@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import platform
 import time
 
 import numpy as np
 
+from harness import machine_specs
 from hatraj.core.config import ExecutionConfig, check_params, load_params
 from hatraj.core.io import write_text_atomic
 from hatraj.data.dataset import read_table, trajectories
@@ -91,7 +90,7 @@ def main() -> None:
     table = read_table(args.split)
     paths = trajectories(table)[: args.n]
     caps = [np.asarray(c, float).reshape(-1, 7) for c in table.column("capsules").to_pylist()]
-    print(f"machine: {platform.machine()}, {os.cpu_count()} cores; {len(paths)} paths")
+    print(f"machine: {machine_specs()}; {len(paths)} paths")
     time_law(paths[0], p.execution)  # imports and first-call setup
     lines = []
     for grid in (int(g) for g in args.grids.split(",")):
@@ -150,7 +149,7 @@ def main() -> None:
     head = (
         "# The time law: TOPP-RA settings, the separation bound, Ruckig "
         "(`benchmarks/bench_time_law.py`)\n\n"
-        f"{len(paths)} test-split paths, machine {platform.machine()}, {os.cpu_count()} cores."
+        f"{len(paths)} test-split paths, machine {machine_specs()}."
         f" Rerun: `python benchmarks/bench_time_law.py --split {args.split} --n {args.n}`\n\n"
     )
     write_text_atomic(head + "".join(f"- {ln}\n" for ln in lines), "reports/time_law.md")

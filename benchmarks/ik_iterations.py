@@ -15,12 +15,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import platform
 import time
 
 import numpy as np
 
+from harness import machine_specs
 from hatraj.core.config import IKConfig, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.generate import draw_scenes
@@ -121,7 +120,7 @@ def main() -> None:
                 "budgets": rows,
             }
         )
-    machine = f"{platform.machine()}, {os.cpu_count()} cores"
+    machine = f"{machine_specs()}"
     cmd = (
         "python benchmarks/ik_iterations.py "
         + " ".join(f"--scenes {p} --n {n}" for p, n in zip(args.scenes, args.n))

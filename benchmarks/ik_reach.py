@@ -12,12 +12,11 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
-import platform
 import time
 
 import numpy as np
 
+from harness import machine_specs
 from hatraj.core.config import IKConfig, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.scene import sample_human
@@ -83,7 +82,7 @@ def main() -> None:
         row = {"set": spec or "params.yaml", **run(collision, goals, cfg, args.seed)}
         rows.append(row)
         print(row, flush=True)
-    machine = f"{platform.machine()} CPU, {os.cpu_count()} cores"
+    machine = f"{machine_specs()}"
     write_json_atomic(
         {"n_goals": len(goals), "machine": machine, "rows": rows}, f"{args.out}.json"
     )

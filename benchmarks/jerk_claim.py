@@ -18,8 +18,6 @@ Run it alone: timings share the cores.
 from __future__ import annotations
 
 import argparse
-import os
-import platform
 import shlex
 import sys
 from pathlib import Path
@@ -34,6 +32,7 @@ from hatraj.planner.planner import Planner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from ablation import add_row_arguments, planned_rows
+from harness import machine_specs
 
 STANDARD_ROWS = (
     "default=",
@@ -85,7 +84,7 @@ def main() -> None:
             out[f"smoother_pct_{key}"] = smoother_share(rows, "jerk", "nojerk", key)
         results.append(out)
         print(name, out, flush=True)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    machine = f"{machine_specs()}, torch {torch.__version__}, CPU"
     cmd = " ".join(shlex.quote(a) for a in ["python", *sys.argv])
     f = "{:.3g}".format
     lines = [

@@ -18,8 +18,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
-import platform
 import shlex
 import sys
 from pathlib import Path
@@ -29,6 +27,7 @@ import numpy as np
 import torch
 import yaml
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.metrics import ee_jerk_ms, joint_jerk_ms
@@ -145,7 +144,7 @@ def main() -> None:
         old = json.loads(out.with_suffix(".json").read_text())
         results = old["rows"] + results
         cmds = old["commands"]
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    machine = f"{machine_specs()}, torch {torch.__version__}, CPU"
     cmds.append(" ".join(shlex.quote(a) for a in [sys.executable.split("/")[-1], *sys.argv]))
     lines = [
         "# Jerk weight of the diffusion teacher",

@@ -21,8 +21,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
-import platform
 import shlex
 import shutil
 import sys
@@ -33,6 +31,7 @@ from typing import Any
 import pyarrow.parquet as pq
 import torch
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.evaluation.evaluate import load_test_scenes, run_learned, summarize
@@ -96,7 +95,7 @@ def main() -> None:
     base = load_params()
     reuse = {parse_row(r.split("=", 1)[0]): r.split("=", 1)[1] for r in args.reuse}
     scenes = load_test_scenes(Path(args.splits) / "test.parquet", args.scenes)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    machine = f"{machine_specs()}, torch {torch.__version__}, CPU"
     cmd = " ".join(shlex.quote(a) for a in [sys.executable.split("/")[-1], *sys.argv])
     out = Path(args.out)
     done_path = out.with_suffix(".json")

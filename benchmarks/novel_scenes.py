@@ -17,8 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import subprocess
 import sys
 import tempfile
@@ -26,6 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.ompl_planning import seed_ompl
@@ -176,7 +175,7 @@ def main() -> None:
         "rrtconnect_success_strict_hard": _pct([base[k]["rrtconnect_ok"] for k in hard]),
         "line_success_strict": _pct([b["line_ok"] for b in base.values()]),
         "runs": summaries,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores, CPU",
+        "machine": f"{machine_specs()}, CPU",
     }
     out = Path(args.out)
     write_json_atomic({**summary, "per_scene": per_scene}, out.with_suffix(".json"))

@@ -38,8 +38,6 @@ import argparse
 import copy
 import json
 import math
-import os
-import platform
 import shlex
 import sys
 import time
@@ -52,6 +50,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import yaml
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params, paper_formulation
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.generate import run_generate
@@ -370,7 +369,7 @@ def main(argv: Sequence[str] | None = None) -> dict[str, Any]:
     scenes = load_test_scenes(splits / "test.parquet", args.scenes)
     given = list(argv) if argv is not None else sys.argv[1:]
     cmd = shlex.join(["python", "benchmarks/paper_faithful_curve.py", *given])
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, CPU"
+    machine = f"{machine_specs()}, CPU"
     out = Path(args.out)
     rows: list[dict[str, Any]] = []
     for n in (int(v) for v in args.sizes.split(",")):

@@ -16,8 +16,6 @@ from __future__ import annotations
 import argparse
 import copy
 import json
-import os
-import platform
 import shlex
 import sys
 import time
@@ -26,6 +24,7 @@ from typing import Any
 
 import numpy as np
 
+from harness import machine_specs
 from hatraj.core.config import check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.metrics import joint_jerk_ms
@@ -136,7 +135,7 @@ def main() -> None:
             row["control"] = _control(params, scenes, dt)
             print(setting, "control", row["control"], flush=True)
         rows.append(row)
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, CPU"
+    machine = f"{machine_specs()}, CPU"
     commands.append("python benchmarks/refine_basis.py " + shlex.join(sys.argv[1:]))
     write_json_atomic({"machine": machine, "commands": commands, "rows": rows}, prev)
     lines = [

@@ -25,8 +25,6 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
-import platform
 import re
 import subprocess
 import sys
@@ -36,6 +34,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from harness import machine_specs
 from hatraj.core.config import apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.families import FAMILIES, draw_family
@@ -236,7 +235,7 @@ def main() -> None:
     finally:
         if spinner is not None:
             spinner.kill()
-    machine = f"{platform.machine()}, {os.cpu_count()} cores, torch {torch.__version__}, CPU"
+    machine = f"{machine_specs()}, torch {torch.__version__}, CPU"
     cmd = (
         f"python benchmarks/shifted_scenes.py --n {args.n} --seed {args.seed} --families "
         f"{args.families} --checkpoint {args.checkpoint}"

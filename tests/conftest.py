@@ -84,7 +84,12 @@ def rng() -> np.random.Generator:
 
 
 def load_benchmark(name: str):
-    """The script ``benchmarks/<name>.py`` as a module (benchmarks are not a package)."""
+    """The script ``benchmarks/<name>.py`` as a module (benchmarks are not a package; its
+    folder goes on ``sys.path``, as when the script runs, for ``benchmarks/harness.py``)."""
+    import sys
+
+    if str(ROOT / "benchmarks") not in sys.path:
+        sys.path.insert(0, str(ROOT / "benchmarks"))
     spec = importlib.util.spec_from_file_location(name, ROOT / "benchmarks" / f"{name}.py")
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
