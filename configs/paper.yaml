@@ -271,6 +271,16 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
                                 #   a start inside the clearance margin before the fallback
   escape_directions: 16         #   plans (the cost's descent first, then this many random)
 
+monitor:                        # online speed and separation monitoring (ISO/TS 15066) of an
+                                #   executing motion: a speed override in [0, 1] per controller
+                                #   tick (hatraj.execution.monitor; T_r, T_s, C, Z: execution)
+  tracked: true                 # the human's speed toward the robot from the tracked capsules;
+                                #   false = execution.human_speed always (ISO 13855 worst case)
+  velocity_filter_s: 0.05       # s: low-pass time constant of the tracked capsules' velocity
+  stop_override: 0.02           # below this the robot brakes to a protective stop
+  resume_override: 0.1          # a stopped robot resumes once the separation allows this much
+  resume_rate: 2.0              # 1/s: the override's largest rise (falls: the joint limits)
+
 moving:                         # moving humans (hatraj scenes --moving, the follow stage)
   rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach
   rest_shoulder_abduction_deg: [5.0, 15.0]

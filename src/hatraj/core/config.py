@@ -41,6 +41,7 @@ from hatraj.core.sections_planning import (
     EvaluateConfig,
     ExecutionConfig,
     FollowConfig,
+    MonitorConfig,
     PlannerConfig,
     RefineConfig,
     SmoothingConfig,
@@ -61,6 +62,7 @@ __all__ = [
     "IKConfig",
     "JerkConfig",
     "ModelConfig",
+    "MonitorConfig",
     "Params",
     "PlannerConfig",
     "RefineConfig",
@@ -121,6 +123,7 @@ class Params:
     viewer: ViewerConfig
     execution: ExecutionConfig
     planner: PlannerConfig
+    monitor: MonitorConfig
     moving: MovingConfig
     follow: FollowConfig
 

@@ -12,6 +12,7 @@ __all__ = [
     "EvaluateConfig",
     "ExecutionConfig",
     "FollowConfig",
+    "MonitorConfig",
     "PlannerConfig",
     "RefineConfig",
     "SmoothingConfig",
@@ -238,6 +239,29 @@ class PlannerConfig:
             "must be in [0, 1)",
         )
         _require(self.threads >= 0, f"{name}.threads", "must be >= 0 (0 = torch's default)")
+
+
+@dataclasses.dataclass(frozen=True)
+class MonitorConfig:
+    """``monitor:`` online speed and separation monitoring (ISO/TS 15066) of an executing
+    motion from the tracked human: a speed override in [0, 1] at the controller rate
+    (:mod:`hatraj.execution.monitor`; ``T_r``, ``T_s``, ``C``, ``Z`` and the joint limits are
+    ``execution``'s)."""
+
+    tracked: bool  # the human's directed speed from the tracked capsules (False: worst case)
+    velocity_filter_s: float  # s, time constant of the low-pass on the tracked velocities
+    stop_override: float  # below this the robot brakes to a protective stop
+    resume_override: float  # a stopped robot resumes once the separation allows this much
+    resume_rate: float  # 1/s, the override's largest rise per second
+
+    def check(self, name: str) -> None:
+        _require(self.velocity_filter_s >= 0, f"{name}.velocity_filter_s", "must be >= 0 (s)")
+        _require(
+            0 <= self.stop_override < self.resume_override <= 1,
+            f"{name}.stop_override",
+            "and resume_override must satisfy 0 <= stop_override < resume_override <= 1",
+        )
+        _require(self.resume_rate > 0, f"{name}.resume_rate", "must be > 0 (1/s)")
 
 
 @dataclasses.dataclass(frozen=True)

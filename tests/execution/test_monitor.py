@@ -1,0 +1,111 @@
+"""Online speed and separation monitoring: a person still at 1 m leaves full speed, a person
+walking at the robot stops it before the protective distance is crossed, a hand held still
+beyond the goal lets it arrive slowing; scaling keeps the path and the limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hatraj.core.config import ExecutionConfig, MonitorConfig, from_params
+from hatraj.execution.monitor import SeparationMonitor, play_monitored
+from hatraj.execution.time_law import Motion
+from hatraj.robot.kinematics import forward_kinematics
+
+Q0 = np.array([0.0, -1.57, 1.2, -1.2, -1.57, 0.0])
+
+
+def _motion(q0, q1, duration: float, rate: float = 125.0) -> Motion:
+    """A minimum-jerk joint motion q0 -> q1 (rest to rest) sampled at ``rate``."""
+    t = np.arange(0.0, duration + 1e-9, 1.0 / rate)
+    x = t / duration
+    p = 10 * x**3 - 15 * x**4 + 6 * x**5
+    v = (30 * x**2 - 60 * x**3 + 30 * x**4) / duration
+    a = (60 * x - 180 * x**2 + 120 * x**3) / duration**2
+    dq = np.asarray(q1) - np.asarray(q0)
+    return Motion(t, q0 + p[:, None] * dq, v[:, None] * dq, a[:, None] * dq, {}, rate, 1.0, False)
+
+
+@pytest.fixture()
+def setup(params, collision):
+    ex = from_params(ExecutionConfig, params["execution"], "execution")
+    cfg = from_params(MonitorConfig, params["monitor"], "monitor")
+    return ex, cfg, SeparationMonitor(collision, ex, cfg)
+
+
+def _torso(x: float, y: float = 0.0) -> np.ndarray:
+    return np.array([[x, y, 0.0, x, y, 0.6, 0.15]])
+
+
+def _within_limits(out, ex, rate):
+    q = out["positions"]
+    v = np.diff(q, axis=0) * rate
+    a = np.diff(v, axis=0) * rate
+    j = np.diff(a, axis=0) * rate
+    assert np.all(np.abs(v) <= np.asarray(ex.velocity_limits) * 1.001)
+    assert np.all(np.abs(a) <= np.asarray(ex.acceleration_limits) * 1.05)
+    assert np.all(np.abs(j) <= np.asarray(ex.jerk_limits) * 1.1)
+
+
+def test_a_person_still_at_1_m_leaves_full_speed(setup):
+    _, _, mon = setup
+    m = _motion(Q0, Q0 + [1.2, 0.2, -0.3, 0, 0, 0], 2.0)
+    out, ticks = play_monitored(m, lambda t: _torso(-1.0, 0.6), mon, 10.0)
+    assert all(t.s == 1.0 for t in ticks)
+    np.testing.assert_allclose(out["positions"], m.positions, atol=1e-12)
+    np.testing.assert_allclose(out["velocities"], m.velocities, atol=1e-12)
+    assert min(t.separation - t.protective for t in ticks) > 0
+
+
+def test_a_person_walking_at_the_robot_stops_it_first(setup, params):
+    ex, _, mon = setup
+    m = _motion(Q0, Q0 + [1.5, 0.3, -0.4, 0.2, 0, 0], 3.0)
+
+    def walker(t):  # from 2.5 m at 1.6 m/s straight at the base, then standing at 0.45 m
+        return _torso(max(2.5 - 1.6 * t, 0.45))
+
+    out, ticks = play_monitored(m, walker, mon, 8.0)
+    speed = np.linalg.norm(out["velocities"], axis=1)
+    stops = [i for i, t in enumerate(ticks) if t.stop]
+    assert stops, "the walker comes within the protective distance: a protective stop"
+    first = stops[0]
+    # until the stop: the separation at least the protective distance at the executed speed
+    assert all(t.separation >= t.protective - 1e-9 for t in ticks[:first])
+    # the stop: at rest within the stopping time T_s, before the person arrives
+    rest = next(i for i in range(first, len(ticks)) if speed[i] < 1e-6)
+    assert (rest - first) / m.rate_hz <= ex.stopping_time
+    assert ticks[rest].separation >= ex.intrusion + ex.uncertainty
+    assert out["tau"][-1] < m.duration  # held while the person stands there
+    _within_limits(out, ex, m.rate_hz)
+    # the path is kept: every executed position lies on the planned one
+    dense = np.linspace(0, m.duration, 20001)
+    from hatraj.execution.monitor import _hermite
+
+    path = np.array([_hermite(m, x)[0] for x in dense])
+    gap = np.min(np.linalg.norm(out["positions"][:, None] - path[None, ::20], axis=-1), axis=1)
+    assert gap.max() < 2e-3
+
+
+def test_a_hand_held_still_beyond_the_goal_lets_it_arrive_slowing(setup, collision):
+    ex, _, mon = setup
+    q1 = Q0 + np.array([0.6, 0.35, -0.5, 0.1, 0.0, 0.0])
+    m = _motion(Q0, q1, 1.5)
+    fk = forward_kinematics(collision.chain, q1)
+    u = fk.ee_rot[:, 2]  # the hand 10 cm beyond the goal along the tool, the forearm behind
+    hand = np.array([[*(fk.ee_pos + 0.1 * u), *(fk.ee_pos + 0.35 * u), 0.045]])
+    out, ticks = play_monitored(m, lambda t: hand, mon, 20.0)
+    assert out["tau"][-1] == pytest.approx(m.duration)  # arrived
+    assert min(t.s for t in ticks) < 0.999  # slowed near the hand
+    assert all(t.separation >= t.protective - 1e-9 for t in ticks)
+    assert out["time_from_start"][-1] > m.duration
+    _within_limits(out, ex, m.rate_hz)
+
+
+def test_untracked_assumes_the_worst_case_speed(setup, params, collision):
+    ex, _, _ = setup
+    worst = SeparationMonitor(
+        collision, ex, from_params(MonitorConfig, {**params["monitor"], "tracked": False}, "m")
+    )
+    m = _motion(Q0, Q0 + [1.2, 0.2, -0.3, 0, 0, 0], 2.0)
+    _, ticks = play_monitored(m, lambda t: _torso(-1.0, 0.6), worst, 30.0)
+    assert min(t.s for t in ticks) < 1.0 and all(t.v_human == ex.human_speed for t in ticks)
