@@ -6,7 +6,9 @@ Scene JSON (the planner's input format, see README)::
      "goal_position": [3 floats, m], "goal_rotation": [[3 floats] x 3],
      "capsules": [{"name": "torso", "p1": [3], "p2": [3], "radius": 0.15}, ...]}
 
-A moving scene adds ``"human_motion"`` and/or ``"goal_motion"`` (keyframes,
+The human may instead be ``"human_keypoints"``: a body tracker's keypoints, fitted to
+capsules (:mod:`hatraj.data.keypoints`). A moving scene adds ``"human_motion"`` and/or
+``"goal_motion"`` (keyframes,
 :mod:`hatraj.data.human_motion`); its ``capsules`` / ``goal_*`` are then the scene at
 t = 0 (optional; when given they must equal the motion there).
 
@@ -27,6 +29,7 @@ import numpy as np
 
 from hatraj.core.config import SceneConfig
 from hatraj.data.human_motion import GoalMotion, HumanMotion
+from hatraj.data.keypoints import KeypointError, parse_keypoints
 from hatraj.robot.ur5 import DOF, JOINT_LIMITS
 
 __all__ = [
@@ -265,7 +268,22 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
         )
     human = _human_motion(d["human_motion"], where) if "human_motion" in d else None
     goal = _goal_motion(d["goal_motion"], where) if "goal_motion" in d else None
-    if human is not None and "capsules" not in d:
+    if "human_keypoints" in d:  # the human as a body tracker sees it (data/keypoints.py)
+        if "capsules" in d or "human_motion" in d:
+            raise SceneError(
+                f"{where}: give the human once: 'human_keypoints', or 'capsules' / 'human_motion'"
+            )
+        try:
+            t, frames, names = parse_keypoints(d["human_keypoints"], where)
+        except KeypointError as exc:
+            raise SceneError(str(exc)) from None
+        if t is None:
+            caps = frames[0]
+        else:
+            t = _times({"t": t.tolist()}, f"{where}: human_keypoints")
+            human = HumanMotion(t, frames, tuple(names))
+            caps = human.at(0.0)
+    elif human is not None and "capsules" not in d:
         caps, names = human.at(0.0), list(human.names)
     else:
         caps, names = _capsule_list(d.get("capsules"), f"{where}: capsules", "capsules")
