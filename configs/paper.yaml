@@ -291,6 +291,22 @@ moving:                         # moving humans (hatraj scenes --moving, the fol
   arm_fit_tol: 0.001            # m: the arm must put the hand on the straight path this well
   max_tries: 200                # draws per moving scene before giving up
 
+observation:                    # the body tracker between the true human and the planner
+                                #   (hatraj follow --observe; hatraj.data.observer); contacts
+                                #   and success are judged against the true human
+  rate_hz: 30.0                 # frames per second
+  latency_s: 0.1                # s from a frame's capture to its delivery
+  noise_m: 0.02                 # keypoint position noise, std per axis
+  dropout: 0.05                 # probability that a frame never arrives
+  occluded_capsules: [forearm]  # the occlusion spans hide these capsules' keypoints
+  occlusion_spans: []           # [[start, end], ...] s
+  filter: kalman                # kalman: constant velocity, predicted to the planner's
+                                #   instant | none: the latest frame as it is
+  process_accel: 1.0            # m/s^2: the constant-velocity model's acceleration noise
+  inflate_sigma: 2.0            # capsules grown by this many position stds (Z_d)
+  stale_s: 0.3                  # no new frame for this long: the robot brakes
+  seed: 11
+
 follow:                         # closed-loop replanning (Planner.replan, hatraj follow)
   rate_hz: 10.0                 # replans per second; a new motion takes over one period later
   deadline_ms: 80.0             # each replan's planner deadline

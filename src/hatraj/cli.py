@@ -100,7 +100,12 @@ def _follow(args: argparse.Namespace) -> int:
         except SceneError as exc:
             err(str(exc))
             return 2
-        row = {**follow_scene(planner, s, args.method), "checkpoint": str(args.checkpoint)}
+        observe = planner.params.observation if args.observe else None
+        row = {
+            **follow_scene(planner, s, args.method, observe=observe),
+            "checkpoint": str(args.checkpoint),
+            "observed": bool(args.observe),
+        }
         rows.append(row)
         print(
             f"hatraj follow: {s.scene_id}: {'ok' if row['success'] else 'FAILED'} "
@@ -213,6 +218,12 @@ def main(argv: list[str] | None = None) -> int:
         default="replan",
         help="replan (the product), plan_once (plan at t = 0, run blindly), rrtconnect "
         "(RRTConnect from scratch every cycle)",
+    )
+    f.add_argument(
+        "--observe",
+        action="store_true",
+        help="the planner sees the human through a simulated body tracker (observation:); "
+        "contacts and success are judged against the true human",
     )
     f.add_argument("--device", default="auto")
     add_params(f, "the checkpoint's own")

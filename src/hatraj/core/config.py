@@ -24,6 +24,7 @@ from hatraj.core.sections_data import (
     GenerateConfig,
     IKConfig,
     MovingConfig,
+    ObservationConfig,
     RobotConfig,
     SceneConfig,
     SplitConfig,
@@ -125,6 +126,7 @@ class Params:
     planner: PlannerConfig
     monitor: MonitorConfig
     moving: MovingConfig
+    observation: ObservationConfig
     follow: FollowConfig
 
     def section(self, name: str) -> dict[str, Any]:

@@ -14,6 +14,7 @@ __all__ = [
     "GenerateConfig",
     "IKConfig",
     "MovingConfig",
+    "ObservationConfig",
     "RobotConfig",
     "SceneConfig",
     "SplitConfig",
@@ -278,3 +279,31 @@ class MovingConfig:
         _require(self.keyframes >= 2, f"{name}.keyframes", "must be >= 2")
         _require(self.arm_fit_tol > 0, f"{name}.arm_fit_tol", "must be > 0 (m)")
         _require(self.max_tries >= 1, f"{name}.max_tries", "must be >= 1")
+
+
+@dataclasses.dataclass(frozen=True)
+class ObservationConfig:
+    """``observation:`` the body tracker between the true human and the planner
+    (``hatraj follow --observe``, :mod:`hatraj.data.observer`)."""
+
+    rate_hz: float  # frames per second
+    latency_s: float  # s from a frame's capture to its delivery
+    noise_m: float  # m, keypoint position noise (std per axis)
+    dropout: float  # probability that a frame never arrives
+    occluded_capsules: tuple[str, ...]  # capsules whose keypoints the occlusion spans hide
+    occlusion_spans: tuple[tuple[float, float], ...]  # [start, end] s of each occlusion
+    filter: str  # kalman (constant velocity, predicted to the planner's instant) | none
+    process_accel: float  # m/s^2, the constant-velocity model's acceleration noise
+    inflate_sigma: float  # capsules grown by this many position stds (the Z_d term)
+    stale_s: float  # s without a new frame after which the robot brakes
+    seed: int
+
+    def check(self, name: str) -> None:
+        _require(self.rate_hz > 0, f"{name}.rate_hz", "must be > 0 (Hz)")
+        for key in ("latency_s", "noise_m", "process_accel", "inflate_sigma"):
+            _require(getattr(self, key) >= 0, f"{name}.{key}", "must be >= 0")
+        _require(0 <= self.dropout < 1, f"{name}.dropout", "must be in [0, 1)")
+        _require(self.filter in ("kalman", "none"), f"{name}.filter", "must be kalman or none")
+        _require(self.stale_s > 0, f"{name}.stale_s", "must be > 0 (s)")
+        for a, b in self.occlusion_spans:
+            _require(a <= b, f"{name}.occlusion_spans", f"must be [start, end], got {[a, b]}")

@@ -26,7 +26,8 @@ from typing import Any
 
 import numpy as np
 
-from hatraj.core.config import FollowConfig
+from hatraj.core.config import FollowConfig, ObservationConfig
+from hatraj.data.observer import Observer
 from hatraj.data.scene import Scene
 from hatraj.execution.junction import Commanded
 from hatraj.planner.planner import Planner
@@ -48,20 +49,26 @@ METHODS = ("replan", "plan_once", "rrtconnect")
 _AT_REST = 1e-3  # rad/s: the robot counts as at rest below this joint speed
 
 
-def _cycle(planner: Planner, scene, t, cmd, prev, cfg, method: str) -> Replan:
+def _cycle(planner: Planner, scene, t, cmd, prev, cfg, method: str, stale=False) -> Replan:
     if method == "rrtconnect":
-        return replan(planner, scene, t, cmd, prev, cfg, sampler="rrtconnect")
-    return replan(planner, scene, t, cmd, prev, cfg)
+        return replan(planner, scene, t, cmd, prev, cfg, sampler="rrtconnect", stale=stale)
+    return replan(planner, scene, t, cmd, prev, cfg, stale=stale)
 
 
 def follow_scene(
-    planner: Planner, scene: Scene, method: str = "replan", cfg: FollowConfig | None = None
+    planner: Planner,
+    scene: Scene,
+    method: str = "replan",
+    cfg: FollowConfig | None = None,
+    observe: ObservationConfig | None = None,
 ) -> dict[str, Any]:
     """Simulate ``scene`` closed loop with ``method`` (module doc): the JSON line of
     ``hatraj follow`` (``scene_id``, ``method``, ``success``, ``executed`` at the controller
     rate from the scene's t = 0: time, commanded positions, velocities, accelerations;
     ``replans``, ``warnings``) plus the metrics of
-    :func:`dynamic_check`."""
+    :func:`dynamic_check`. ``observe``: the planner sees the human through a simulated body
+    tracker (:class:`hatraj.data.observer.Observer`: noisy, late, dropped frames, filtered;
+    a stale track brakes); the metrics are still judged against the true human."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     cfg = cfg or planner.params.follow
@@ -74,6 +81,7 @@ def follow_scene(
     replans: list[dict[str, Any]] = []
     warnings: list[str] = []
     prev: Replan | None = None
+    observer = Observer(scene, observe, t_end + period) if observe is not None else None
     k = 0
     while True:
         t = k * period
@@ -81,7 +89,8 @@ def follow_scene(
         if i_s > n_end:
             break
         if method != "plan_once" or k == 0:
-            r = _cycle(planner, scene, t, cmd, prev, cfg, method)
+            seen, stale = (scene, False) if observer is None else observer.seen_scene(t, period)
+            r = _cycle(planner, seen, t, cmd, prev, cfg, method, stale)
             replans.append(
                 {"t": t, "ms": r.ms, "kept_previous": r.kept_previous, "action": r.action}
             )

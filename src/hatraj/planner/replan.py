@@ -127,12 +127,14 @@ def replan(
     previous: Replan | None = None,
     cfg: FollowConfig | None = None,
     sampler: str = "consistency",
+    stale: bool = False,
 ) -> Replan:
     """One replan (module doc) at observation time ``t`` (s) of the moving ``scene``;
     ``commanded``: the motion being executed (e.g. ``Commanded.at_rest(q_start, 0, rate)``
     first, then each replan's ``commanded``), ``previous``: the last replan (its path is
     the warm start); ``sampler="rrtconnect"``: the classical planner from scratch (no warm
-    start) in the same loop."""
+    start) in the same loop; ``stale``: the human's track is stale (no recent frame from the
+    body tracker): brake along the executing path."""
     tic = time.perf_counter()
     cfg = cfg or planner.params.follow
     rate = commanded.rate_hz
@@ -166,6 +168,12 @@ def replan(
         miss = 0 if action in ("keep", "plan") else misses + 1
         return Replan(t, i_s, cmd, path, q_goal, action, ms, failure, plan, obs, miss, used)
 
+    if stale:  # nothing recent is known of the person: stop along the path
+        for b in cfg.brake_s:
+            cmd = brake(commanded, i_s, b)
+            if within_limits(a_before, cmd, planner.exec_cfg):
+                break
+        return done(cmd, None, None, "brake", "the human's track is stale (no recent frame)")
     prev_path = previous.path if previous is not None else None
     prev_goal = previous.q_goal if previous is not None else None
     if (
