@@ -165,6 +165,8 @@ class Verdicts:
         more than ``collision.resolution`` between consecutive configurations (the same
         subdivision count ``S`` for the whole batch, set by its largest step)."""
         trajs = np.asarray(trajs, dtype=float)
+        if trajs.shape[1] < 2 or trajs.shape[0] == 0:  # one configuration: nothing between
+            return trajs
         steps = np.abs(np.diff(trajs, axis=1)).max()
         n = max(1, math.ceil(float(steps) / self.cfg.resolution))
         s = (np.arange(n) / n)[None, None, :, None]
