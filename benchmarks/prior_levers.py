@@ -12,12 +12,15 @@ plus the extra parts; its validation split: the pipeline's. The ``jerk`` teacher
 
     python benchmarks/prior_levers.py --name all_data
     python benchmarks/prior_levers.py --name broad -S train.max_steps=3300 \\
-        --part "scene.extra_obstacles=2;generate.n_scenes=2000" --part "$(cat <<'EOF'
-    scene.torso_azimuth_deg=[-100,100];scene.torso_distance=[0.45,1.0];
-    scene.torso_bottom_height=[-0.45,0.1];scene.shoulder_flexion_deg=[-20,100];
-    scene.shoulder_abduction_deg=[0,60];scene.elbow_flexion_deg=[10,140];generate.n_scenes=2000
-    EOF
-    )"
+        -S distill.max_steps=1100 --part "scene.extra_obstacles=2;generate.n_scenes=2000" \\
+        --part "scene.torso_azimuth_deg=[-80,80];scene.torso_distance=[0.5,0.95];\\
+    scene.torso_bottom_height=[-0.3,0.1];scene.shoulder_flexion_deg=[-10,80];\\
+    scene.shoulder_abduction_deg=[0,45];scene.elbow_flexion_deg=[20,120];\\
+    generate.n_scenes=2000"
+
+(the broad ranges reach part of the ``wide`` / ``seated`` families': azimuth to +-80 deg of
+their +-100 deg, the pelvis to -0.3 m of their -0.25 to -0.45 m).
+Results: ``reports/levers/data_levers.md``.
 """
 
 from __future__ import annotations
