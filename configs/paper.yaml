@@ -303,7 +303,9 @@ observation:                    # the body tracker between the true human and th
   filter: kalman                # kalman: constant velocity, predicted to the planner's
                                 #   instant | none: the latest frame as it is
   process_accel: 1.0            # m/s^2: the constant-velocity model's acceleration noise
-  inflate_sigma: 2.0            # capsules grown by this many position stds (Z_d)
+  inflate_sigma: 0.0            # capsules grown by this many position stds (Z_d); 0: the
+                                #   estimate as it is (2 grew a hand past its goal 10 cm away:
+                                #   no handover, benchmarks/observed_follow.py)
   stale_s: 0.3                  # no new frame for this long: the robot brakes
   seed: 11
 

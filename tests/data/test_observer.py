@@ -62,9 +62,9 @@ def test_the_observer_is_seeded_and_the_filter_beats_the_raw_frame(cfg):
     kalman = _error(Observer(scene, cfg, 2.0), scene, times)
     raw = _error(Observer(scene, dataclasses.replace(cfg, filter="none"), 2.0), scene, times)
     assert kalman < raw  # the raw frame is 100 ms old: 6 cm behind a person at 0.6 m/s
-    est = Observer(scene, cfg, 2.0).estimate(0.8)
+    est = Observer(scene, dataclasses.replace(cfg, inflate_sigma=2.0), 2.0).estimate(0.8)
     assert est.velocity[0, 0] == pytest.approx(-0.6, abs=0.25) and not est.stale
-    assert np.all(est.capsules[:, 6] > CAPS[:, 6])  # grown by the uncertainty
+    np.testing.assert_allclose(est.capsules[:, 6], CAPS[:, 6] + 2.0 * est.std)  # Z_d
 
 
 def test_occluded_and_late_frames(cfg):
