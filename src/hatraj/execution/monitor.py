@@ -163,29 +163,25 @@ class SeparationMonitor:
         sp = float(protective_distance(v_h[k], v_r[k], ex))
         return s_max, float(d[k]), sp, float(v_h[k]), float(v_r[k])
 
+    @staticmethod
+    def _interval(a_lo: np.ndarray, a_hi: np.ndarray, qd: np.ndarray) -> tuple[float, float]:
+        """The ``s'`` with ``a_lo <= s' q' <= a_hi`` for every joint that moves."""
+        moving = np.abs(qd) > 1e-9
+        x1 = np.where(moving, a_lo / np.where(moving, qd, 1.0), -np.inf)
+        x2 = np.where(moving, a_hi / np.where(moving, qd, 1.0), np.inf)
+        return float(np.max(np.minimum(x1, x2))), float(np.min(np.maximum(x1, x2)))
+
     def _rate_bounds(self, qd: np.ndarray, qdd: np.ndarray) -> tuple[float, float]:
         """The override rates ``s'`` (1/s) keeping ``s^2 q'' + s' q'`` within the
-        acceleration limits and within one tick's jerk of the last commanded acceleration."""
-        lo, hi = -np.inf, np.inf
+        acceleration limits and within one tick's jerk of the last commanded acceleration
+        (the acceleration limits alone where the two disagree)."""
         base = self.s**2 * qdd
         prev = base + self.s_dot * qd if self._acc is None else self._acc
-        for a_lo, a_hi in (
-            (-self.acc_lim - base, self.acc_lim - base),
-            (prev - self.jerk_lim * self.dt - base, prev + self.jerk_lim * self.dt - base),
-        ):
-            moving = np.abs(qd) > 1e-9
-            x1 = np.where(moving, a_lo / np.where(moving, qd, 1.0), -np.inf)
-            x2 = np.where(moving, a_hi / np.where(moving, qd, 1.0), np.inf)
-            lo = max(lo, float(np.max(np.minimum(x1, x2))))
-            hi = min(hi, float(np.min(np.maximum(x1, x2))))
-        if lo > hi:  # jerk and acceleration disagree: the acceleration limits win
-            lo, hi = -np.inf, np.inf
-            a_lo, a_hi = -self.acc_lim - base, self.acc_lim - base
-            moving = np.abs(qd) > 1e-9
-            x1 = np.where(moving, a_lo / np.where(moving, qd, 1.0), -np.inf)
-            x2 = np.where(moving, a_hi / np.where(moving, qd, 1.0), np.inf)
-            lo, hi = float(np.max(np.minimum(x1, x2))), float(np.min(np.maximum(x1, x2)))
-        return lo, hi
+        acc = self._interval(-self.acc_lim - base, self.acc_lim - base, qd)
+        step = self.jerk_lim * self.dt
+        jerk = self._interval(prev - step - base, prev + step - base, qd)
+        lo, hi = max(acc[0], jerk[0]), min(acc[1], jerk[1])
+        return (lo, hi) if lo <= hi else acc
 
     def step(
         self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, human: np.ndarray | None
