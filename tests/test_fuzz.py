@@ -226,7 +226,8 @@ def test_a_strict_success_always_passes_the_planners_own_strict_check(
     q = res.trajectory
     np.testing.assert_array_equal(q[0], scene.q_start)
     assert (np.abs(q) <= np.pi).all()
-    assert collision.trajectory_reason(q, scene.capsules) == -1
+    # the one path verdict (a start inside the clearance margin may be left, never closed in)
+    assert collision.trajectories_verdict(q[None], scene.capsules)[0] == -1
     end = forward_kinematics(collision.chain, q[-1])
     assert np.linalg.norm(end.ee_pos - scene.goal_position) < p["evaluate"]["position_tol"]
     cos = (np.trace(end.ee_rot.T @ scene.goal_rotation) - 1) / 2
