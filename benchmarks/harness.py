@@ -1,6 +1,6 @@
 """What the benchmark scripts share, so that each script is its question: the machine line of
-a report, params with ``-S section.key=value`` overrides, new scenes drawn once and cached,
-Markdown tables, and a report written as Markdown + JSON (atomically).
+a report, params with ``-S section.key=value`` overrides, Markdown tables, and a report
+written as Markdown + JSON (atomically).
 
 Scripts run as ``python benchmarks/<name>.py`` (this folder is then on ``sys.path``)::
 
@@ -9,17 +9,16 @@ Scripts run as ``python benchmarks/<name>.py`` (this folder is then on ``sys.pat
 
 from __future__ import annotations
 
-import json
 import os
 import platform
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
 from hatraj.core.config import Params, apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 
-__all__ = ["cached_scenes", "machine_specs", "md_table", "params_with", "write_report"]
+__all__ = ["machine_specs", "md_table", "params_with", "write_report"]
 
 
 def machine_specs() -> str:
@@ -46,16 +45,3 @@ def write_report(stem: str | Path, lines: Sequence[str], record: dict[str, Any])
     stem = Path(stem)
     write_json_atomic(record, stem.with_suffix(".json"))
     write_text_atomic("\n".join(lines).rstrip("\n") + "\n", stem.with_suffix(".md"))
-
-
-def cached_scenes(path: str | Path, draw: Callable[[], list]) -> list:
-    """Scenes drawn once by ``draw()`` and kept as JSONL at ``path`` (a rerun on the same
-    seed plans the same scenes without drawing them again)."""
-    from hatraj.data.scene import load_scenes, scene_to_dict
-
-    path = Path(path)
-    if path.is_file():
-        return load_scenes(path)
-    scenes = draw()
-    write_text_atomic("".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes), path)
-    return scenes

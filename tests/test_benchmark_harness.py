@@ -1,5 +1,5 @@
-"""The benchmark scripts' shared harness: tables, reports, params with overrides, cached
-scenes; every script imports (its harness names resolve)."""
+"""The benchmark scripts' shared harness: tables, reports, params with overrides; every
+script takes its machine line from it."""
 
 from __future__ import annotations
 
@@ -26,21 +26,6 @@ def test_tables_reports_and_params(tmp_path):
     with pytest.raises(ConfigError, match=r"planner\.nope"):
         h.params_with(ROOT / "params.yaml", ["planner.nope=1"])
     assert "cores" in h.machine_specs()
-
-
-def test_cached_scenes_are_drawn_once(tmp_path, collision, scene_cfg):
-    from hatraj.data.generate import draw_scenes
-
-    h = load_benchmark("harness")
-    calls = []
-
-    def draw():
-        calls.append(1)
-        return draw_scenes(collision, scene_cfg, 2, 99)
-
-    a = h.cached_scenes(tmp_path / "s.jsonl", draw)
-    b = h.cached_scenes(tmp_path / "s.jsonl", draw)
-    assert len(calls) == 1 and [s.scene_id for s in a] == [s.scene_id for s in b]
 
 
 def test_every_benchmark_script_uses_the_harness_machine_line():

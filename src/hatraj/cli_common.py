@@ -37,23 +37,17 @@ def resolve_args_params(args: argparse.Namespace):
     given, else hatraj's packaged defaults; ``--params`` and ``-S`` over them. None after
     one clear error line."""
     from hatraj.core.config import ConfigError
-    from hatraj.core.sources import resolve_params
+    from hatraj.core.sources import checkpoint_params, resolve_params
     from hatraj.learning.ddpm import safe_load_checkpoint, stored_params
 
-    base = None
     try:
-        if args.checkpoint is not None:
-            if not Path(args.checkpoint).is_file():
-                err(f"{args.checkpoint}: checkpoint not found")
-                return None
-            base = stored_params(safe_load_checkpoint(args.checkpoint)["hyper_parameters"])
-            if base is None and args.params is None:
-                err(
-                    f"{args.checkpoint}: this checkpoint carries no params (written before "
-                    "checkpoints stored them): pass --params params.yaml"
-                )
-                return None
-        return resolve_params(base, args.params, args.set)
+        if args.checkpoint is None:
+            return resolve_params(None, args.params, args.set)
+        if not Path(args.checkpoint).is_file():
+            err(f"{args.checkpoint}: checkpoint not found")
+            return None
+        stored = stored_params(safe_load_checkpoint(args.checkpoint)["hyper_parameters"])
+        return checkpoint_params(stored, args.checkpoint, args.params, args.set)
     except (ConfigError, ValueError, OSError) as exc:
         err(str(exc))
     return None

@@ -19,7 +19,7 @@ import yaml
 
 from hatraj.core.config import ConfigError, Params, apply_overrides, check_params, load_params
 
-__all__ = ["default_params", "merge_params", "resolve_params"]
+__all__ = ["checkpoint_params", "default_params", "merge_params", "resolve_params"]
 
 
 def default_params() -> dict[str, Any]:
@@ -76,3 +76,21 @@ def resolve_params(
             overlay = params if isinstance(params, Mapping) else load_params(params)
             p = merge_params(p, overlay, where)
     return check_params(apply_overrides(p, overrides))
+
+
+def checkpoint_params(
+    stored: Mapping[str, Any] | None,
+    where: str | Path,
+    params: str | Path | Mapping[str, Any] | Params | None = None,
+    overrides: typing.Iterable[str] = (),
+) -> Params:
+    """:func:`resolve_params` over a checkpoint's ``stored`` params (``where``: its path);
+    a checkpoint written before checkpoints stored them needs ``params``: a
+    :class:`ConfigError` names the fix."""
+    if stored is None and params is None:
+        raise ConfigError(
+            f"{where}: this checkpoint carries no params (written before checkpoints "
+            "stored them): pass the params file it was trained with (--params "
+            "params.yaml), or retrain it (`dvc repro`)"
+        )
+    return resolve_params(stored, params, overrides)

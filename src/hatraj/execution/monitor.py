@@ -37,6 +37,7 @@ import numpy as np
 
 from hatraj.core.config import ExecutionConfig, MonitorConfig
 from hatraj.execution.time_law import Motion
+from hatraj.robot.geometry import segment_closest
 
 __all__ = ["MonitorTick", "SeparationMonitor", "play_monitored", "protective_distance"]
 
@@ -48,21 +49,6 @@ def protective_distance(v_h: np.ndarray, v_r: np.ndarray, ex: ExecutionConfig) -
     human ``v_r`` (m/s, broadcast)."""
     tr, ts = ex.reaction_time, ex.stopping_time
     return v_h * (tr + ts) + v_r * tr + v_r * ts / 2 + ex.intrusion + ex.uncertainty
-
-
-def _closest(a0, a1, b0, b1) -> tuple[np.ndarray, np.ndarray]:
-    """Segment parameters ``(s, t)`` in [0, 1] of the closest points of segments
-    ``a0 a1`` and ``b0 b1`` (``[..., 3]`` broadcast)."""
-    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
-    a, e = (d1 * d1).sum(-1), (d2 * d2).sum(-1)
-    f, c, b = (d2 * r).sum(-1), (d1 * r).sum(-1), (d1 * d2).sum(-1)
-    den = a * e - b * b
-    safe = np.maximum(den, 1e-12)
-    s = np.where(den > 1e-12, np.clip((b * f - c * e) / safe, 0, 1), 0.0)
-    t = (b * s + f) / np.maximum(e, 1e-12)
-    s = np.where(t < 0, np.clip(-c / np.maximum(a, 1e-12), 0, 1), s)
-    s = np.where(t > 1, np.clip((b - c) / np.maximum(a, 1e-12), 0, 1), s)
-    return s, np.clip(t, 0, 1)
 
 
 @dataclasses.dataclass
@@ -137,7 +123,7 @@ class SeparationMonitor:
         h1, h2 = human[None, :, :3], human[None, :, 3:6]
         w1, w2 = vel[None, :n], vel[None, n:]
         r1, r2 = p1[0][:, None], p2[0][:, None]
-        a, b = _closest(r1, r2, h1, h2)  # [C, N]
+        a, b = segment_closest(r1, r2, h1, h2)  # [C, N]
         pr = r1 + a[..., None] * (r2 - r1)
         ph = h1 + b[..., None] * (h2 - h1)
         diff = pr - ph

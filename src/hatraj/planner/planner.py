@@ -24,13 +24,12 @@ import torch
 
 from hatraj.core.config import (
     CollisionConfig,
-    ConfigError,
     Params,
     PlannerConfig,
     RobotConfig,
     from_params,
 )
-from hatraj.core.sources import resolve_params
+from hatraj.core.sources import checkpoint_params
 from hatraj.data.scene import Scene, SceneError
 from hatraj.learning.consistency import ConsistencyModel
 from hatraj.learning.ddpm import (
@@ -126,14 +125,7 @@ class Planner(Stages):
                 f"{path}: checkpoint not found (train with `dvc repro`, or pass --checkpoint)"
             )
         hp = safe_load_checkpoint(path)["hyper_parameters"]
-        stored = stored_params(hp)
-        if stored is None and params is None:
-            raise ConfigError(
-                f"{path}: this checkpoint carries no params (written before checkpoints "
-                "stored them): pass the params file it was trained with (--params "
-                "params.yaml), or retrain it (`dvc repro`)"
-            )
-        p = resolve_params(stored, params, overrides)
+        p = checkpoint_params(stored_params(hp), path, params, overrides)
         dev = resolve_device(device)
         # the robot and collision geometry the model was trained with
         p = dataclasses.replace(

@@ -19,6 +19,7 @@ __all__ = [
     "fit_capsule_set",
     "fit_enclosing_capsule",
     "point_capsule_distance",
+    "segment_closest",
     "segment_distance",
     "subdivide_triangles",
 ]
@@ -38,10 +39,20 @@ def _dot(a: Array, b: Array) -> Array:
 
 
 def segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Array:
-    """Distance between segments ``[p1, q1]``, ``[p2, q2]`` (``[..., 3]``, broadcast) -> ``[...]``.
+    """Distance between segments ``[p1, q1]``, ``[p2, q2]`` (``[..., 3]``, broadcast) -> ``[...]``
+    at their closest points (:func:`segment_closest`)."""
+    s, t = segment_closest(p1, q1, p2, q2)
+    m = xp(p1)
+    diff = (p1 + (q1 - p1) * s[..., None]) - (p2 + (q2 - p2) * t[..., None])
+    return m.sqrt(m.clip(_dot(diff, diff), 1e-18, None))
 
-    Closest points by clamped parameters (Ericson, Real-Time Collision Detection, 5.1.9), with
-    safe denominators so parallel and zero-length segments give finite values and gradients.
+
+def segment_closest(p1: Array, q1: Array, p2: Array, q2: Array) -> tuple[Array, Array]:
+    """Parameters ``(s, t)`` in [0, 1] (``[...]``) of the closest points ``p1 + s (q1 - p1)``
+    and ``p2 + t (q2 - p2)`` of two segments (``[..., 3]``, broadcast).
+
+    Clamped parameters (Ericson, Real-Time Collision Detection, 5.1.9), with safe
+    denominators so parallel and zero-length segments give finite values and gradients.
     """
     m = xp(p1)
     d1, d2, r = q1 - p1, q2 - p2, p1 - p2
@@ -65,8 +76,7 @@ def segment_distance(p1: Array, q1: Array, p2: Array, q2: Array) -> Array:
     s = m.where(a_ok, s, 0.0 * a)
     t = m.where(e_ok, m.where(a_ok, t, m.clip(f / e_s, 0.0, 1.0)), 0.0 * e)
     s = m.where(a_ok & ~e_ok, m.clip(-c / a_s, 0.0, 1.0), s)
-    diff = (p1 + d1 * s[..., None]) - (p2 + d2 * t[..., None])
-    return m.sqrt(m.clip(_dot(diff, diff), 1e-18, None))
+    return s, t
 
 
 def capsule_distance(p1: Array, q1: Array, r1: Array, p2: Array, q2: Array, r2: Array) -> Array:
