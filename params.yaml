@@ -235,6 +235,16 @@ evaluate:
   figures: true
   success_at: [1, 10, 50, 150]   # strict success also with only the first n candidates
 
+correction:                     # the anytime call's `correct` step (planner.order): the candidates
+                                #   that failed pushed out of the margin, a few descent steps on
+                                #   relu(margin - d)^2 of the compiled capsule distances at the
+                                #   waypoints within it (ends fixed); the copies join the others
+  steps: 10                     # at most (fewer when no waypoint is within the margin)
+  step_rad: 0.02                # rad: a candidate's largest joint move per step
+  margin: 0.02                  # m: collision.clearance + 1 cm
+  spread: 2                     # passes of a (1, 2, 1) / 4 filter spreading each push onto the
+                                #   neighbouring waypoints (0: a dent, its segments still graze)
+
 viewer:                         # interactive 3-D viewer: hatraj show --html, reports/viewer/
   scenes: 2                     # test scenes evaluate writes a viewer for (every method in each)
   mesh_cell: 0.01               # m: visual meshes simplified by vertex clustering to this cell
@@ -264,7 +274,7 @@ execution:                      # time law: the selected path re-timed to run on
 planner:                        # the product's call (hatraj plan, Planner.plan): anytime search
   deadline_ms: 500.0            # a call returns within this (+ one bounded step); 0 = none
   first_candidates: 8           # sampled and checked first; the rest of n only if none passes
-  order: [fallback, more_candidates, refine]  # then, while none passes, these steps in turn
+  order: [correct, fallback, more_candidates, refine]  # then, while none passes, in turn
   fallback: rrtconnect          # none | rrtconnect: OMPL within the deadline when nothing passes
   fallback_reserve_ms: 250.0    # of the deadline kept for the fallback: earlier stages stop
   fallback_modes: [4, 8, 16]    # the fallback path low-passed to these sine modes, then as is
@@ -275,6 +285,9 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   line_candidate: true          # the straight joint line start -> IK goal checked with the
                                 #   first batch (the smoothest: chosen wherever it is valid;
                                 #   false = the learned prior alone, reports/prior_ablation.md)
+  line_first: true              # the line checked (and timed) before any sampling: where it
+                                #   passes, the plan the first batch would give without the
+                                #   network call (benchmarks/shifted_scenes.py)
   escape_steps: [0.05, 0.1, 0.2, 0.4]  # rad (largest joint move): straight moves tried out of
                                 #   a start inside the clearance margin before the fallback
   escape_directions: 16         #   plans (the cost's descent first, then this many random)
@@ -285,9 +298,21 @@ monitor:                        # online speed and separation monitoring (ISO/TS
   tracked: true                 # the human's speed toward the robot from the tracked capsules;
                                 #   false = execution.human_speed always (ISO 13855 worst case)
   velocity_filter_s: 0.05       # s: low-pass time constant of the tracked capsules' velocity
-  stop_override: 0.02           # below this the robot brakes to a protective stop
-  resume_override: 0.1          # a stopped robot resumes once the separation allows this much
+  stop_override: 0.0            # at most this allowed: a protective stop (0: the separation is
+                                #   below S_p at standstill; a higher one stalls slow pass-bys)
+  resume_override: 0.02         # a stopped robot resumes once the separation allows this much
   resume_rate: 2.0              # 1/s: the override's largest rise (falls: the joint limits)
+  plan_margin: 0.015            # m: a monitored cell (hatraj follow --monitor) plans around
+                                #   every capsule grown by this, so a path keeps C + Z
+                                #   (execution.intrusion + uncertainty) from a still person:
+                                #   inside it the monitor stops (0: paths 1 cm off stall; 0.01:
+                                #   no slack, a path at exactly C + Z creeps to a stop)
+  lookahead_s: 0.1              # s: the override allowed this far along the path (at the
+                                #   current override) bounds the current one: it cannot fall at once
+  retreat: true                 # a robot point not closing in on a person it does not touch
+                                #   (moving away; along a still person) is not bound by that pair
+                                #   (false: ISO/TS 15066 read strictly, a robot stopped within
+                                #   C + Z of a person never moves again)
 
 moving:                         # moving humans (hatraj scenes --moving, the follow stage)
   rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach

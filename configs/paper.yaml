@@ -229,6 +229,16 @@ evaluate:
   figures: true
   success_at: [1, 10, 50, 150]   # strict success also with only the first n candidates
 
+correction:                     # the anytime call's `correct` step (planner.order): the candidates
+                                #   that failed pushed out of the margin, a few descent steps on
+                                #   relu(margin - d)^2 of the compiled capsule distances at the
+                                #   waypoints within it (ends fixed); the copies join the others
+  steps: 10                     # at most (fewer when no waypoint is within the margin)
+  step_rad: 0.02                # rad: a candidate's largest joint move per step
+  margin: 0.02                  # m: collision.clearance + 1 cm
+  spread: 2                     # passes of a (1, 2, 1) / 4 filter spreading each push onto the
+                                #   neighbouring waypoints (0: a dent, its segments still graze)
+
 viewer:                         # interactive 3-D viewer: hatraj show --html, reports/viewer/
   scenes: 2                     # test scenes evaluate writes a viewer for (every method in each)
   mesh_cell: 0.01               # m: visual meshes simplified by vertex clustering to this cell
@@ -267,6 +277,9 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   threads: 0                    # torch CPU threads of the network; 0 = torch's default
   line_candidate: false         # the straight joint line start -> IK goal checked with the
                                 #   first batch (the smoothest: chosen wherever it is valid)
+  line_first: false             # the line checked (and timed) before any sampling: where it
+                                #   passes, the plan the first batch would give without the
+                                #   network call (benchmarks/shifted_scenes.py)
   escape_steps: [0.05, 0.1, 0.2, 0.4]  # rad (largest joint move): straight moves tried out of
                                 #   a start inside the clearance margin before the fallback
   escape_directions: 16         #   plans (the cost's descent first, then this many random)
@@ -277,9 +290,21 @@ monitor:                        # online speed and separation monitoring (ISO/TS
   tracked: true                 # the human's speed toward the robot from the tracked capsules;
                                 #   false = execution.human_speed always (ISO 13855 worst case)
   velocity_filter_s: 0.05       # s: low-pass time constant of the tracked capsules' velocity
-  stop_override: 0.02           # below this the robot brakes to a protective stop
-  resume_override: 0.1          # a stopped robot resumes once the separation allows this much
+  stop_override: 0.0            # at most this allowed: a protective stop (0: the separation is
+                                #   below S_p at standstill; a higher one stalls slow pass-bys)
+  resume_override: 0.02         # a stopped robot resumes once the separation allows this much
   resume_rate: 2.0              # 1/s: the override's largest rise (falls: the joint limits)
+  plan_margin: 0.015            # m: a monitored cell (hatraj follow --monitor) plans around
+                                #   every capsule grown by this, so a path keeps C + Z
+                                #   (execution.intrusion + uncertainty) from a still person:
+                                #   inside it the monitor stops (0: paths 1 cm off stall; 0.01:
+                                #   no slack, a path at exactly C + Z creeps to a stop)
+  lookahead_s: 0.1              # s: the override allowed this far along the path (at the
+                                #   current override) bounds the current one: it cannot fall at once
+  retreat: true                 # a robot point not closing in on a person it does not touch
+                                #   (moving away; along a still person) is not bound by that pair
+                                #   (false: ISO/TS 15066 read strictly, a robot stopped within
+                                #   C + Z of a person never moves again)
 
 moving:                         # moving humans (hatraj scenes --moving, the follow stage)
   rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach

@@ -102,6 +102,15 @@ def test_every_subcommand_runs_without_a_params_file(bare, capsys):
     )
     assert code in (0, 1)
     assert json.loads((bare / "f.jsonl").read_text())["checkpoint"] == "model.ckpt"
+    # a monitored cell: the monitor's record, drawn beside the scene by show
+    argv = ["follow", "still.json", "--checkpoint", "model.ckpt", "--monitor", "--out", "m.jsonl"]
+    assert main([*argv, "-S", "follow.settle_s=1.0"]) in (0, 1)
+    row = json.loads((bare / "m.jsonl").read_text())
+    assert row["monitored"] and len(row["monitor"]["override"]) == len(
+        row["executed"]["positions"]
+    )
+    assert main(["show", "still.json", "m.jsonl", "--out", "w.png"]) == 0
+    assert (bare / "w_monitor.png").stat().st_size > 0
 
 
 @pytest.mark.parametrize(

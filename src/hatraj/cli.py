@@ -101,10 +101,12 @@ def _follow(args: argparse.Namespace) -> int:
             err(str(exc))
             return 2
         observe = planner.params.observation if args.observe else None
+        monitor = planner.params.monitor if args.monitor else None
         row = {
-            **follow_scene(planner, s, args.method, observe=observe),
+            **follow_scene(planner, s, args.method, observe=observe, monitor=monitor),
             "checkpoint": str(args.checkpoint),
             "observed": bool(args.observe),
+            "monitored": bool(args.monitor),
         }
         rows.append(row)
         print(
@@ -224,6 +226,12 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="the planner sees the human through a simulated body tracker (observation:); "
         "contacts and success are judged against the true human",
+    )
+    f.add_argument(
+        "--monitor",
+        action="store_true",
+        help="a monitored cell: motions timed within the robot's limits only, played under "
+        "the online ISO/TS 15066 separation monitor (monitor:) from the tracked human",
     )
     f.add_argument("--device", default="auto")
     add_params(f, "the checkpoint's own")

@@ -111,6 +111,8 @@ def _method_label(row: dict) -> str:
     it, and the checkpoint's file name."""
     if isinstance(row.get("executed"), dict):
         name = f"follow {row.get('method') or '?'}"
+        if row.get("monitored"):
+            name += ", monitored"
     else:
         name = str(row.get("sampler") or "plan")
         if row.get("fallback_used") and name != "rrtconnect":
@@ -145,6 +147,7 @@ def show(args: argparse.Namespace) -> int:
     traj = None
     label = "plan"  # the method of the result drawn: its sampler and checkpoint
     motion_t = None  # the timed motion of the result, when it has one: played at its timing
+    monitor = None  # the separation monitor's record of a monitored `hatraj follow` line
     if args.result:
         try:
             lines = Path(args.result).read_text().splitlines()
@@ -174,6 +177,7 @@ def show(args: argparse.Namespace) -> int:
                 motion_t = (mo["time_from_start"], mo["positions"])
                 traj = mo["positions"]
                 label = _method_label(r)
+                monitor = r.get("monitor") if isinstance(r.get("monitor"), dict) else None
                 break
             if isinstance(r, dict) and r.get("scene_id") == scene.scene_id and r.get("trajectory"):
                 label = _method_label(r)
@@ -230,4 +234,14 @@ def show(args: argparse.Namespace) -> int:
 
         path = save_figure(scene_figure(collision, scene, traj), png)
         print(f"hatraj show: {path}")
+        if monitor is not None:  # a monitored cell: separation, protective distance, override
+            from hatraj.evaluation.figures import monitor_figure
+
+            side = Path(png).with_name(Path(png).stem + "_monitor.png")
+            try:
+                fig = monitor_figure(monitor, f"{scene.scene_id}: {label}")
+            except (KeyError, TypeError, ValueError) as exc:
+                err(f"{args.result}: monitor: {exc}")
+                return 2
+            print(f"hatraj show: {save_figure(fig, side)}")
     return 0

@@ -37,3 +37,17 @@ def test_overrides_go_last_and_typed_params_are_kept(params, tmp_path):
     assert resolve_params(None, typed, ["planner.threads=1"]).planner.threads == 1
     with pytest.raises(ConfigError, match=r"planner\.threads"):
         resolve_params(params, None, ["planner.threads=many"])
+
+
+def test_a_section_or_key_added_after_a_checkpoint_comes_from_the_defaults(params):
+    import copy
+
+    old = copy.deepcopy(params)
+    del old["monitor"]  # a section hatraj gained later
+    del old["planner"]["line_first"]  # a key it gained later
+    old["planner"]["deadline_ms"] = 77.0  # the stored value is kept
+    p = resolve_params(old)
+    d = default_params()
+    assert p.planner.line_first == d["planner"]["line_first"]
+    assert p.planner.deadline_ms == 77.0
+    assert p.monitor.plan_margin == d["monitor"]["plan_margin"]

@@ -86,3 +86,37 @@ def test_follow_writes_one_line_per_scene_and_static_scenes_plan_as_before(
     assert a.success_strict == b.success_strict
     if a.trajectory is not None:
         np.testing.assert_array_equal(a.trajectory, b.trajectory)
+
+
+def test_a_monitored_cell_hands_over_sooner_within_the_limits(planner, collision, params):
+    from hatraj.core.config import MonitorConfig, from_params
+
+    mcfg = from_params(MonitorConfig, params["monitor"], "monitor")
+    q_goal = UP + np.array([0.9, 0.3, -0.5, 0.2, 0.3, 0.1])
+    tool = forward_kinematics(collision.chain, q_goal).ee_pos
+    out = np.array([*tool[:2], 0.0]) / np.linalg.norm(tool[:2])
+    hand = tool + 0.2 * out  # a forearm held still 20 cm beyond the goal
+    arm = np.array([*hand, *(hand + 0.25 * out), 0.04])
+    scene = _scene(collision, [0.0], [[arm]], sid="handover")
+    bound = follow_scene(planner, scene, "replan")
+    mon = follow_scene(planner, scene, "replan", monitor=mcfg)
+    assert mon["success"] and mon["contacts"] == 0 and mon["monitored"]
+    rate = planner.exec_cfg.rate_hz
+
+    def moving_s(row):
+        v = np.abs(np.asarray(row["executed"]["velocities"])).max(1)
+        idx = np.nonzero(v > 1e-3)[0]
+        return (idx[-1] - idx[0]) / rate
+
+    assert moving_s(mon) < moving_s(bound)
+    q = np.asarray(mon["executed"]["positions"])
+    ex = planner.exec_cfg
+    v = np.diff(q, axis=0) * rate
+    a = np.diff(v, axis=0) * rate
+    assert np.all(np.abs(v) <= np.asarray(ex.velocity_limits) * 1.001)
+    assert np.all(np.abs(a) <= np.asarray(ex.acceleration_limits) * 1.05)
+    m = mon["monitor"]
+    assert len(m["override"]) == len(q) and 0.0 <= min(m["override"]) <= 1.0
+    sep = np.array([np.inf if d is None else d for d in m["separation"]])
+    moving = np.abs(np.asarray(mon["executed"]["velocities"])).max(1) > 1e-6
+    assert np.all((sep - np.asarray(m["protective"]))[moving] >= -1e-3)

@@ -39,6 +39,7 @@ from hatraj.core.sections_learning import (
     TrainerConfig,
 )
 from hatraj.core.sections_planning import (
+    CorrectionConfig,
     EvaluateConfig,
     ExecutionConfig,
     FollowConfig,
@@ -54,6 +55,7 @@ __all__ = [
     "BOUNDARIES",
     "CollisionConfig",
     "ConfigError",
+    "CorrectionConfig",
     "DiffusionConfig",
     "DistillConfig",
     "EvaluateConfig",
@@ -120,6 +122,7 @@ class Params:
     consistency_guidance: GuidanceConfig
     smoothing: SmoothingConfig
     refine: RefineConfig
+    correction: CorrectionConfig
     evaluate: EvaluateConfig
     viewer: ViewerConfig
     execution: ExecutionConfig

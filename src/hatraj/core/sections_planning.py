@@ -9,6 +9,7 @@ import math
 from hatraj.core.typed import _require
 
 __all__ = [
+    "CorrectionConfig",
     "EvaluateConfig",
     "ExecutionConfig",
     "FollowConfig",
@@ -123,6 +124,24 @@ class RefineConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class CorrectionConfig:
+    """``correction:`` the anytime call's ``correct`` step (``planner.order``): grazing
+    candidates pushed out of the margin on the compiled capsule distances
+    (:mod:`hatraj.planner.correction`)."""
+
+    steps: int  # descent steps at most
+    step_rad: float  # rad: a candidate's largest joint move per step
+    margin: float  # m: waypoints closer than this are pushed (collision.clearance + 1 cm)
+    spread: int  # passes of a (1, 2, 1) / 4 filter spreading each push onto the neighbours
+
+    def check(self, name: str) -> None:
+        _require(self.steps >= 1, f"{name}.steps", "must be >= 1")
+        _require(self.spread >= 0, f"{name}.spread", "must be >= 0")
+        _require(self.step_rad > 0, f"{name}.step_rad", "must be > 0 (rad)")
+        _require(self.margin > 0, f"{name}.margin", "must be > 0 (m)")
+
+
+@dataclasses.dataclass(frozen=True)
 class ViewerConfig:
     """``viewer:`` the interactive 3-D viewer (``hatraj show --html``, ``reports/viewer/``)."""
 
@@ -184,7 +203,7 @@ class ExecutionConfig:
 
 def _check_order(order: tuple[str, ...], where: str) -> None:
     """An anytime call's steps after its first batch: distinct, each a known step."""
-    steps = ("more_candidates", "refine", "fallback")
+    steps = ("correct", "more_candidates", "refine", "fallback")
     _require(
         all(st in steps for st in order) and len(set(order)) == len(order),
         where,
@@ -199,8 +218,8 @@ class PlannerConfig:
 
     deadline_ms: float  # a call returns within this (+ one bounded step); 0 = no deadline
     first_candidates: int  # sampled and checked first; the rest of n only when none passes
-    order: tuple[str, ...]  # steps after the first batch while none passes: more_candidates,
-    #   refine, fallback (each at most once, in this order)
+    order: tuple[str, ...]  # steps after the first batch while none passes: correct,
+    #   more_candidates, refine, fallback (each at most once, in this order)
     fallback: str  # none | rrtconnect: OMPL inside the deadline when no candidate passes
     fallback_reserve_ms: float  # of the deadline kept for the fallback (earlier stages stop)
     fallback_modes: tuple[int, ...]  # sine modes of the fallback path's smoothed copies
@@ -208,6 +227,7 @@ class PlannerConfig:
     refine_min_improvement: float  # relative decrease of the cost that counts as better
     threads: int  # torch CPU threads for the network; 0 = torch's default
     line_candidate: bool  # the straight joint line start -> IK goal joins the first batch
+    line_first: bool  # the line checked before sampling: where it passes, no network call
     escape_steps: tuple[float, ...]  # rad: straight moves tried out of a start in the margin
     escape_directions: int  # random directions tried at each step (after the cost gradient)
 
@@ -253,6 +273,9 @@ class MonitorConfig:
     stop_override: float  # below this the robot brakes to a protective stop
     resume_override: float  # a stopped robot resumes once the separation allows this much
     resume_rate: float  # 1/s, the override's largest rise per second
+    plan_margin: float  # m, a monitored cell plans around every capsule grown by this
+    lookahead_s: float  # s, the override allowed this far along the path bounds the current
+    retreat: bool  # a robot point moving away from a person it does not touch is not bound
 
     def check(self, name: str) -> None:
         _require(self.velocity_filter_s >= 0, f"{name}.velocity_filter_s", "must be >= 0 (s)")
@@ -262,6 +285,8 @@ class MonitorConfig:
             "and resume_override must satisfy 0 <= stop_override < resume_override <= 1",
         )
         _require(self.resume_rate > 0, f"{name}.resume_rate", "must be > 0 (1/s)")
+        _require(self.plan_margin >= 0, f"{name}.plan_margin", "must be >= 0 (m)")
+        _require(self.lookahead_s >= 0, f"{name}.lookahead_s", "must be >= 0 (s)")
 
 
 @dataclasses.dataclass(frozen=True)

@@ -57,8 +57,8 @@ def resolve_params(
     params: str | Path | Mapping[str, Any] | Params | None = None,
     overrides: typing.Iterable[str] = (),
 ) -> Params:
-    """The checked params of a run: ``base`` (None: the packaged defaults; a section it
-    lacks, added to hatraj after it was stored, is the defaults'), ``params`` over
+    """The checked params of a run: ``base`` (None: the packaged defaults; a section or key
+    it lacks, added to hatraj after it was stored, is the defaults'), ``params`` over
     it (a params file's path or a loaded mapping: the keys it names; typed :class:`Params`:
     used as they are) and then ``overrides`` (``section.key=value``, YAML values)."""
     overrides = list(overrides)
@@ -68,9 +68,14 @@ def resolve_params(
         p: dict[str, Any] = params.as_dict()
     else:
         defaults = default_params()
-        # a section added after a checkpoint was written: the packaged defaults' (the model's
-        # own sections are always stored, so only planning sections can be missing)
-        p = {**defaults, **dict(base)} if base is not None else defaults
+        # a section or key added after a checkpoint was written: the packaged defaults' (the
+        # model's own keys are always stored, so only planning settings can be missing)
+        p = defaults
+        if base is not None:
+            p = {**defaults, **dict(base)}
+            for name, sec in dict(base).items():
+                if isinstance(sec, Mapping) and isinstance(defaults.get(name), Mapping):
+                    p[name] = {**defaults[name], **sec}
         if params is not None:
             where = "params" if isinstance(params, Mapping) else str(params)
             overlay = params if isinstance(params, Mapping) else load_params(params)

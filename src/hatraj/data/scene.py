@@ -89,6 +89,18 @@ class Scene:
             pos, rot = self.goal_motion.at(t)
         return Scene(self.scene_id, self.q_start, pos, rot, caps, list(self.capsule_names))
 
+    def grown(self, margin: float) -> Scene:
+        """The scene with every capsule's radius grown by ``margin`` (m), along its motion
+        too (a planning margin; the scene itself is unchanged)."""
+        caps = self.capsules.copy()
+        caps[:, 6] += margin
+        motion = self.human_motion
+        if motion is not None:
+            moved = motion.capsules.copy()
+            moved[:, :, 6] += margin
+            motion = HumanMotion(motion.t.copy(), moved, tuple(motion.names))
+        return dataclasses.replace(self, capsules=caps, human_motion=motion)
+
 
 def goal_pose9(position: np.ndarray, rotation: np.ndarray) -> np.ndarray:
     """``[..., 3]`` and ``[..., 3, 3]`` -> ``[..., 9]``: x_g, first column, second column."""

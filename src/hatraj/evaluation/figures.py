@@ -23,6 +23,7 @@ from hatraj.robot.kinematics import forward_kinematics
 __all__ = [
     "chain_figure",
     "comparison_figure",
+    "monitor_figure",
     "noise_injection_figure",
     "save_figure",
     "scene_figure",
@@ -157,4 +158,29 @@ def comparison_figure(summary: Mapping[str, Mapping[str, Any]], labels: Mapping[
             ax.set_yscale("log")
         ax.set_title(title, fontsize=9)
     fig.tight_layout()
+    return fig
+
+
+def monitor_figure(monitor: Mapping[str, Sequence[Any]], title: str = "monitored motion"):
+    """The online separation monitor of one executed motion (the ``monitor`` object of a
+    ``hatraj follow --monitor`` line): the separation and the protective distance (m, at the
+    closest robot-human capsule pair) and the speed override vs time (s)."""
+    t = np.asarray(monitor["time"], float)
+    sep = np.array([np.nan if d is None else d for d in monitor["separation"]], float)
+    prot = np.asarray(monitor["protective"], float)
+    s = np.asarray(monitor["override"], float)
+    if not (len(t) == len(sep) == len(prot) == len(s)):
+        raise ValueError("monitor: time, separation, protective and override differ in length")
+    fig, (a, b) = plt.subplots(2, 1, figsize=(7, 5), sharex=True, layout="constrained")
+    a.plot(t, sep, label="separation", color="tab:blue")
+    a.plot(t, prot, label="protective distance", color="tab:red", ls="--")
+    a.fill_between(t, 0, prot, color="tab:red", alpha=0.08)
+    a.set_ylabel("m")
+    a.set_ylim(0, max(0.05, float(np.nanmax(np.minimum(sep, 1.0))) * 1.05))
+    a.legend(loc="upper right")
+    a.set_title(title)
+    b.plot(t, s, color="tab:green")
+    b.set_ylim(-0.05, 1.05)
+    b.set_ylabel("speed override")
+    b.set_xlabel("time (s)")
     return fig

@@ -20,16 +20,19 @@ with no contact.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Callable, Sequence
 from typing import Any
 
 import numpy as np
 
-from hatraj.core.config import FollowConfig, ObservationConfig
+from hatraj.core.config import FollowConfig, MonitorConfig, ObservationConfig
 from hatraj.data.observer import Observer
 from hatraj.data.scene import Scene
 from hatraj.execution.junction import Commanded
+from hatraj.execution.monitor import SeparationMonitor
+from hatraj.execution.playhead import Playhead, PlayheadTick
 from hatraj.planner.planner import Planner
 from hatraj.planner.replan import Replan, replan
 from hatraj.robot.kinematics import forward_kinematics, rotation_angle
@@ -47,6 +50,7 @@ __all__ = [
 
 METHODS = ("replan", "plan_once", "rrtconnect")
 _AT_REST = 1e-3  # rad/s: the robot counts as at rest below this joint speed
+_START_GAP = 2e-3  # m: a monitored replan's start keeps this from the grown human (capsules)
 
 
 def _cycle(planner: Planner, scene, t, cmd, prev, cfg, method: str, stale=False) -> Replan:
@@ -61,6 +65,7 @@ def follow_scene(
     method: str = "replan",
     cfg: FollowConfig | None = None,
     observe: ObservationConfig | None = None,
+    monitor: MonitorConfig | None = None,
 ) -> dict[str, Any]:
     """Simulate ``scene`` closed loop with ``method`` (module doc): the JSON line of
     ``hatraj follow`` (``scene_id``, ``method``, ``success``, ``executed`` at the controller
@@ -68,10 +73,15 @@ def follow_scene(
     ``replans``, ``warnings``) plus the metrics of
     :func:`dynamic_check`. ``observe``: the planner sees the human through a simulated body
     tracker (:class:`hatraj.data.observer.Observer`: noisy, late, dropped frames, filtered;
-    a stale track brakes); the metrics are still judged against the true human."""
+    a stale track brakes); the metrics are still judged against the true human.
+    ``monitor``: a monitored cell (:func:`_follow_monitored`): the motions are timed within
+    the robot's limits only and played under the online separation monitor; the row gains
+    ``monitor`` (per tick: ``time``, ``override``, ``separation``, ``protective``)."""
     if method not in METHODS:
         raise ValueError(f"method must be one of {METHODS}, got {method!r}")
     cfg = cfg or planner.params.follow
+    if monitor is not None:
+        return _follow_monitored(planner, scene, method, cfg, observe, monitor)
     rate = planner.exec_cfg.rate_hz
     period = 1.0 / cfg.rate_hz
     t_end = scene.end_time + cfg.settle_s
@@ -129,6 +139,101 @@ def follow_scene(
         "warnings": warnings,
         **metrics,
     }
+
+
+def _follow_monitored(
+    planner: Planner,
+    scene: Scene,
+    method: str,
+    cfg: FollowConfig,
+    observe: ObservationConfig | None,
+    mcfg: MonitorConfig,
+) -> dict[str, Any]:
+    """:func:`follow_scene` in a monitored cell: every period a replan from what is seen
+    then, at the playhead's own time (:class:`~hatraj.execution.playhead.Playhead`), timed
+    without the worst-case separation bound; every controller tick the monitor scales the
+    playhead's advance from the tracked human (the observer's estimate, or the truth)."""
+    ex = dataclasses.replace(planner.exec_cfg, separation=False)
+    rate = ex.rate_hz
+    period = 1.0 / cfg.rate_hz
+    t_end = scene.end_time + cfg.settle_s
+    n_end = math.floor(t_end * rate)
+    cmd = Commanded.at_rest(scene.q_start, 0, rate)
+    head = Playhead(cmd, SeparationMonitor(planner.collision, ex, mcfg, rate))
+    observer = Observer(scene, observe, t_end + period) if observe is not None else None
+    ticks: list[PlayheadTick] = []
+    replans: list[dict[str, Any]] = []
+    warnings: list[str] = []
+    prev: Replan | None = None
+    k = 0
+    while len(ticks) <= n_end:
+        t = k * period
+        if method != "plan_once" or k == 0:
+            seen, stale = (scene, False) if observer is None else observer.seen_scene(t, period)
+            sampler = "rrtconnect" if method == "rrtconnect" else "consistency"
+            r = replan(
+                planner, seen.grown(_margin(planner, head, cmd, seen.at(t), mcfg, period)), t, cmd,
+                prev, cfg, sampler, stale, at=head.time, execution=ex,
+            )  # fmt: skip
+            replans.append(
+                {"t": t, "ms": r.ms, "kept_previous": r.kept_previous, "action": r.action}
+            )
+            if r.ms > 1e3 * period:
+                warnings.append(f"replan at t = {t:.1f} s took {r.ms:.0f} ms (> one period)")
+            if r.failure and r.action in ("hold", "brake"):
+                warnings.append(f"t = {t:.1f} s: {r.action}: {r.failure}")
+            head.add(r.commanded)
+            cmd, prev = r.commanded, r
+        k += 1
+        while len(ticks) <= min(n_end, math.floor(k * period * rate - 1e-9)):
+            tt = len(ticks) / rate
+            human = scene.at(tt).capsules if observer is None else observer.estimate(tt).capsules
+            ticks.append(head.tick(human))
+        last = ticks[-1]
+        at_rest = head.at_end and not np.any(last.qd)
+        settled = prev is not None and (prev.action == "keep" or method == "plan_once")
+        if t >= scene.end_time and at_rest and settled:
+            break
+    q = np.array([x.q for x in ticks])
+    qd = np.array([x.qd for x in ticks])
+    qdd = np.array([x.qdd for x in ticks])
+    times = np.arange(len(q)) / rate
+    metrics = dynamic_check(planner, scene, times, q, qd)
+    ok = metrics["final_position_error_m"] <= planner.eval_cfg.position_tol
+    ok &= metrics["final_orientation_error_deg"] <= planner.eval_cfg.orientation_tol_deg
+    ok &= bool(metrics["at_rest"]) and metrics["contacts"] == 0
+    sep = [x.monitor.separation for x in ticks]
+    return {
+        "scene_id": scene.scene_id,
+        "method": method,
+        "success": bool(ok),
+        "monitored": True,
+        "executed": {
+            "time_from_start": times.tolist(),
+            "positions": q.tolist(),
+            "velocities": qd.tolist(),
+            "accelerations": qdd.tolist(),
+        },
+        "monitor": {
+            "time": times.tolist(),
+            "override": [x.monitor.s for x in ticks],
+            "separation": [float(d) if np.isfinite(d) else None for d in sep],
+            "protective": [x.monitor.protective for x in ticks],
+        },
+        "replans": replans,
+        "warnings": warnings,
+        **metrics,
+    }
+
+
+def _margin(planner: Planner, head: Playhead, cmd: Commanded, seen: Scene, mcfg, period) -> float:
+    """The planning margin of a monitored replan: ``monitor.plan_margin``, less where the
+    replan's start (the commanded state one period ahead of the playhead) is closer to the
+    seen human than that (capsules; the start itself must not touch the grown human)."""
+    i_s = cmd.index(head.time + period)
+    q = cmd.state(i_s)[0] if i_s >= cmd.i0 else head.state(head.tau)[0]
+    d = float(_lower(planner.collision, q[None], seen.capsules)[0])
+    return float(min(mcfg.plan_margin, max(0.0, d - _START_GAP)))
 
 
 def _run(executed: list[list[np.ndarray]], cmd: Commanded, until: int) -> None:

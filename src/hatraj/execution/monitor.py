@@ -13,9 +13,14 @@ the human's closest point to the robot's; ``execution.human_speed`` when untrack
 13855's worst case) and ``v_r`` the robot point's speed toward the human (its path
 velocity times ``s``). The largest ``s`` with ``d >= S_p`` is the override the separation
 allows; the override follows it down as fast as the joint limits let the scaled motion
-decelerate and rises at most ``monitor.resume_rate`` per second; below
-``monitor.stop_override`` the robot brakes to a protective stop and resumes once
-``monitor.resume_override`` is allowed again.
+decelerate and rises at most ``monitor.resume_rate`` per second: a robot passing a still
+person slowly creeps by. Where at most ``monitor.stop_override`` is allowed (0: the
+separation is below the protective distance even at standstill) the robot brakes to a
+protective stop and resumes once ``monitor.resume_override`` is allowed again. With
+``monitor.retreat`` a robot point that does not close in on a human capsule it does not
+touch is not bound by that pair: one moving away from it, or one moving along it while the
+person holds still (the separation does not fall): a robot stopped close to a person may
+back off.
 
 Scaling keeps the path: the executed positions are the motion's at the playhead ``tau``
 (``d tau / dt = s``), its velocity ``s q'(tau)`` and acceleration
@@ -42,6 +47,8 @@ from hatraj.robot.geometry import segment_closest
 __all__ = ["MonitorTick", "SeparationMonitor", "play_monitored", "protective_distance"]
 
 _FK_STEP = 1e-4  # s: the robot points' velocity by a forward difference along the path
+_RETREAT = 1e-3  # m/s: a robot point moving away from the human faster than this retreats
+_STILL = 0.05  # m/s: a human point approaching slower than this holds still (tracking noise)
 
 
 def protective_distance(v_h: np.ndarray, v_r: np.ndarray, ex: ExecutionConfig) -> np.ndarray:
@@ -137,13 +144,17 @@ class SeparationMonitor:
             if self.cfg.tracked
             else np.full(d.shape, ex.human_speed)
         )
-        v_r = np.maximum(-(vr * u).sum(-1), 0.0)
+        approach = -(vr * u).sum(-1)  # the robot point's speed toward the human (< 0: away)
+        v_r = np.maximum(approach, 0.0)
         tr, ts = ex.reaction_time, ex.stopping_time
         budget = d - v_h * (tr + ts) - ex.intrusion - ex.uncertainty
         with np.errstate(divide="ignore", invalid="ignore"):
             s_pair = np.where(
                 v_r > 1e-9, budget / (v_r * (tr + ts / 2)), np.where(budget >= 0, np.inf, 0.0)
             )
+        if self.cfg.retreat:  # a point that does not close in on a person it does not touch
+            away = (approach < -_RETREAT) | ((approach <= _RETREAT) & (v_h <= _STILL))
+            s_pair = np.where(away & (d > 0), np.inf, s_pair)
         k = np.unravel_index(int(np.argmin(s_pair if np.isfinite(s_pair).any() else d)), d.shape)
         s_max = float(np.clip(s_pair[k], 0.0, 1.0))
         sp = float(protective_distance(v_h[k], v_r[k], ex))
@@ -170,20 +181,30 @@ class SeparationMonitor:
         return (lo, hi) if lo <= hi else acc
 
     def step(
-        self, q: np.ndarray, qd: np.ndarray, qdd: np.ndarray, human: np.ndarray | None
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        qdd: np.ndarray,
+        human: np.ndarray | None,
+        ahead: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> MonitorTick:
         """One tick at path state ``q``, ``qd = q'``, ``qdd = q''`` (``[6]``, rad, per unit
         of the motion's own time) among the tracked ``human [N, 7]`` (None: nobody seen):
-        the new override and the stop decision."""
+        the new override and the stop decision. ``ahead``: ``(q, q')`` of the path
+        ``monitor.lookahead_s`` further on at the current override; the override allowed
+        there bounds this tick's too (the override cannot fall at once)."""
         cfg = self.cfg
         if human is None or len(human) == 0:
             s_max, d, sp, v_h, v_r = 1.0, np.inf, 0.0, 0.0, 0.0
         else:
-            vel = self.observe(np.asarray(human, float))
-            s_max, d, sp, v_h, v_r = self.allowed(q, qd, np.asarray(human, float), vel)
+            hum = np.asarray(human, float)
+            vel = self.observe(hum)
+            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel)
+            if ahead is not None:
+                s_max = min(s_max, self.allowed(ahead[0], ahead[1], hum, vel)[0])
         if self.stopped and s_max >= cfg.resume_override:
             self.stopped = False
-        elif not self.stopped and s_max < cfg.stop_override:
+        elif not self.stopped and s_max <= cfg.stop_override:
             self.stopped = True
         target = 0.0 if self.stopped else s_max
         want = (target - self.s) / self.dt
@@ -238,7 +259,8 @@ def play_monitored(
     ticks: list[MonitorTick] = []
     while True:
         q, qd, qdd = _hermite(motion, tau)
-        tick = monitor.step(q, qd, qdd, human_at(t))
+        qa, va, _ = _hermite(motion, tau + monitor.cfg.lookahead_s * monitor.s)
+        tick = monitor.step(q, qd, qdd, human_at(t), ahead=(qa, va))
         rows.append((t, tau, q, tick.s * qd, tick.s**2 * qdd + tick.s_dot * qd))
         ticks.append(tick)
         if tau >= end - 1e-12 or t >= timeout_s:

@@ -87,6 +87,11 @@ class Motion:
             "accelerations": self.accelerations.tolist(),
             "limits": self.limits,
             "rate_hz": self.rate_hz,
+            "separation": (
+                "worst-case bound: the human untracked, approaching at execution.human_speed"
+                if self.separation_bounded
+                else "robot limits only: to run under an online separation monitor"
+            ),
         }
 
 

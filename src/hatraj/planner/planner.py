@@ -87,6 +87,7 @@ class Planner(Stages):
         self.gen_cfg = params.generate
         self.dt = params.jerk.dt
         self.exec_cfg = params.execution
+        self.correct_cfg = params.correction
         self.planner_cfg = params.planner
         self._ompl_seeded = False
         if self.planner_cfg.threads > 0:
@@ -283,6 +284,14 @@ class Planner(Stages):
         # steps before the fallback stop early enough to leave it its reserve
         first, *rest = call.rounds
         todo = [j for j in live if not j.found]
+        if (  # the line first: where it passes (it would be chosen) the network is not run
+            call.anytime and call.cfg.line_candidate and call.cfg.line_first
+            and not full_check and call.sampler != "rrtconnect"
+        ):  # fmt: skip
+            for j in todo:
+                if j.q is None and not clock.expired():
+                    self._line_stage(j, call, clock)
+            todo = [j for j in live if not j.found]
         if call.sampler != "rrtconnect" and todo and not clock.expired():
             self._sample_and_check(todo, first, call, gen, clock, 0.0)
         for k, step in enumerate(call.order):
@@ -293,6 +302,8 @@ class Planner(Stages):
                 break
             if step == "more_candidates" and rest:
                 self._sample_and_check(todo, rest[0], call, gen, clock, reserve)
+            elif step == "correct":
+                self._correct_stage(todo, call, clock, reserve)
             elif step == "refine":
                 self._refine_stage(todo, call, clock, reserve)
             elif step == "fallback":

@@ -36,7 +36,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from hatraj.core.config import FollowConfig
+from hatraj.core.config import ExecutionConfig, FollowConfig
 from hatraj.data.scene import Scene, SceneError
 from hatraj.data.trajectory import resample_path
 from hatraj.execution.junction import Commanded, blend, brake, within_limits
@@ -128,17 +128,23 @@ def replan(
     cfg: FollowConfig | None = None,
     sampler: str = "consistency",
     stale: bool = False,
+    at: float | None = None,
+    execution: ExecutionConfig | None = None,
 ) -> Replan:
     """One replan (module doc) at observation time ``t`` (s) of the moving ``scene``;
     ``commanded``: the motion being executed (e.g. ``Commanded.at_rest(q_start, 0, rate)``
     first, then each replan's ``commanded``), ``previous``: the last replan (its path is
     the warm start); ``sampler="rrtconnect"``: the classical planner from scratch (no warm
     start) in the same loop; ``stale``: the human's track is stale (no recent frame from the
-    body tracker): brake along the executing path."""
+    body tracker): brake along the executing path; ``at``: the commanded motion's own time
+    at ``t`` (s; a monitored robot's playhead, :mod:`hatraj.execution.playhead`; default
+    ``t``); ``execution``: the time law's settings (default ``planner.exec_cfg``; a monitored
+    cell times within the robot's limits only, ``separation: false``)."""
     tic = time.perf_counter()
     cfg = cfg or planner.params.follow
+    ex = execution or planner.exec_cfg
     rate = commanded.rate_hz
-    i_s = commanded.index(t + 1.0 / cfg.rate_hz)
+    i_s = commanded.index((t if at is None else at) + 1.0 / cfg.rate_hz)
     if i_s < commanded.i0:
         raise ValueError(f"t = {t} s: the switch precedes the commanded motion's start")
     q_s, v_s, _ = commanded.state(i_s)
@@ -171,7 +177,7 @@ def replan(
     if stale:  # nothing recent is known of the person: stop along the path
         for b in cfg.brake_s:
             cmd = brake(commanded, i_s, b)
-            if within_limits(a_before, cmd, planner.exec_cfg):
+            if within_limits(a_before, cmd, ex):
                 break
         return done(cmd, None, None, "brake", "the human's track is stale (no recent frame)")
     prev_path = previous.path if previous is not None else None
@@ -222,19 +228,19 @@ def replan(
         failure = str(exc)
     if res is not None and res.trajectory is not None:
         motion, why = timed_motion(
-            planner.collision, res.trajectory, obs, planner.exec_cfg, rate, start_velocity=v_s
+            planner.collision, res.trajectory, obs, ex, rate, start_velocity=v_s
         )
         failure = f"time law: {why}" if motion is None else ""
         if motion is not None:
             for w in cfg.blend_s:
                 cmd = blend(commanded, motion, i_s, w)
-                if within_limits(a_before, cmd, planner.exec_cfg) and _valid(planner, cmd.q, obs):
+                if within_limits(a_before, cmd, ex) and _valid(planner, cmd.q, obs):
                     return done(cmd, res.trajectory, res.q_goal, "plan", plan=res)
             failure = "no cross-fade into the new motion within the limits and valid"
     if tail_valid and prev_path is not None:
         return done(tail, prev_path, prev_goal, "hold", failure, res)
     for b in cfg.brake_s:
         cmd = brake(commanded, i_s, b)
-        if within_limits(a_before, cmd, planner.exec_cfg):
+        if within_limits(a_before, cmd, ex):
             break
     return done(cmd, None, None, "brake", failure, res)

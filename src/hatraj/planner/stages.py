@@ -18,6 +18,7 @@ from hatraj.data.scene import Scene
 from hatraj.execution import Motion, timed_motion
 from hatraj.learning.condition import Condition
 from hatraj.planner.clock import Clock
+from hatraj.planner.correction import correct_candidates
 from hatraj.planner.refinement import refine_trajectories
 from hatraj.planner.selection import (
     Selection,
@@ -124,6 +125,15 @@ class Stages:
                     "guidance_s", 0.0
                 ) / len(jobs)
 
+    def _line_stage(self, job: _Job, call: _Call, clock: Clock) -> None:
+        """The straight joint line start -> IK goal alone, checked (and timed) before any
+        sampling (``planner.line_first``): the smoothest candidate, chosen wherever it
+        passes, so a call whose line passes returns the plan it would return after the first
+        batch without running the network."""
+        line = np.linspace(job.scene.q_start, job.q_goal, self.diffusion.horizon)
+        job.add(torch.as_tensor(line[None], dtype=torch.float32, device=self.device), line[None])
+        self._check_stage(job, call, clock)
+
     def _check_stage(self, job: _Job, call: _Call, clock: Clock, reserve_ms: float = 0.0) -> None:
         """Stage ``checks``: strict checks of the job's unchecked candidates in selection
         order, until the first pass (or the deadline); in a timed call the pass must also be
@@ -169,6 +179,29 @@ class Stages:
             invalid = sel.checked & ~sel.strict
             if invalid.all() or clock.expired(reserve_ms):
                 return sel, None
+
+    def _correct_stage(
+        self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
+    ) -> None:
+        """Stage ``correction``: each job's failed candidates pushed out of the margin on the
+        compiled capsule distances (:func:`hatraj.planner.correction.correct_candidates`;
+        start and goal fixed), the copies added and checked like a sampled round."""
+        for j in jobs:
+            if (
+                j.q is None
+                or j.invalid is None
+                or not j.invalid.any()
+                or clock.expired(reserve_ms)
+            ):
+                continue
+            with clock.stage("correction", [j.timing]):
+                fixed = correct_candidates(
+                    self.collision, j.cands[j.invalid], j.scene.capsules, self.correct_cfg,
+                    stop=clock.test(reserve_ms),
+                )  # fmt: skip
+                fixed[:, 0], fixed[:, -1] = j.scene.q_start, j.q_goal
+                j.add(torch.as_tensor(fixed, dtype=j.q.dtype, device=j.q.device), fixed)
+            self._check_stage(j, call, clock, reserve_ms)
 
     def _refine_stage(
         self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0

@@ -91,7 +91,9 @@ class WarmStart:
     q_goal_near: np.ndarray | None = None
 
 
-_CALL_STAGES = ("ik", "warm_start", "sampling", "checks", "refinement", "fallback", "time_law")
+_CALL_STAGES = (
+    "ik", "warm_start", "sampling", "checks", "correction", "refinement", "fallback", "time_law",
+)  # fmt: skip
 _EXHAUSTIVE_ORDER = ("refine", "fallback")  # anytime=False: every candidate in one round
 
 

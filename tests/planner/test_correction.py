@@ -1,0 +1,84 @@
+"""The ``correct`` step: grazing candidates pushed out of the margin on the compiled capsule
+distances keep their start and goal exactly; a valid candidate is never lost (the corrected
+copies join the originals)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from hatraj.core.config import CorrectionConfig, from_params
+from hatraj.planner.correction import correct_candidates, hinge_cost
+from hatraj.planner.planner import Planner
+from tests.planner.test_refinement import _blocked_line
+
+
+@pytest.fixture()
+def cfg(params):
+    return from_params(CorrectionConfig, params["correction"], "correction")
+
+
+def _pole_beside_the_sweep(collision, gap: float):
+    """The arm pointing up swept by the base from -0.8 to 0.8 rad past a vertical pole whose
+    mesh distance to the middle configuration is ``gap`` (inside the clearance)."""
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    a, b = up.copy(), up.copy()
+    a[0], b[0] = -0.8, 0.8
+    mid = 0.5 * (a + b)
+    lo, hi = 0.0, 1.0
+    for _ in range(40):
+        y = 0.5 * (lo + hi)
+        caps = np.array([[0.0, y, 0.3, 0.0, y, 1.2, 0.05]])
+        d = collision.exact.check(mid[None], caps, clearance=0.5).distance[0]
+        lo, hi = (y, hi) if d < gap else (lo, y)
+    return a, b, caps
+
+
+def test_a_grazing_sweep_is_pushed_out_of_the_margin_with_its_ends_exact(collision, cfg):
+    a, b, caps = _pole_beside_the_sweep(collision, 0.004)  # 4 mm: inside the clearance
+    line = np.linspace(a, b, 64)[None]
+    out = correct_candidates(collision, line, caps, cfg)
+    np.testing.assert_array_equal(out[:, 0], line[:, 0])
+    np.testing.assert_array_equal(out[:, -1], line[:, -1])
+    low0 = collision.fast.lower_bounds(line[0], caps, fine_below=cfg.margin)[1]
+    low1 = collision.fast.lower_bounds(out[0], caps, fine_below=cfg.margin)[1]
+    assert (low0 < 0).sum() > 10 and (low1 < 0).sum() == 0  # no waypoint in capsule contact
+    assert (low1 >= cfg.margin).sum() > (low0 >= cfg.margin).sum()
+    before = hinge_cost(collision, line[0], caps, cfg.margin).sum()
+    assert hinge_cost(collision, out[0], caps, cfg.margin).sum() < 0.1 * before
+    # each step moves a waypoint's joints by at most step_rad
+    assert np.abs(out - line).max() <= cfg.steps * cfg.step_rad + 1e-12
+
+
+def test_a_candidate_clear_of_the_margin_is_left_as_it_is(collision, cfg):
+    scene, a, b = _blocked_line(collision)
+    far = scene.capsules.copy()
+    far[:, :6] += 3.0  # the obstacle moved far away: nothing is within the margin
+    line = np.linspace(a, b, 32)[None]
+    np.testing.assert_array_equal(correct_candidates(collision, line, far, cfg), line)
+    with pytest.raises(ValueError, match="batch, horizon, 6"):
+        correct_candidates(collision, line[0], far, cfg)
+
+
+def test_the_correct_step_adds_copies_and_keeps_every_original(ckpts, collision, monkeypatch):
+    d, p = ckpts
+    params = {**p, "planner": {**p["planner"], "order": ["correct"], "line_first": False}}
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
+    scene = _blocked_line(collision)[0]
+    seen: list[np.ndarray] = []
+    import hatraj.planner.stages as stages
+
+    real = stages.correct_candidates
+
+    def spy(col, q, obs, c, stop=None):
+        seen.append(np.array(q))
+        return real(col, q, obs, c, stop)
+
+    monkeypatch.setattr(stages, "correct_candidates", spy)
+    r = planner.plan(scene, n_candidates=4, seed=0, fallback="none", deadline_ms=0.0)
+    if r.selection is not None and len(seen):  # the first batch failed: corrected copies
+        n_failed = len(seen[0])
+        assert r.selection.n == 5 + n_failed  # the line, the 4 sampled, the copies
+        assert r.timing_ms["correction"] > 0
+    else:  # the first batch passed: nothing to correct
+        assert r.success_strict and not seen
