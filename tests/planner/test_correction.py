@@ -82,3 +82,36 @@ def test_the_correct_step_adds_copies_and_keeps_every_original(ckpts, collision,
         assert r.timing_ms["correction"] > 0
     else:  # the first batch passed: nothing to correct
         assert r.success_strict and not seen
+
+
+def test_slow_first_checks_still_leave_the_fallback_its_turn(ckpts, collision, monkeypatch):
+    """The first batch's checks stop at the deadline less the fallback's reserve, and a step
+    with no time left is skipped, not the rest of the order: the fallback still runs."""
+    import time
+
+    d, p = ckpts
+    cfg = {"deadline_ms": 600.0, "fallback_reserve_ms": 300.0, "line_first": False}
+    cfg["order"] = ["correct", "more_candidates", "fallback"]
+    params = {**p, "planner": {**p["planner"], **cfg}}
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
+    scene = _blocked_line(collision)[0]
+    import dataclasses
+
+    real_check, real_fallback = planner._check, planner._fallback_stage
+    ran = []
+
+    def slow(*args, **kw):  # before the fallback: 150 ms a check, as on a start in the margin,
+        if ran:  # and no sampled candidate passes
+            return real_check(*args, **kw)
+        time.sleep(0.15)
+        sel = real_check(*args, **kw)
+        return dataclasses.replace(sel, strict=sel.strict & False, best_strict=-1)
+
+    def fallback(*args, **kw):
+        ran.append(True)
+        return real_fallback(*args, **kw)
+
+    monkeypatch.setattr(planner, "_check", slow)
+    monkeypatch.setattr(planner, "_fallback_stage", fallback)
+    r = planner.plan(scene, n_candidates=16, seed=0)
+    assert ran and r.timing_ms["fallback"] > 0, r.failure

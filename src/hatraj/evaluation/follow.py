@@ -53,6 +53,15 @@ _AT_REST = 1e-3  # rad/s: the robot counts as at rest below this joint speed
 _START_GAP = 2e-3  # m: a monitored replan's start keeps this from the grown human (capsules)
 
 
+def _log(replans: list, warnings: list, t: float, r: Replan, period: float) -> None:
+    """One replan's entry in ``replans`` and its warnings (over a period; hold / brake)."""
+    replans.append({"t": t, "ms": r.ms, "kept_previous": r.kept_previous, "action": r.action})
+    if r.ms > 1e3 * period:
+        warnings.append(f"replan at t = {t:.1f} s took {r.ms:.0f} ms (> one period)")
+    if r.failure and r.action in ("hold", "brake"):
+        warnings.append(f"t = {t:.1f} s: {r.action}: {r.failure}")
+
+
 def _cycle(planner: Planner, scene, t, cmd, prev, cfg, method: str, stale=False) -> Replan:
     if method == "rrtconnect":
         return replan(planner, scene, t, cmd, prev, cfg, sampler="rrtconnect", stale=stale)
@@ -101,13 +110,7 @@ def follow_scene(
         if method != "plan_once" or k == 0:
             seen, stale = (scene, False) if observer is None else observer.seen_scene(t, period)
             r = _cycle(planner, seen, t, cmd, prev, cfg, method, stale)
-            replans.append(
-                {"t": t, "ms": r.ms, "kept_previous": r.kept_previous, "action": r.action}
-            )
-            if r.ms > 1e3 * period:
-                warnings.append(f"replan at t = {t:.1f} s took {r.ms:.0f} ms (> one period)")
-            if r.failure and r.action in ("hold", "brake"):
-                warnings.append(f"t = {t:.1f} s: {r.action}: {r.failure}")
+            _log(replans, warnings, t, r, period)
             # the old motion runs until the switch, the new one from it
             _run(executed, cmd, r.switch)
             cmd, prev = r.commanded, r
@@ -175,13 +178,7 @@ def _follow_monitored(
                 planner, seen.grown(_margin(planner, head, cmd, seen.at(t), mcfg, period)), t, cmd,
                 prev, cfg, sampler, stale, at=head.time, execution=ex,
             )  # fmt: skip
-            replans.append(
-                {"t": t, "ms": r.ms, "kept_previous": r.kept_previous, "action": r.action}
-            )
-            if r.ms > 1e3 * period:
-                warnings.append(f"replan at t = {t:.1f} s took {r.ms:.0f} ms (> one period)")
-            if r.failure and r.action in ("hold", "brake"):
-                warnings.append(f"t = {t:.1f} s: {r.action}: {r.failure}")
+            _log(replans, warnings, t, r, period)
             head.add(r.commanded)
             cmd, prev = r.commanded, r
         k += 1

@@ -284,22 +284,27 @@ class Planner(Stages):
         # steps before the fallback stop early enough to leave it its reserve
         first, *rest = call.rounds
         todo = [j for j in live if not j.found]
+        # the first batch's checks, too, leave the fallback its reserve (a start inside the
+        # clearance margin makes each check slow: unreserved, they took the whole deadline)
+        reserve0 = call.cfg.fallback_reserve_ms if "fallback" in call.order else 0.0
         if (  # the line first: where it passes (it would be chosen) the network is not run
             call.anytime and call.cfg.line_candidate and call.cfg.line_first
             and not full_check and call.sampler != "rrtconnect"
         ):  # fmt: skip
             for j in todo:
                 if j.q is None and not clock.expired():
-                    self._line_stage(j, call, clock)
+                    self._line_stage(j, call, clock, reserve0)
             todo = [j for j in live if not j.found]
         if call.sampler != "rrtconnect" and todo and not clock.expired():
-            self._sample_and_check(todo, first, call, gen, clock, 0.0)
+            self._sample_and_check(todo, first, call, gen, clock, reserve0)
         for k, step in enumerate(call.order):
             todo = [j for j in live if not j.found]
             later = call.order[k + 1 :]
             reserve = call.cfg.fallback_reserve_ms if "fallback" in later else 0.0
-            if not todo or clock.expired(reserve):
+            if not todo or clock.expired():
                 break
+            if clock.expired(reserve):  # no time for this step: on to the fallback
+                continue
             if step == "more_candidates" and rest:
                 self._sample_and_check(todo, rest[0], call, gen, clock, reserve)
             elif step == "correct":

@@ -125,14 +125,14 @@ class Stages:
                     "guidance_s", 0.0
                 ) / len(jobs)
 
-    def _line_stage(self, job: _Job, call: _Call, clock: Clock) -> None:
+    def _line_stage(self, job: _Job, call: _Call, clock: Clock, reserve_ms: float = 0.0) -> None:
         """The straight joint line start -> IK goal alone, checked (and timed) before any
         sampling (``planner.line_first``): the smoothest candidate, chosen wherever it
         passes, so a call whose line passes returns the plan it would return after the first
         batch without running the network."""
         line = np.linspace(job.scene.q_start, job.q_goal, self.diffusion.horizon)
         job.add(torch.as_tensor(line[None], dtype=torch.float32, device=self.device), line[None])
-        self._check_stage(job, call, clock)
+        self._check_stage(job, call, clock, reserve_ms)
 
     def _check_stage(self, job: _Job, call: _Call, clock: Clock, reserve_ms: float = 0.0) -> None:
         """Stage ``checks``: strict checks of the job's unchecked candidates in selection
