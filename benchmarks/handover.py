@@ -25,7 +25,7 @@ import time
 
 import numpy as np
 
-from harness import machine_specs, md_table, params_with, write_report
+from harness import add_run_args, machine_specs, md_table, params_with, write_report
 from hatraj.data.families import draw_family
 from hatraj.execution.monitor import SeparationMonitor, play_monitored
 from hatraj.execution.time_law import timed_motion
@@ -57,10 +57,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=40)
     ap.add_argument("--seed", type=int, default=8181, help="a seed never used before")
     ap.add_argument("--family", default="nominal")
-    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
-    ap.add_argument("--out", default="reports/handover")
+    add_run_args(ap, "reports/handover")
     args = ap.parse_args()
     params = params_with(args.params, args.set)
     planner = Planner.load(args.checkpoint, device="cpu", params=params)

@@ -9,6 +9,7 @@ Scripts run as ``python benchmarks/<name>.py`` (this folder is then on ``sys.pat
 
 from __future__ import annotations
 
+import argparse
 import os
 import platform
 from collections.abc import Iterable, Sequence
@@ -18,7 +19,16 @@ from typing import Any
 from hatraj.core.config import Params, apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 
-__all__ = ["machine_specs", "md_table", "params_with", "write_report"]
+__all__ = ["add_run_args", "machine_specs", "md_table", "params_with", "write_report"]
+
+
+def add_run_args(ap: argparse.ArgumentParser, out: str) -> None:
+    """The options every planner benchmark takes: ``--checkpoint``, ``--params``, ``-S
+    section.key=value`` (repeatable, into ``set``) and ``--out`` (the report's stem)."""
+    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
+    ap.add_argument("--out", default=out)
 
 
 def machine_specs() -> str:

@@ -23,7 +23,7 @@ import time
 import numpy as np
 import torch
 
-from harness import machine_specs, md_table, params_with, write_report
+from harness import add_run_args, machine_specs, md_table, params_with, write_report
 from hatraj.data.families import draw_family
 from hatraj.data.moving import draw_moving_scenes
 from hatraj.evaluation.follow import follow_scene
@@ -75,10 +75,7 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20, help="static scenes and moving scenes each")
     ap.add_argument("--seed", type=int, default=8383, help="a seed never used before")
     ap.add_argument("--family", default="nominal")
-    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
-    ap.add_argument("--out", default="reports/monitored_follow")
+    add_run_args(ap, "reports/monitored_follow")
     args = ap.parse_args()
     params = params_with(args.params, args.set)
     bound = Planner.load(args.checkpoint, device="cpu", params=params)

@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from harness import machine_specs, md_table, params_with, write_report
+from harness import add_run_args, machine_specs, md_table, params_with, write_report
 from hatraj.data.moving import draw_moving_scenes
 from hatraj.evaluation.follow import follow_scene
 from hatraj.planner.planner import Planner
@@ -25,10 +25,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--n", type=int, default=10)
     ap.add_argument("--seed", type=int, default=9191, help="a seed never used before")
-    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
-    ap.add_argument("--out", default="reports/observed_follow")
+    add_run_args(ap, "reports/observed_follow")
     args = ap.parse_args()
     params = params_with(args.params, args.set)
     planner = Planner.load(args.checkpoint, device="cpu", params=params)

@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from harness import machine_specs, md_table, params_with, write_report
+from harness import add_run_args, machine_specs, md_table, params_with, write_report
 from hatraj.data.moving import draw_moving_scenes
 from hatraj.evaluation.follow import follow_scene
 from hatraj.planner.planner import Planner
@@ -77,10 +77,7 @@ def main() -> None:
     ap.add_argument("--noise-cm", default="0,1,2,3,4")
     ap.add_argument("--latency-ms", default="0,50,100,150,200")
     ap.add_argument("--safe-m", type=float, default=0.005, help="smallest safe true separation")
-    ap.add_argument("--checkpoint", default="models/consistency-jerk.ckpt")
-    ap.add_argument("--params", default="params.yaml")
-    ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
-    ap.add_argument("--out", default="reports/tracker_sweep")
+    add_run_args(ap, "reports/tracker_sweep")
     args = ap.parse_args()
     params = params_with(args.params, args.set)
     planner = Planner.load(args.checkpoint, device="cpu", params=params)
