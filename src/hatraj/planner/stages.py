@@ -117,8 +117,7 @@ class Stages:
             raw = q.double().cpu().numpy().reshape(len(jobs), size, *q.shape[1:])
             for j in jobs:
                 if call.anytime and call.cfg.line_candidate and j.q is None:
-                    line = np.linspace(j.scene.q_start, j.q_goal, q.shape[1])[None]
-                    j.add(torch.as_tensor(line, dtype=q.dtype, device=q.device), line)
+                    self._add_line(j)
             for k, j in enumerate(jobs):
                 j.add(q[k * size : (k + 1) * size], self._fix_ends(raw[k], j.scene, j.q_goal))
                 j.timing["guidance"] = j.timing.get("guidance", 0.0) + 1e3 * stats.get(
@@ -130,9 +129,14 @@ class Stages:
         sampling (``planner.line_first``): the smoothest candidate, chosen wherever it
         passes, so a call whose line passes returns the plan it would return after the first
         batch without running the network."""
-        line = np.linspace(job.scene.q_start, job.q_goal, self.diffusion.horizon)
-        job.add(torch.as_tensor(line[None], dtype=torch.float32, device=self.device), line[None])
+        self._add_line(job)
         self._check_stage(job, call, clock, reserve_ms)
+
+    def _add_line(self, job: _Job) -> None:
+        """The straight joint line start -> IK goal ``[1, T, 6]`` joins the job's
+        candidates."""
+        line = np.linspace(job.scene.q_start, job.q_goal, self.diffusion.horizon)[None]
+        job.add(torch.as_tensor(line, dtype=torch.float32, device=self.device), line)
 
     def _check_stage(self, job: _Job, call: _Call, clock: Clock, reserve_ms: float = 0.0) -> None:
         """Stage ``checks``: strict checks of the job's unchecked candidates in selection
