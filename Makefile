@@ -38,7 +38,7 @@ repro: $(STAMP)
 
 test: $(STAMP)
 	$(VENV)/bin/ruff check src tests pipeline benchmarks
-	$(PY) -m pytest
+	$(PY) -m pytest -n auto --dist worksteal
 
 lint: $(STAMP)
 	$(VENV)/bin/ruff check src tests pipeline benchmarks

@@ -148,6 +148,10 @@ stages:
     - jerk.dt
     - ik
     - execution
+    - planner                 # the new-scene families: the product call as configured
+    - correction
+    - families
+    - scene
     - generate.horizon
     - generate.plan_reversed
     - generate.rrtstar_iterations

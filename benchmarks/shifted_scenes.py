@@ -39,50 +39,14 @@ from hatraj.core.config import apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.families import FAMILIES, draw_family
 from hatraj.data.scene import load_scenes, scene_to_dict
+from hatraj.evaluation.shifted import CALLS, judge, line_ok
 from hatraj.planner.planner import Planner
 from hatraj.robot.boundary import boundary_of
-
-CALLS = {
-    "learned alone": {"fallback": "none"},
-    "RRTConnect alone": {"sampler": "rrtconnect"},
-    "default": {},
-}
 
 
 def _pct(xs) -> float | None:
     xs = list(xs)
     return round(100.0 * float(np.mean(xs)), 1) if xs else None
-
-
-def _judge(planner: Planner, scene, res) -> dict:
-    """One call's result judged again on the meshes and against the limits."""
-    col, caps = planner.collision, scene.capsules
-    ok = res.trajectory is not None and res.motion is not None
-    peak = None
-    if ok:
-        ok = bool(col.trajectories_verdict(res.trajectory[None], caps)[0] < 0)
-        m = res.motion
-        ok = ok and bool(col.trajectories_verdict(m.positions[None], caps)[0] < 0)
-        lim = m.limits
-        jerk = np.abs(np.diff(m.accelerations, axis=0)) * m.rate_hz
-        peak = max(
-            float((np.abs(m.velocities) / lim["velocity"]).max()),
-            float((np.abs(m.accelerations) / lim["acceleration"]).max()),
-            float((jerk / lim["jerk"]).max()) if len(jerk) else 0.0,
-        )
-    return {
-        "planned": res.trajectory is not None,
-        "valid": ok,
-        "peak_ratio": peak,
-        "fallback": bool(res.fallback_used),
-        "failure": res.failure or None,
-    }
-
-
-def _line_ok(planner: Planner, scene, q_goal) -> bool:
-    T = planner.diffusion.horizon
-    line = np.linspace(scene.q_start, q_goal, T)[None]
-    return bool(planner.collision.trajectories_verdict(line, scene.capsules)[0] < 0)
 
 
 def _first_batch(planner: Planner, scene, seed: int) -> dict:
@@ -214,13 +178,13 @@ def main() -> None:
                 q_goal = planner.solve_goal(s, i)  # the goal the calls below aim at
                 row = {
                     "scene_id": s.scene_id,
-                    "line_ok": q_goal is not None and _line_ok(planner, s, q_goal),
+                    "line_ok": line_ok(planner, s, q_goal),
                 }
                 for name, kw in CALLS.items():
                     t = time.perf_counter()
                     res = planner.plan(s, seed=i, **kw)
                     ms = 1e3 * (time.perf_counter() - t)
-                    row[name] = {**_judge(planner, s, res), "ms": ms, "stages": res.timing_ms}
+                    row[name] = {**judge(planner, s, res), "ms": ms, "stages": res.timing_ms}
                 row["batch"] = _first_batch(planner, s, i)
                 row["rrt10s"] = None
                 if not row["default"]["valid"]:

@@ -228,6 +228,11 @@ evaluate:
                                 #   AVX512-BF16 / AMX, GPUs)
   figures: true
   success_at: [1, 10, 50, 150]   # strict success also with only the first n candidates
+  shifted_families: [nominal, wide, seated, clutter, near_start]   # new-scene families (families:),
+                                #   each planned learned alone, RRTConnect alone and by default,
+                                #   judged on the meshes (metrics.json: shifted.<family>.*)
+  shifted_scenes: 20             # per family (0: none; benchmarks/shifted_scenes.py: 100, fresh seeds)
+  shifted_seed: 20261218        # the families' draw (never generate.seed)
 
 correction:                     # the anytime call's `correct` step (planner.order): the candidates
                                 #   that failed pushed out of the margin, a few descent steps on

@@ -140,9 +140,11 @@ def main() -> None:
         dynamic = json.loads(Path(args.dynamic).read_text())
     else:
         print(f"note: {args.dynamic} not found (run the follow stage): no dynamic metrics")
-    metrics = flat_metrics(run.summary, run.claims, dynamic)
+    metrics = flat_metrics(run.summary, run.claims, dynamic, run.shifted)
     write_json_atomic(metrics, reports / "metrics.json")
-    tables = markdown_tables(run.summary, run.claims, METHOD_LABELS, run.device, dynamic)
+    tables = markdown_tables(
+        run.summary, run.claims, METHOD_LABELS, run.device, dynamic, run.shifted
+    )
     write_text_atomic(tables, reports / "tables.md")
     with atomic_path(reports / "per_scene.parquet") as tmp:
         pq.write_table(pa.Table.from_pylist(run.rows), tmp)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import copy
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
@@ -13,6 +14,16 @@ from hatraj.core.config import IKConfig, SceneConfig, check_params, from_params,
 from hatraj.robot.factory import make_collision_model
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def pytest_configure(config) -> None:
+    """Under ``pytest -n N`` (``make test``) each of the N workers gets its share of the
+    cores for torch's intra-op threads, so N workers do not oversubscribe the machine."""
+    workers = os.environ.get("PYTEST_XDIST_WORKER_COUNT")
+    if workers:
+        import torch
+
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(workers)))
 
 
 def shrink(params: dict) -> dict:
@@ -39,6 +50,8 @@ def shrink(params: dict) -> dict:
             warmup=0,
             device="cpu",
             baselines=["ik_line", "rrtconnect"],
+            shifted_families=["near_start"],
+            shifted_scenes=1,
         )
     if "viewer" in p:
         p["viewer"].update(scenes=1)

@@ -71,7 +71,14 @@ def test_tiny_dvc_repro_all_stages(tmp_path, params):
     for m in ("dynamic", "dynamic_plan_once", "dynamic_rrtconnect"):
         for k in ("success", "collisions", "min_separation_m", "replan_ms_p50", "replan_ms_p95"):
             assert metrics[f"{m}.{k}"] == dynamic[m][k], f"{m}.{k}"
+    # the new-scene families: every call of the product planner side by side
+    for fam in params["evaluate"]["shifted_families"]:
+        assert metrics[f"shifted.{fam}.scenes"] == params["evaluate"]["shifted_scenes"]
+        for c in ("learned_alone", "rrtconnect_alone", "default"):
+            for k in ("success_strict", "success_strict_hard", "time_ms_median"):
+                assert f"shifted.{fam}.{c}.{k}" in metrics, f"shifted.{fam}.{c}.{k}"
     tables = (repo / "reports/tables.md").read_text()
+    assert "Table VII" in tables
     assert "Table I" in tables and "Table II" in tables and "Table III" in tables
     assert "Table V" in tables and "Table VI" in tables and "The paper's jerk claim" in tables
     for f in ("scene", "noise_injection", "diffusion_chain", "consistency_steps", "comparison"):

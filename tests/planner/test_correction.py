@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from hatraj.core.config import CorrectionConfig, from_params
+from hatraj.core.config import CorrectionConfig, check_params, from_params
 from hatraj.planner.correction import correct_candidates, hinge_cost
 from hatraj.planner.planner import Planner
 from tests.planner.test_refinement import _blocked_line
@@ -82,6 +82,36 @@ def test_the_correct_step_adds_copies_and_keeps_every_original(ckpts, collision,
         assert r.timing_ms["correction"] > 0
     else:  # the first batch passed: nothing to correct
         assert r.success_strict and not seen
+
+
+def test_a_second_correct_step_corrects_only_the_new_round(ckpts, collision, monkeypatch):
+    d, p = ckpts
+    order = ["correct", "more_candidates", "correct"]
+    params = {
+        **p,
+        "planner": {**p["planner"], "order": order, "line_first": False, "first_candidates": 3},
+    }
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
+    scene = _blocked_line(collision)[0]
+    seen: list[np.ndarray] = []
+    import hatraj.planner.stages as stages
+
+    def spy(col, q, obs, c, stop=None):  # a correction that changes nothing: rounds fail on
+        seen.append(np.array(q))
+        return np.array(q)
+
+    monkeypatch.setattr(stages, "correct_candidates", spy)
+    r = planner.plan(scene, n_candidates=6, seed=0, fallback="none", deadline_ms=0.0)
+    if not r.success_strict:  # both rounds failed: the second correction saw the new round only
+        assert len(seen) == 2
+        assert len(seen[0]) == 4 and len(seen[1]) == 3
+        for q in seen[1]:
+            assert not any(np.array_equal(q, o) for o in seen[0])
+        assert r.selection.n == 4 + 4 + 3 + 3
+    with pytest.raises(ValueError, match="correct at most twice"):
+        check_params({**p, "planner": {**p["planner"], "order": ["correct"] * 3}})
+    with pytest.raises(ValueError, match="each once"):
+        check_params({**p, "planner": {**p["planner"], "order": ["refine", "refine"]}})
 
 
 def test_slow_first_checks_still_leave_the_fallback_its_turn(ckpts, collision, monkeypatch):

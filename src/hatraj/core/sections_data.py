@@ -9,6 +9,7 @@ from hatraj.core.typed import _range, _require
 
 __all__ = [
     "BOUNDARIES",
+    "FAMILIES",
     "CollisionConfig",
     "FamiliesConfig",
     "GenerateConfig",
@@ -131,6 +132,10 @@ class SceneConfig:
 
 
 BOUNDARIES = ("table", "self", "human", "tool")  # what a configuration can be near
+
+
+#: the shifted scene families (:mod:`hatraj.data.families` draws them)
+FAMILIES = ("nominal", "wide", "seated", "clutter", "near_start")
 
 
 @dataclasses.dataclass(frozen=True)

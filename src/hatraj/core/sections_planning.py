@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 
+from hatraj.core.sections_data import FAMILIES
 from hatraj.core.typed import _require
 
 __all__ = [
@@ -42,9 +43,19 @@ class EvaluateConfig:
     precision: str  # of the sampler's network: "32-true" or "bf16-mixed" (autocast)
     figures: bool
     success_at: tuple[int, ...]  # strict success also reported with only the first n candidates
+    shifted_families: tuple[str, ...]  # new-scene families planned by every call (metrics.json)
+    shifted_scenes: int  # scenes per family (0: none)
+    shifted_seed: int  # their draw's seed (not generate.seed)
 
     def check(self, name: str) -> None:
         _require(self.n_candidates >= 1, f"{name}.n_candidates", "must be >= 1")
+        _require(self.shifted_scenes >= 0, f"{name}.shifted_scenes", "must be >= 0 (0: none)")
+        for f in self.shifted_families:
+            _require(
+                f in FAMILIES,
+                f"{name}.shifted_families",
+                f"entries must be among {', '.join(FAMILIES)} (got {f!r})",
+            )
         _require(
             len(self.success_at) >= 1 and all(n >= 1 for n in self.success_at),
             f"{name}.success_at",
@@ -202,12 +213,17 @@ class ExecutionConfig:
 
 
 def _check_order(order: tuple[str, ...], where: str) -> None:
-    """An anytime call's steps after its first batch: distinct, each a known step."""
+    """An anytime call's steps after its first batch: each a known step, distinct but for
+    ``correct`` (once per round: after the first batch, after ``more_candidates``)."""
     steps = ("correct", "more_candidates", "refine", "fallback")
+    once = [st for st in order if st != "correct"]
     _require(
-        all(st in steps for st in order) and len(set(order)) == len(order),
+        all(st in steps for st in order)
+        and len(set(once)) == len(once)
+        and order.count("correct") <= 2,
         where,
-        f"must list distinct steps among {', '.join(steps)}",
+        f"must list steps among {', '.join(steps)}, each once (correct at most twice: after "
+        "the first batch and after more_candidates)",
     )
 
 
@@ -219,7 +235,7 @@ class PlannerConfig:
     deadline_ms: float  # a call returns within this (+ one bounded step); 0 = no deadline
     first_candidates: int  # sampled and checked first; the rest of n only when none passes
     order: tuple[str, ...]  # steps after the first batch while none passes: correct,
-    #   more_candidates, refine, fallback (each at most once, in this order)
+    #   more_candidates, refine, fallback (each once; correct at most twice)
     fallback: str  # none | rrtconnect: OMPL inside the deadline when no candidate passes
     fallback_reserve_ms: float  # of the deadline kept for the fallback (earlier stages stop)
     fallback_modes: tuple[int, ...]  # sine modes of the fallback path's smoothed copies

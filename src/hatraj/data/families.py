@@ -27,14 +27,13 @@ from typing import Any
 import numpy as np
 
 from hatraj.core.config import Params, SceneConfig
+from hatraj.core.sections_data import FAMILIES
 from hatraj.data.generate import draw_scenes
 from hatraj.data.scene import Scene, human_capsules, sample_human
 from hatraj.robot.boundary import config_near
 from hatraj.robot.collision import CollisionModel
 
 __all__ = ["FAMILIES", "draw_family"]
-
-FAMILIES = ("nominal", "wide", "seated", "clutter", "near_start")
 
 
 def _unit(v: np.ndarray) -> np.ndarray:

@@ -26,9 +26,11 @@ import torch
 
 from hatraj.core.config import EvaluateConfig, ExecutionConfig, Params
 from hatraj.data.dataset import read_table
+from hatraj.data.families import draw_family
 from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
 from hatraj.data.scene import Scene
 from hatraj.evaluation.executed import EXECUTED_KEYS, executed_joint_jerk, executed_metrics
+from hatraj.evaluation.shifted import plan_family, summarize_family
 from hatraj.planner.baselines import BaselinePlanner, baseline_planner
 from hatraj.planner.planner import Planner, PlanResult, resolve_device
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
@@ -470,6 +472,7 @@ class EvaluationRun:
     models: dict[str, Any]
     scenes: list[Scene]
     device: str
+    shifted: dict[str, dict[str, Any]] = dataclasses.field(default_factory=dict)
 
 
 def params_baseline(name: str, collision: CollisionModel, params: Params) -> BaselinePlanner:
@@ -506,8 +509,11 @@ def run_evaluate(
     models_dir = Path(models_dir)
     models: dict[str, Any] = {}
     rows: list[dict[str, Any]] = []
+    planners: dict[str, Planner] = {}
     for v in ("jerk", "nojerk"):
-        planner = Planner.load(models_dir / f"consistency-{v}.ckpt", str(device), params)
+        planner = planners[v] = Planner.load(
+            models_dir / f"consistency-{v}.ckpt", str(device), params
+        )
         models[f"consistency_{v}"] = planner.consistency
         models[f"diffusion_{v}"] = planner.diffusion
         for kind, subset in (("consistency", scenes), ("diffusion", scenes[:n_diff])):
@@ -521,6 +527,34 @@ def run_evaluate(
         rows += run_baseline(b, plan, scenes, collision, cfg, dt, progress, params.execution)
     summary = {m: summarize([r for r in rows if r["method"] == m]) for m in METHOD_LABELS}
     summary = {m: s for m, s in summary.items() if s.get("scenes", 0) > 0}
+    shifted = run_shifted(planners["jerk"], params, progress)
     return EvaluationRun(
-        summary, relative_claims(summary, rows), rows, models, scenes, str(device)
+        summary, relative_claims(summary, rows), rows, models, scenes, str(device), shifted
     )
+
+
+def run_shifted(
+    planner: Planner,
+    params: Params,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """The product planner on ``evaluate.shifted_scenes`` scenes of each of
+    ``evaluate.shifted_families`` (drawn from ``evaluate.shifted_seed``): per family
+    :func:`hatraj.evaluation.shifted.summarize_family` of the learned-alone, RRTConnect-alone
+    and default calls (``{}`` when ``shifted_scenes`` is 0)."""
+    from hatraj.data.ompl_planning import seed_ompl
+
+    cfg = params.evaluate
+    out: dict[str, dict[str, Any]] = {}
+    if cfg.shifted_scenes == 0:
+        return out
+    seed_ompl(cfg.seed)
+    for fam in cfg.shifted_families:
+        scenes = draw_family(planner.collision, params, fam, cfg.shifted_scenes, cfg.shifted_seed)
+
+        def step(done: int, total: int, fam: str = fam) -> None:
+            if progress is not None:
+                progress(f"shifted {fam}", done, total)
+
+        out[fam] = summarize_family(plan_family(planner, scenes, progress=step))
+    return out

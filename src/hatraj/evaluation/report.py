@@ -151,10 +151,12 @@ def markdown_tables(
     labels: Mapping[str, str],
     device: str,
     dynamic: Mapping[str, Mapping[str, Any]] | None = None,
+    shifted: Mapping[str, Mapping[str, Any]] | None = None,
 ) -> str:
     """Tables I (diffusion), II (consistency), III (all methods), IV (learned planners),
     V (the executed motion), the jerk claim on the learned distribution, VI (moving humans,
-    ``dynamic``: ``reports/dynamic.json`` of the follow stage) and the relative claims."""
+    ``dynamic``: ``reports/dynamic.json`` of the follow stage), VII (the new-scene families,
+    ``shifted``) and the relative claims."""
     out = [
         "# hatraj evaluation",
         "",
@@ -268,6 +270,8 @@ def markdown_tables(
             "",
             *dynamic_table(dict(dynamic)),
         ]
+    if shifted:
+        out += ["", *shifted_table(shifted)]
     out += ["", "### Relative claims (this run; paper values in brackets)", ""]
     paper = {
         "diffusion_joint_jerk_reduction_pct_paper": "36.89",
@@ -294,19 +298,61 @@ def markdown_tables(
     return "\n".join(out)
 
 
+def shifted_table(shifted: Mapping[str, Mapping[str, Any]]) -> list[str]:
+    """Table VII: per new-scene family, the straight line and the product planner learned
+    alone, RRTConnect alone and by default (strict success, hard subset, time)."""
+    out = [
+        "### Table VII — New-scene families: the planner on scenes it was not trained on",
+        "",
+        "Scenes drawn by `evaluate.shifted_*` from the `families:` ranges; strict = returned, "
+        "and the trajectory and its executed positions pass the strict verdict on the meshes; "
+        "hard = the straight joint line start → IK goal fails it.",
+        "",
+        "| Family | Scenes | Hard | Line (%) | Learned alone (%) (hard) | RRTConnect alone (%) "
+        "(hard) | Default (%) (hard) | Fallback (%) | Learned ms median / p95 | RRTConnect ms "
+        "median / p95 | Default ms median / p95 |",
+        "|---|" + "---:|" * 10,
+    ]
+    for fam, r in shifted.items():
+        la, rc, df = r["learned_alone"], r["rrtconnect_alone"], r["default"]
+
+        def pair(c: Mapping[str, Any], a: str, b: str) -> str:
+            return f"{format_value(c[a])} ({format_value(c[b])})"
+
+        out.append(
+            f"| {fam} | {r['scenes']} | {r['hard']} | {format_value(r['line'])} | "
+            + " | ".join(pair(c, "success_strict", "success_strict_hard") for c in (la, rc, df))
+            + f" | {format_value(df['fallback'])} | "
+            + " | ".join(
+                f"{format_value(c['time_ms_median'])} / {format_value(c['time_ms_p95'])}"
+                for c in (la, rc, df)
+            )
+            + " |"
+        )
+    return out
+
+
 def flat_metrics(
     summary: Mapping[str, Mapping[str, Any]],
     claims: Mapping[str, Any],
     dynamic: Mapping[str, Mapping[str, Any]] | None = None,
+    shifted: Mapping[str, Mapping[str, Any]] | None = None,
 ):
     """``{"consistency_jerk.success_strict": ..., "claims.<name>": ...,
-    "dynamic.success": ...}`` (None kept; ``dynamic``: the follow stage's summaries)."""
+    "dynamic.success": ..., "shifted.wide.learned_alone.success_strict": ...}`` (None kept;
+    ``dynamic``: the follow stage's summaries; ``shifted``: the new-scene families')."""
     out: dict[str, Any] = {}
     for m, s in {**summary, **(dynamic or {})}.items():
         for k, v in s.items():
             out[f"{m}.{k}"] = v
     for k, v in claims.items():
         out[f"claims.{k}"] = v
+    for fam, s in (shifted or {}).items():
+        for k, v in s.items():
+            if isinstance(v, Mapping):
+                out.update({f"shifted.{fam}.{k}.{kk}": vv for kk, vv in v.items()})
+            else:
+                out[f"shifted.{fam}.{k}"] = v
     return out
 
 

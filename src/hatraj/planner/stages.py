@@ -187,24 +187,24 @@ class Stages:
     def _correct_stage(
         self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
     ) -> None:
-        """Stage ``correction``: each job's failed candidates pushed out of the margin on the
-        compiled capsule distances (:func:`hatraj.planner.correction.correct_candidates`;
-        start and goal fixed), the copies added and checked like a sampled round."""
+        """Stage ``correction``: each job's failed candidates not corrected before pushed out
+        of the margin on the compiled capsule distances
+        (:func:`hatraj.planner.correction.correct_candidates`; start and goal fixed), the
+        copies added and checked like a sampled round (a second ``correct`` in
+        ``planner.order``, after ``more_candidates``, corrects the new round only)."""
         for j in jobs:
-            if (
-                j.q is None
-                or j.invalid is None
-                or not j.invalid.any()
-                or clock.expired(reserve_ms)
-            ):
+            todo = None if j.invalid is None else j.invalid & ~j.corrected
+            if j.q is None or todo is None or not todo.any() or clock.expired(reserve_ms):
                 continue
+            j.corrected[todo] = True
             with clock.stage("correction", [j.timing]):
                 fixed = correct_candidates(
-                    self.collision, j.cands[j.invalid], j.scene.capsules, self.correct_cfg,
+                    self.collision, j.cands[todo], j.scene.capsules, self.correct_cfg,
                     stop=clock.test(reserve_ms),
                 )  # fmt: skip
                 fixed[:, 0], fixed[:, -1] = j.scene.q_start, j.q_goal
-                j.add(torch.as_tensor(fixed, dtype=j.q.dtype, device=j.q.device), fixed)
+                q = torch.as_tensor(fixed, dtype=j.q.dtype, device=j.q.device)
+                j.add(q, fixed, corrected=True)
             self._check_stage(j, call, clock, reserve_ms)
 
     def _refine_stage(

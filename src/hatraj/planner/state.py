@@ -128,6 +128,7 @@ class _Job:
     q: torch.Tensor | None = None  # [m, T, 6] the sampler's candidates (float32, device)
     cands: np.ndarray | None = None  # [m, T, 6] the same, float64, exact ends
     invalid: np.ndarray | None = None  # [m] found strictly invalid already
+    corrected: np.ndarray | None = None  # [m] given to the correct step already (or its copy)
     selection: Selection | None = None
     unrefined: np.ndarray | None = None  # [m, T, 6] the candidates before refinement
     refined: bool = False
@@ -143,19 +144,23 @@ class _Job:
     def found(self) -> bool:
         return self.selection is not None and self.selection.best_strict >= 0
 
-    def add(self, q: torch.Tensor, cands: np.ndarray) -> None:
-        """Append a round of candidates (``q [k, T, 6]``, ``cands [k, T, 6]``)."""
+    def add(self, q: torch.Tensor, cands: np.ndarray, corrected: bool = False) -> None:
+        """Append a round of candidates (``q [k, T, 6]``, ``cands [k, T, 6]``; ``corrected``:
+        the round is the correct step's copies, not to be corrected again)."""
+        mark = np.full(len(cands), corrected)
         if self.q is None:
             self.q, self.cands = q, cands
-            self.invalid = np.zeros(len(cands), bool)
+            self.invalid, self.corrected = np.zeros(len(cands), bool), mark
             return
         self.q = torch.cat([self.q, q])
         self.cands = np.concatenate([self.cands, cands])
         self.invalid = np.concatenate([self.invalid, np.zeros(len(cands), bool)])
+        self.corrected = np.concatenate([self.corrected, mark])
 
     def use_fallback(self, cands: np.ndarray, selection: Selection, motion: Motion | None) -> None:
         self.cands, self.selection, self.fallback_used = cands, selection, True
         self.invalid = selection.checked & ~selection.strict
+        self.corrected = np.zeros(len(cands), bool)
         self.motion = motion
 
 
