@@ -249,6 +249,9 @@ correction:                     # the anytime call's `correct` step (planner.ord
   margin: 0.02                  # m: collision.clearance + 1 cm
   spread: 2                     # passes of a (1, 2, 1) / 4 filter spreading each push onto the
                                 #   neighbouring waypoints (0: a dent, its segments still graze)
+  candidates: 3                 # at most this many of the failed candidates, the least colliding
+                                #   first (summed hinge over the waypoints); -1 = all (default
+                                #   call p95 -30 to -90 ms, reports/levers/shifted_61218_*.md)
 
 viewer:                         # interactive 3-D viewer: hatraj show --html, reports/viewer/
   scenes: 2                     # test scenes evaluate writes a viewer for (every method in each)

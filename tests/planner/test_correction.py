@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from hatraj.core.config import CorrectionConfig, check_params, from_params
-from hatraj.planner.correction import correct_candidates, hinge_cost
+from hatraj.planner.correction import correct_candidates, hinge_cost, least_colliding
 from hatraj.planner.planner import Planner
 from tests.planner.test_refinement import _blocked_line
 
@@ -48,6 +48,21 @@ def test_a_grazing_sweep_is_pushed_out_of_the_margin_with_its_ends_exact(collisi
     assert hinge_cost(collision, out[0], caps, cfg.margin).sum() < 0.1 * before
     # each step moves a waypoint's joints by at most step_rad
     assert np.abs(out - line).max() <= cfg.steps * cfg.step_rad + 1e-12
+
+
+def test_the_least_colliding_candidates_are_picked_first(collision, cfg):
+    a, b, caps = _pole_beside_the_sweep(collision, 0.004)  # the sweep grazes the pole
+    graze = np.linspace(a, b, 64)
+    short = b.copy()
+    short[0] = -0.4
+    away = np.linspace(a, short, 64)  # the same arm swept only on the far side
+    q = np.stack([graze, away, graze])
+    c = hinge_cost(collision, q.reshape(-1, 6), caps, cfg.margin).reshape(3, 64).sum(1)
+    assert c[0] == c[2] > c[1]
+    assert list(least_colliding(collision, q, caps, -1, cfg.margin)) == [0, 1, 2]
+    assert list(least_colliding(collision, q, caps, 5, cfg.margin)) == [0, 1, 2]
+    assert list(least_colliding(collision, q, caps, 1, cfg.margin)) == [1]
+    assert list(least_colliding(collision, q, caps, 2, cfg.margin)) == [0, 1]  # ties: in order
 
 
 def test_a_candidate_clear_of_the_margin_is_left_as_it_is(collision, cfg):
@@ -90,6 +105,7 @@ def test_a_second_correct_step_corrects_only_the_new_round(ckpts, collision, mon
     params = {
         **p,
         "planner": {**p["planner"], "order": order, "line_first": False, "first_candidates": 3},
+        "correction": {**p["correction"], "candidates": -1},  # every failed one
     }
     planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
     scene = _blocked_line(collision)[0]

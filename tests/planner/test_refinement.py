@@ -127,3 +127,26 @@ def test_third_difference_cost_is_the_squared_jerk_and_its_weight_smooths(params
     out = refine_trajectories(rough, lambda x: 0.0 * x.sum((1, 2)), cfg)
     assert float(third_difference_cost(out)) < 0.5 * float(third_difference_cost(rough))
     assert torch.equal(out[:, 0], rough[:, 0]) and torch.equal(out[:, -1], rough[:, -1])
+
+
+def test_a_deadline_inside_a_line_search_stops_at_the_next_cost_evaluation(collision, params):
+    scene, a, b = _blocked_line(collision)
+    qs, qg = torch.tensor(a)[None].float(), torch.tensor(b)[None].float()
+    line = straight_line(qs, qg, 32)
+    cost = constraint_cost(collision, Condition.from_scenes([scene], b[None]))
+    evals = [0]
+
+    def counted(x):
+        evals[0] += 1
+        return cost(x)
+
+    for budget in (1, 2, 3, 5, 8):  # the deadline after this many cost evaluations
+        evals[0] = 0
+        out = refine_trajectories(
+            line, counted, _cfg(params, iterations=100), stop=lambda b=budget: evals[0] >= b
+        )
+        assert evals[0] == budget  # not one evaluation more: a line search does not run on
+        assert torch.equal(out[:, 0], line[:, 0]) and torch.equal(out[:, -1], line[:, -1])
+        assert float(cost(out)) <= float(cost(line))  # an interrupted step is undone
+        if budget == 1:  # the first step's line search interrupted: nothing has moved
+            assert torch.equal(out, line)

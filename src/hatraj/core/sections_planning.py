@@ -144,9 +144,16 @@ class CorrectionConfig:
     step_rad: float  # rad: a candidate's largest joint move per step
     margin: float  # m: waypoints closer than this are pushed (collision.clearance + 1 cm)
     spread: int  # passes of a (1, 2, 1) / 4 filter spreading each push onto the neighbours
+    candidates: int  # at most this many failed candidates corrected, the least colliding
+    #   first (by the hinge cost); -1 = all
 
     def check(self, name: str) -> None:
         _require(self.steps >= 1, f"{name}.steps", "must be >= 1")
+        _require(
+            self.candidates == -1 or self.candidates >= 1,
+            f"{name}.candidates",
+            "must be -1 (all) or >= 1",
+        )
         _require(self.spread >= 0, f"{name}.spread", "must be >= 0")
         _require(self.step_rad > 0, f"{name}.step_rad", "must be > 0 (rad)")
         _require(self.margin > 0, f"{name}.margin", "must be > 0 (m)")

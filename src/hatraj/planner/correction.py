@@ -16,7 +16,8 @@ spread ``correction.spread`` times onto the neighbouring waypoints by a (1, 2, 1
 (a waypoint pushed alone leaves a dent whose interpolated segments still graze). The first
 and last waypoints (the start and the IK goal) never move. The corrected copies join the
 candidates beside the originals (the call checks them like any other), so a correction can
-only add a strictly valid candidate, never lose one.
+only add a strictly valid candidate, never lose one. :func:`least_colliding` picks which of
+the failed candidates are corrected when ``correction.candidates`` caps them.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ import numpy as np
 from hatraj.core.config import CorrectionConfig
 from hatraj.robot.collision import CollisionModel
 
-__all__ = ["correct_candidates", "hinge_cost"]
+__all__ = ["correct_candidates", "hinge_cost", "least_colliding"]
 
 _FD_STEP = 1e-4  # rad: the forward-difference step of the gradient
 
@@ -45,6 +46,19 @@ def hinge_cost(
         return (np.clip(margin - d, 0.0, None) ** 2).reshape(len(q), -1).sum(1)
 
     return hinge(env) + cfg.self_weight * hinge(slf) + cfg.floor_weight * hinge(flr)
+
+
+def least_colliding(
+    collision: CollisionModel, q: np.ndarray, obstacles: np.ndarray | None, k: int, margin: float
+) -> np.ndarray:
+    """Indices of the ``k`` candidates of ``q [B, T, 6]`` with the smallest hinge cost summed
+    over their waypoints (the least colliding first; all of them, in order, when ``k`` is -1
+    or at least ``B``)."""
+    B, T, _ = q.shape
+    if k < 0 or k >= B:
+        return np.arange(B)
+    cost = hinge_cost(collision, q.reshape(-1, 6), obstacles, margin).reshape(B, T).sum(1)
+    return np.sort(np.argsort(cost, kind="stable")[:k])
 
 
 def correct_candidates(

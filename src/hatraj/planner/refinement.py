@@ -51,6 +51,10 @@ def upsample(q: torch.Tensor, factor: int) -> torch.Tensor:
     return torch.cat([seg.reshape(q.shape[0], -1, q.shape[2]), q[:, -1:]], dim=1)
 
 
+class _DeadlineError(Exception):
+    """Raised inside the L-BFGS closure when the anytime call's deadline came."""
+
+
 def refine_trajectories(
     q: torch.Tensor,
     cost: CostFn,
@@ -73,8 +77,9 @@ def refine_trajectories(
     Anytime use (the planner's deadline): ``iterations`` overrides ``cfg.iterations``; with
     ``stop`` (a deadline test) or ``patience`` the iterations run one at a time, ending when
     ``stop()`` is true or after ``patience`` iterations whose total objective fell by less
-    than ``min_improvement`` (relative) below the best so far. Without them, one L-BFGS call
-    of all the iterations (the same iterates)."""
+    than ``min_improvement`` (relative) below the best so far; ``stop`` is also tested before
+    each cost evaluation of a line search, and an iteration it interrupts is undone. Without
+    them, one L-BFGS call of all the iterations (the same iterates)."""
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
     n_iter = cfg.iterations if iterations is None else int(iterations)
@@ -117,6 +122,8 @@ def refine_trajectories(
     )
 
     def closure() -> torch.Tensor:
+        if stop is not None and stop():  # mid line search: abandon the step (see below)
+            raise _DeadlineError
         opt.zero_grad(set_to_none=True)
         full = compose()
         loss = cost(upsample(full, cfg.upsample))
@@ -131,9 +138,20 @@ def refine_trajectories(
         if not stepwise:
             opt.step(closure)
         else:
+            # one strong-Wolfe step may evaluate the cost up to 25 times: the deadline is
+            # tested before every evaluation, and a step it interrupts is undone (the
+            # variables as after the last whole step), so a call overruns its deadline by
+            # one cost evaluation at most, not by a whole line search
             best, stale = math.inf, 0
             for _ in range(n_iter):
-                loss = float(opt.step(closure).detach())
+                kept = [v.detach().clone() for v in variables]
+                try:
+                    loss = float(opt.step(closure).detach())
+                except _DeadlineError:
+                    with torch.no_grad():
+                        for v, k in zip(variables, kept):
+                            v.copy_(k)
+                    break
                 if loss < best * (1.0 - min_improvement) or best == math.inf:
                     best, stale = min(best, loss), 0
                 else:

@@ -18,7 +18,7 @@ from hatraj.data.scene import Scene
 from hatraj.execution import Motion, timed_motion
 from hatraj.learning.condition import Condition
 from hatraj.planner.clock import Clock
-from hatraj.planner.correction import correct_candidates
+from hatraj.planner.correction import correct_candidates, least_colliding
 from hatraj.planner.refinement import refine_trajectories
 from hatraj.planner.selection import (
     Selection,
@@ -196,10 +196,18 @@ class Stages:
             todo = None if j.invalid is None else j.invalid & ~j.corrected
             if j.q is None or todo is None or not todo.any() or clock.expired(reserve_ms):
                 continue
-            j.corrected[todo] = True
             with clock.stage("correction", [j.timing]):
+                cfg = self.correct_cfg
+                idx = np.nonzero(todo)[0]
+                idx = idx[
+                    least_colliding(
+                        self.collision, j.cands[idx], j.scene.capsules, cfg.candidates,
+                        cfg.margin,
+                    )
+                ]  # fmt: skip
+                j.corrected[idx] = True
                 fixed = correct_candidates(
-                    self.collision, j.cands[todo], j.scene.capsules, self.correct_cfg,
+                    self.collision, j.cands[idx], j.scene.capsules, cfg,
                     stop=clock.test(reserve_ms),
                 )  # fmt: skip
                 fixed[:, 0], fixed[:, -1] = j.scene.q_start, j.q_goal
@@ -218,13 +226,13 @@ class Stages:
         dev = self.device
         with clock.stage("refinement", [j.timing for j in jobs]):
             picks, qs = [], []
-            for j in jobs:
-                m = len(j.q)
-                cond = Condition.from_scenes([j.scene], j.q_goal[None]).to(dev)
-                with torch.no_grad():
-                    c = constraint_cost(self.collision, cond.repeat(m))(j.q)
-                k = m if cfg.candidates < 0 else min(cfg.candidates, m)
-                pick = torch.argsort(c)[:k]
+            for j in jobs:  # the lowest-cost candidates: C on the compiled distances (a torch
+                # C of every candidate took most of a deadline)
+                best = least_colliding(
+                    self.collision, j.cands, j.scene.capsules, cfg.candidates,
+                    self.collision.cfg.cost_margin,
+                )  # fmt: skip
+                pick = torch.as_tensor(best, dtype=torch.long, device=dev)
                 picks.append(pick)
                 qs.append(j.q[pick])
             cond = Condition.from_scenes(
