@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from hatraj.data.ompl_planning import plan_path, seed_ompl
+from hatraj.data.ompl_planning import plan_path, reseed_ompl
 from hatraj.data.scene import sample_human
 from hatraj.execution.time_law import Motion, executed_valid
 from hatraj.robot.boundary import BOUNDARIES, boundary_of, config_near
@@ -22,7 +22,7 @@ def test_every_stage_gives_one_verdict_near_every_boundary(collision, scene_cfg,
     start check (the meshes' distance), the strict path verdict (candidates, generate,
     replanning), the time law's executed-sample check and OMPL's own start test agree,
     inside and outside the clearance."""
-    seed_ompl(0, strict=False)
+    reseed_ompl(0)  # OMPL's draws as in a fresh process, whatever ran before in this one
     human = sample_human(scene_cfg, rng)["capsules"]
     tol = collision.cfg.clearance
     seen = set()
@@ -38,7 +38,7 @@ def test_every_stage_gives_one_verdict_near_every_boundary(collision, scene_cfg,
             executed = executed_valid(collision, _at_rest(q), human)
             mesh = bool(collision.exact.verdict(q[None], human)[0] < 0)
             ompl = plan_path(
-                collision, human, q, q, "rrtconnect", 10, 0.0, 0.3, False, False, True
+                collision, human, q, q, "rrtconnect", 200, 0.0, 0.3, False, False, True
             )
             assert start_ok == per_config == path == executed == mesh == (ompl.reason == "ok"), (
                 kind, d, start_ok, per_config, path, executed, mesh, ompl.reason,

@@ -548,7 +548,7 @@ def run_shifted(
     out: dict[str, dict[str, Any]] = {}
     if cfg.shifted_scenes == 0:
         return out
-    seed_ompl(cfg.seed)
+    seed_ompl(cfg.seed, strict=False)  # the stage seeded it for its baselines already
     for fam in cfg.shifted_families:
         scenes = draw_family(planner.collision, params, fam, cfg.shifted_scenes, cfg.shifted_seed)
 
