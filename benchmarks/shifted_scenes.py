@@ -39,7 +39,7 @@ from hatraj.core.config import apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
 from hatraj.data.families import FAMILIES, draw_family
 from hatraj.data.scene import load_scenes, scene_to_dict
-from hatraj.evaluation.shifted import CALLS, judge, line_ok
+from hatraj.evaluation.shifted import CALLS, call_key, plan_family, summarize_family
 from hatraj.planner.planner import Planner
 from hatraj.robot.boundary import boundary_of
 
@@ -78,37 +78,19 @@ def _scenes(col, params, family: str, n: int, seed: int) -> list:
 
 
 def _summary(rows: list[dict]) -> dict:
-    hard = [r for r in rows if not r["line_ok"]]
-    out = {
-        "scenes": len(rows),
-        "hard": len(hard),
-        "line": _pct(r["line_ok"] for r in rows),
-        "pass_rate": _pct(r["batch"]["pass_rate"] for r in rows),
-        "success_at_1": _pct(r["batch"]["at1"] for r in rows),
-        "success_at_n": _pct(r["batch"]["at_n"] for r in rows),
-        "calls": {},
-    }
+    """:func:`summarize_family` plus the first batch's rates, each call's stage medians, what
+    the learned prior's misses hit and the default call's failures."""
+    out = summarize_family(rows)
+    out.update(
+        pass_rate=_pct(r["batch"]["pass_rate"] for r in rows),
+        success_at_1=_pct(r["batch"]["at1"] for r in rows),
+        success_at_n=_pct(r["batch"]["at_n"] for r in rows),
+    )
+    stages = ("ik", "sampling", "checks", "correction", "refinement", "fallback", "time_law")
     for name in CALLS:
-        ms = np.array([r[name]["ms"] for r in rows], float)
-        out["calls"][name] = {
-            "strict": _pct(r[name]["valid"] for r in rows),
-            "strict_hard": _pct(r[name]["valid"] for r in hard),
-            "fallback": _pct(r[name]["fallback"] for r in rows),
-            "rejected_by_meshes": int(
-                sum(r[name]["planned"] and not r[name]["valid"] for r in rows)
-            ),
-            "outside_limits": int(
-                sum(
-                    r[name]["peak_ratio"] is not None and r[name]["peak_ratio"] > 1 + 1e-6
-                    for r in rows
-                )
-            ),
-            "stage_ms_median": {
-                k: round(float(np.median([r[name]["stages"].get(k, 0.0) for r in rows])), 2)
-                for k in ("ik", "sampling", "checks", "refinement", "fallback", "time_law")
-            },
-            "ms_median": round(float(np.median(ms)), 1) if len(ms) else None,
-            "ms_p95": round(float(np.percentile(ms, 95)), 1) if len(ms) else None,
+        out[call_key(name)]["stage_ms_median"] = {
+            k: round(float(np.median([r[name]["stages"].get(k, 0.0) for r in rows])), 2)
+            for k in stages
         }
     why: dict[str, int] = {}  # what the learned prior's misses hit
     for r in rows:
@@ -173,29 +155,23 @@ def main() -> None:
             t0 = time.perf_counter()
             scenes = _scenes(col, planner.params, fam, args.n, args.seed)
             print(f"[{fam}] {len(scenes)} scenes drawn in {time.perf_counter() - t0:.0f} s")
-            rows = []
-            for i, s in enumerate(scenes):
-                q_goal = planner.solve_goal(s, i)  # the goal the calls below aim at
-                row = {
-                    "scene_id": s.scene_id,
-                    "line_ok": line_ok(planner, s, q_goal),
-                }
-                for name, kw in CALLS.items():
-                    t = time.perf_counter()
-                    res = planner.plan(s, seed=i, **kw)
-                    ms = 1e3 * (time.perf_counter() - t)
-                    row[name] = {**judge(planner, s, res), "ms": ms, "stages": res.timing_ms}
+
+            def more(i: int, s, row: dict) -> None:
                 row["batch"] = _first_batch(planner, s, i)
                 row["rrt10s"] = None
                 if not row["default"]["valid"]:
                     r10 = rrt10.plan(s, sampler="rrtconnect", seed=i, deadline_ms=10000.0)
                     row["rrt10s"] = bool(r10.success_strict)
-                rows.append(row)
-                if (i + 1) % 20 == 0:
-                    print(f"[{fam}] {i + 1}/{len(scenes)}", flush=True)
+
+            def shown(done: int, total: int, fam: str = fam) -> None:
+                if done % 20 == 0:
+                    print(f"[{fam}] {done}/{total}", flush=True)
+
+            rows = plan_family(planner, scenes, progress=shown, extra=more)
             per_scene[fam] = rows
             results[fam] = _summary(rows)
-            print(json.dumps({fam: results[fam]["calls"]}, indent=None), flush=True)
+            calls = {call_key(c): results[fam][call_key(c)] for c in CALLS}
+            print(json.dumps({fam: calls}, indent=None), flush=True)
     finally:
         if spinner is not None:
             spinner.kill()
@@ -226,15 +202,19 @@ def main() -> None:
         "|---|" + "---:|" * 15,
     ]
     for fam, r in results.items():
-        c = r["calls"]
-        la, rc, df = c["learned alone"], c["RRTConnect alone"], c["default"]
+        la, rc, df = (r[call_key(c)] for c in CALLS)
+
+        def pct(c: dict) -> str:
+            return f"{c['success_strict']} ({c['success_strict_hard']})"
+
+        def ms(c: dict) -> str:
+            return f"{c['time_ms_median']} / {c['time_ms_p95']}"
+
         lines.append(
-            f"| {fam} | {r['scenes']} | {r['hard']} | {r['line']} | {la['strict']} "
-            f"({la['strict_hard']}) | {rc['strict']} ({rc['strict_hard']}) | {df['strict']} "
-            f"({df['strict_hard']}) | {df['fallback']} | {r['pass_rate']} | "
-            f"{r['success_at_1']} | {r['success_at_n']} | {la['ms_median']} / {la['ms_p95']} "
-            f"| {rc['ms_median']} / {rc['ms_p95']} | {df['ms_median']} / {df['ms_p95']} | "
-            f"{sum(x['rejected_by_meshes'] for x in c.values())} | "
+            f"| {fam} | {r['scenes']} | {r['hard']} | {r['line']} | {pct(la)} | {pct(rc)} | "
+            f"{pct(df)} | {df['fallback']} | {r['pass_rate']} | {r['success_at_1']} | "
+            f"{r['success_at_n']} | {ms(la)} | {ms(rc)} | {ms(df)} | "
+            f"{sum(c['rejected_by_meshes'] for c in (la, rc, df))} | "
             f"{r['default_failures_unexplained']} of {len(r['default_failures'])} |"
         )
     lines.append(

@@ -8,9 +8,15 @@ import pytest
 
 from hatraj.core.config import check_params
 from hatraj.data.families import draw_family
-from hatraj.evaluation.evaluate import run_shifted
 from hatraj.evaluation.report import flat_metrics, markdown_tables, shifted_table
-from hatraj.evaluation.shifted import CALLS, judge, line_ok, plan_family, summarize_family
+from hatraj.evaluation.shifted import (
+    CALLS,
+    judge,
+    line_ok,
+    plan_family,
+    run_shifted,
+    summarize_family,
+)
 from hatraj.planner.planner import Planner
 
 

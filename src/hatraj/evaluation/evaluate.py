@@ -26,11 +26,10 @@ import torch
 
 from hatraj.core.config import EvaluateConfig, ExecutionConfig, Params
 from hatraj.data.dataset import read_table
-from hatraj.data.families import draw_family
 from hatraj.data.metrics import ee_jerk_ms, ee_path_length, final_manipulability, joint_jerk_ms
 from hatraj.data.scene import Scene
 from hatraj.evaluation.executed import EXECUTED_KEYS, executed_joint_jerk, executed_metrics
-from hatraj.evaluation.shifted import plan_family, summarize_family
+from hatraj.evaluation.shifted import run_shifted
 from hatraj.planner.baselines import BaselinePlanner, baseline_planner
 from hatraj.planner.planner import Planner, PlanResult, resolve_device
 from hatraj.planner.selection import Selection, check_and_select, path_clearance
@@ -531,30 +530,3 @@ def run_evaluate(
     return EvaluationRun(
         summary, relative_claims(summary, rows), rows, models, scenes, str(device), shifted
     )
-
-
-def run_shifted(
-    planner: Planner,
-    params: Params,
-    progress: Callable[[str, int, int], None] | None = None,
-) -> dict[str, dict[str, Any]]:
-    """The product planner on ``evaluate.shifted_scenes`` scenes of each of
-    ``evaluate.shifted_families`` (drawn from ``evaluate.shifted_seed``): per family
-    :func:`hatraj.evaluation.shifted.summarize_family` of the learned-alone, RRTConnect-alone
-    and default calls (``{}`` when ``shifted_scenes`` is 0)."""
-    from hatraj.data.ompl_planning import seed_ompl
-
-    cfg = params.evaluate
-    out: dict[str, dict[str, Any]] = {}
-    if cfg.shifted_scenes == 0:
-        return out
-    seed_ompl(cfg.seed, strict=False)  # the stage seeded it for its baselines already
-    for fam in cfg.shifted_families:
-        scenes = draw_family(planner.collision, params, fam, cfg.shifted_scenes, cfg.shifted_seed)
-
-        def step(done: int, total: int, fam: str = fam) -> None:
-            if progress is not None:
-                progress(f"shifted {fam}", done, total)
-
-        out[fam] = summarize_family(plan_family(planner, scenes, progress=step))
-    return out

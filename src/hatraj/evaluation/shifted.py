@@ -18,10 +18,20 @@ from typing import Any
 
 import numpy as np
 
+from hatraj.core.config import Params
+from hatraj.data.families import draw_family
 from hatraj.data.scene import Scene
 from hatraj.planner.planner import Planner, PlanResult
 
-__all__ = ["CALLS", "judge", "line_ok", "plan_family", "summarize_family"]
+__all__ = [
+    "CALLS",
+    "call_key",
+    "judge",
+    "line_ok",
+    "plan_family",
+    "run_shifted",
+    "summarize_family",
+]
 
 #: the calls compared, as keyword arguments of :meth:`Planner.plan`
 CALLS: dict[str, dict[str, Any]] = {
@@ -31,7 +41,7 @@ CALLS: dict[str, dict[str, Any]] = {
 }
 
 
-def _key(call: str) -> str:
+def call_key(call: str) -> str:
     """``"learned alone"`` -> ``"learned_alone"`` (the metrics' key)."""
     return call.replace(" ", "_").lower()
 
@@ -77,9 +87,11 @@ def plan_family(
     scenes: Sequence[Scene],
     calls: Mapping[str, Mapping[str, Any]] = CALLS,
     progress: Callable[[int, int], None] | None = None,
+    extra: Callable[[int, Scene, dict[str, Any]], None] | None = None,
 ) -> list[dict[str, Any]]:
     """One row per scene: ``line_ok`` and, per call, :func:`judge` plus ``ms`` (the call's wall
-    time) and ``stages`` (its stage times, ms). Scene ``i`` is planned with ``seed=i``."""
+    time) and ``stages`` (its stage times, ms). Scene ``i`` is planned with ``seed=i``;
+    ``extra(i, scene, row)`` adds to a scene's row right after its calls."""
     rows = []
     for i, s in enumerate(scenes):
         q_goal = planner.solve_goal(s, i)  # the goal the calls aim at
@@ -89,6 +101,8 @@ def plan_family(
             res = planner.plan(s, seed=i, **kw)
             ms = 1e3 * (time.perf_counter() - t)
             row[name] = {**judge(planner, s, res), "ms": ms, "stages": dict(res.timing_ms)}
+        if extra is not None:
+            extra(i, s, row)
         rows.append(row)
         if progress is not None:
             progress(i + 1, len(scenes))
@@ -113,7 +127,7 @@ def summarize_family(rows: Sequence[Mapping[str, Any]], calls: Sequence[str] = t
     for name in calls:
         ms = np.array([r[name]["ms"] for r in rows], float)
         peaks = [r[name]["peak_ratio"] for r in rows]
-        out[_key(name)] = {
+        out[call_key(name)] = {
             "success_strict": _pct(r[name]["valid"] for r in rows),
             "success_strict_hard": _pct(r[name]["valid"] for r in hard),
             "fallback": _pct(r[name]["fallback"] for r in rows),
@@ -122,4 +136,31 @@ def summarize_family(rows: Sequence[Mapping[str, Any]], calls: Sequence[str] = t
             "time_ms_median": round(float(np.median(ms)), 1) if len(ms) else None,
             "time_ms_p95": round(float(np.percentile(ms, 95)), 1) if len(ms) else None,
         }
+    return out
+
+
+def run_shifted(
+    planner: Planner,
+    params: Params,
+    progress: Callable[[str, int, int], None] | None = None,
+) -> dict[str, dict[str, Any]]:
+    """The product planner on ``evaluate.shifted_scenes`` scenes of each of
+    ``evaluate.shifted_families`` (drawn from ``evaluate.shifted_seed``): per family
+    :func:`summarize_family` of the learned-alone, RRTConnect-alone
+    and default calls (``{}`` when ``shifted_scenes`` is 0)."""
+    from hatraj.data.ompl_planning import seed_ompl
+
+    cfg = params.evaluate
+    out: dict[str, dict[str, Any]] = {}
+    if cfg.shifted_scenes == 0:
+        return out
+    seed_ompl(cfg.seed, strict=False)  # the stage seeded it for its baselines already
+    for fam in cfg.shifted_families:
+        scenes = draw_family(planner.collision, params, fam, cfg.shifted_scenes, cfg.shifted_seed)
+
+        def step(done: int, total: int, fam: str = fam) -> None:
+            if progress is not None:
+                progress(f"shifted {fam}", done, total)
+
+        out[fam] = summarize_family(plan_family(planner, scenes, progress=step))
     return out
