@@ -89,7 +89,7 @@ def test_every_call_is_judged_again_on_the_meshes(planner, collision):
     assert rc["ms"] > 0 and "ik" in rc["stages"]
     res = planner.plan(scene, seed=0, sampler="rrtconnect")
     j = judge(planner, scene, res)
-    assert j["valid"] == (res.motion is not None and j["valid"])
+    assert j["valid"] == bool(res.success_strict and res.motion is not None)  # one verdict
     if j["valid"]:  # a returned motion: within the limits, every sample valid on the meshes
         assert j["peak_ratio"] <= 1 + 1e-6
         pos = res.motion.positions
