@@ -1,6 +1,9 @@
 """Benchmark: the time law (``hatraj.execution.time_law``) on the test split's paths.
 
-For each setting (TOPP-RA grid points; with and without the speed-and-separation bound):
+For each setting (TOPP-RA grid points; the jerk limit by stretching TOPP-RA's acceleration
+steps or by averaging its profile, ``execution.jerk_filter``, at the full or the scaled
+acceleration and jerk limits, ``execution.acceleration_scaling``; with and without the
+speed-and-separation bound):
 the time per path (median / p95 ms, what a plan call adds), the executed duration, the
 uniform stretch that the jerk limit needs, the peak velocity / acceleration / jerk over
 their limits (<= 1 everywhere), the distance of the executed positions from the checked
@@ -93,9 +96,15 @@ def main() -> None:
     print(f"machine: {machine_specs()}; {len(paths)} paths")
     time_law(paths[0], p.execution)  # imports and first-call setup
     lines = []
-    for grid in (int(g) for g in args.grids.split(",")):
+    runs = [(f"grid {int(g):3d}", {"gridpoints": int(g)}) for g in args.grids.split(",")]
+    runs += [  # the jerk limit: TOPP-RA's steps stretched (before) vs its profile averaged
+        ("stretch only, full limits", {"jerk_filter": False, "acceleration_scaling": 1.0}),
+        ("window average, full limits", {"jerk_filter": True, "acceleration_scaling": 1.0}),
+        ("window average, half acc. / jerk", {"jerk_filter": True, "acceleration_scaling": 0.5}),
+    ]
+    for name, over in runs:
         for sep in (False, True):
-            cfg = dataclasses.replace(p.execution, gridpoints=grid, separation=sep)
+            cfg = dataclasses.replace(p.execution, **over, separation=sep)
             ms, dur, k, worst, dev, ssm = [], [], [], 0.0, 0.0, []
             for path, c in zip(paths, caps):
                 t0 = time.perf_counter()
@@ -108,7 +117,7 @@ def main() -> None:
                 dev = max(dev, path_deviation(m, path))
                 ssm.append(separation_compliance(collision, m, c, cfg) >= 1.0)
             lines.append(
-                f"grid {grid:3d}, separation bound {'on ' if sep else 'off'}: "
+                f"{name}, separation bound {'on ' if sep else 'off'}: "
                 f"{np.median(ms):5.1f} ms median, {np.percentile(ms, 95):5.1f} p95; duration "
                 f"{np.median(dur):.2f} s median, {np.max(dur):.2f} max; jerk stretch "
                 f"{np.median(k):.2f} median; worst peak / limit {worst:.3f}; max deviation "
@@ -135,14 +144,15 @@ def main() -> None:
             worst_r = max(worst_r, _ratio(v, acc, cfg))
             dev_r = max(dev_r, path_deviation(dataclasses.replace(m, positions=q), path))
         lines.append(
-            f"TOPP-RA + stretch (no separation bound): duration {np.median(ours):.2f} s median, "
+            f"the time law (params.yaml, no separation bound): duration {np.median(ours):.2f} s "
+            f"median, "
             f"{np.median(ms_o):.1f} ms median; worst peak / limit {worst_o:.3f}"
         )
         lines.append(
             f"Ruckig {ruckig.__version__ if hasattr(ruckig, '__version__') else ''} "
             f"rest-to-rest through the {paths[0].shape[0]} waypoints: duration "
-            f"{np.median(theirs):.2f} s median ({np.median(np.array(theirs) / ours):.1f}x "
-            f"TOPP-RA's), {np.median(ms_r):.1f} ms median; worst peak / limit {worst_r:.3f}; "
+            f"{np.median(theirs):.2f} s median ({np.median(np.array(theirs) / ours):.1f}x the "
+            f"time law's), {np.median(ms_r):.1f} ms median; worst peak / limit {worst_r:.3f}; "
             f"max deviation from the polyline {dev_r * 1e3:.3f} mrad"
         )
         print("\n".join(lines[-2:]))

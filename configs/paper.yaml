@@ -259,6 +259,11 @@ execution:                      # time law: the selected path re-timed to run on
   jerk_limits: [500.0, 500.0, 500.0, 500.0, 500.0, 500.0]    # rad/s^3 (cuRobo's UR5e)
   rate_hz: 125.0                # controller rate: 125 (CB3 servoj, 8 ms) | 500 (e-Series)
   gridpoints: 100               # TOPP-RA discretization of the path
+  jerk_filter: true             # TOPP-RA's path profile averaged over max(2 a / j) s (60 ms):
+                                #   continuous acceleration, the jerk limit at 1.1x TOPP-RA's time;
+                                #   false: its acceleration steps only stretched (about 2x slower)
+  acceleration_scaling: 0.5     # of the acceleration and jerk limits the time law may use; the
+                                #   rest is the online layer's (blends, brakes, the monitor)
   human_speed: 2.0              # m/s (ISO 13855 hand speed)
   reaction_time: 0.1            # s, T_r (ISO/TS 15066 speed and separation monitoring)
   stopping_time: 0.3            # s, T_s
@@ -291,6 +296,10 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   escape_steps: [0.05, 0.1, 0.2, 0.4]  # rad (largest joint move): straight moves tried out of
                                 #   a start inside the clearance margin before the fallback
   escape_directions: 16         #   plans (the cost's descent first, then this many random)
+  goal_alternatives: 0          # the IK's next distinct solutions (by manipulability) the call
+                                #   may aim at when the best one's candidates fail: the
+                                #   other_goals step samples a first batch toward each, the
+                                #   fallback plans to the set; 0 = the best goal only (paper)
 
 monitor:                        # online speed and separation monitoring (ISO/TS 15066) of an
                                 #   executing motion: a speed override in [0, 1] per controller

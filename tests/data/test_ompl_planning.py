@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 
 from hatraj.data import ompl_planning as planning
-from hatraj.data.ompl_planning import plan_path, seed_ompl
+from hatraj.data.ompl_planning import plan_path, reseed_ompl, seed_ompl
 from hatraj.robot.kinematics import forward_kinematics
 
 
@@ -24,7 +24,7 @@ def _wall(collision):
 
 @pytest.mark.parametrize("planner", ["rrt", "rrtstar", "rrtconnect"])
 def test_planners_find_valid_paths_around_an_obstacle(collision, planner):
-    _seed()
+    reseed_ompl(11)  # as a fresh process: the stream does not depend on the tests before
     obs = _wall(collision)
     a, b = UP.copy(), UP.copy()
     a[0], b[0] = -1.0, 1.0
@@ -69,3 +69,25 @@ def test_reseed_ompl_repeats_the_plans_of_a_fresh_seed(collision):
     assert not np.array_equal(first, second)  # one stream: the next plan draws anew
     assert np.array_equal(first, again)  # reset: the same draws as after the first seed
     assert planning._SEEDED == [5]
+
+
+def test_a_goal_set_joins_one_of_its_members_bit_exact(collision):
+    """``q_goal [G, 6]``: the path ends exactly on one member of the set (the invalid ones
+    dropped); a start set likewise."""
+    reseed_ompl(11)
+    obs = _wall(collision)
+    a = UP.copy()
+    a[0] = -1.0
+    folded = np.array([0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0])  # in collision with itself
+    goals = np.stack([folded, UP + [1.0, 0, 0, 0, 0, 0], UP + [1.0, 0.1, 0, 0, 0, 0]])
+    out = plan_path(collision, obs, a, goals, "rrtconnect", 3000, 0.0, 0.2, True, False, True)
+    assert out.reason == "ok"
+    assert np.array_equal(out.path[0], a)
+    assert any(np.array_equal(out.path[-1], g) for g in goals[1:])
+    for q1, q2 in zip(out.path[:-1], out.path[1:]):
+        assert collision.is_segment_valid(q1, q2, obs)
+    back = plan_path(collision, obs, goals, a, "rrtconnect", 3000, 0.0, 0.2, True, False, True)
+    assert any(np.array_equal(back.path[0], g) for g in goals[1:])
+    assert np.array_equal(back.path[-1], a)
+    none = plan_path(collision, obs, a, folded[None], "rrt", 10, 0.0, 0.05, False, False, True)
+    assert none.reason == "goal_invalid"

@@ -89,7 +89,7 @@ def test_a_person_walking_at_the_robot_stops_it_first(setup, params):
 def test_a_hand_held_still_beyond_the_goal_lets_it_arrive_slowing(setup, collision):
     ex, _, mon = setup
     q1 = Q0 + np.array([0.6, 0.35, -0.5, 0.1, 0.0, 0.0])
-    m = _motion(Q0, q1, 1.5)
+    m = _motion(Q0, q1, 1.0)  # (slower, the separation on the meshes never binds)
     fk = forward_kinematics(collision.chain, q1)
     u = fk.ee_rot[:, 2]  # the hand 10 cm beyond the goal along the tool, the forearm behind
     hand = np.array([[*(fk.ee_pos + 0.1 * u), *(fk.ee_pos + 0.35 * u), 0.045]])
@@ -109,3 +109,21 @@ def test_untracked_assumes_the_worst_case_speed(setup, params, collision):
     m = _motion(Q0, Q0 + [1.2, 0.2, -0.3, 0, 0, 0], 2.0)
     _, ticks = play_monitored(m, lambda t: _torso(-1.0, 0.6), worst, 30.0)
     assert min(t.s for t in ticks) < 1.0 and all(t.v_human == ex.human_speed for t in ticks)
+
+
+def test_the_binding_separation_is_the_meshes_not_the_capsules(setup, collision):
+    """The capsules bound the separation from below; where a pair binds the monitor measures
+    it on the link's mesh: never closer than the capsules say, never slower, and the
+    protective distance held at every tick."""
+    ex, _, mon = setup
+    caps_only = SeparationMonitor(collision, ex, mon.cfg, exact=False)
+    q1 = Q0 + np.array([0.6, 0.35, -0.5, 0.1, 0.0, 0.0])
+    m = _motion(Q0, q1, 1.0)
+    fk = forward_kinematics(collision.chain, q1)
+    u = fk.ee_rot[:, 2]
+    hand = np.array([[*(fk.ee_pos + 0.08 * u), *(fk.ee_pos + 0.33 * u), 0.045]])
+    out, ticks = play_monitored(m, lambda t: hand, mon, 20.0)
+    out_c, ticks_c = play_monitored(m, lambda t: hand, caps_only, 20.0)
+    assert all(t.separation >= t.protective - 1e-9 for t in ticks)
+    assert out["time_from_start"][-1] <= out_c["time_from_start"][-1] + 1e-9
+    assert min(t.separation for t in ticks) > min(t.separation for t in ticks_c)

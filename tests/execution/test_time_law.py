@@ -126,3 +126,36 @@ def test_vectorized_evaluation_equals_toppras_constant_acceleration_trajectory()
     t = np.linspace(0.0, ref.duration, 333)
     for order in (0, 1, 2):
         np.testing.assert_allclose(ours(t, order), ref(t, order), atol=1e-9)
+
+
+def test_the_jerk_filter_keeps_every_limit_without_the_2x_stretch(ex):
+    """TOPP-RA's acceleration steps, averaged over ``2 a / j``: the same limits on the
+    samples, at rest at both ends, on the same path, and much faster than stretching the
+    steps (which slowed every motion about 2x)."""
+    path = _path()
+    fast = dataclasses.replace(ex, jerk_filter=True, acceleration_scaling=1.0)
+    slow = dataclasses.replace(fast, jerk_filter=False)
+    mf, ms = time_law(path, fast), time_law(path, slow)
+    assert mf.duration < 0.75 * ms.duration
+    assert mf.stretch < 1.2 < ms.stretch
+    for m in (mf, ms):
+        assert all(v <= 1.0 + 1e-9 for v in m.peak_ratios().values())
+        assert np.all(m.velocities[[0, -1]] == 0) and np.all(m.accelerations[[0, -1]] == 0)
+        np.testing.assert_array_equal(m.positions[[0, -1]], path[[0, -1]])
+        assert path_deviation(m, path) < 2e-3
+    # continuous acceleration: no sample-to-sample step beyond the jerk limit's
+    step = np.abs(np.diff(mf.accelerations, axis=0)).max(0)
+    assert np.all(step <= np.asarray(ex.jerk_limits) / mf.rate_hz + 1e-9)
+
+
+def test_acceleration_scaling_leaves_the_online_layer_its_headroom(ex):
+    half = dataclasses.replace(ex, acceleration_scaling=0.5)
+    full = dataclasses.replace(ex, acceleration_scaling=1.0)
+    mh, mf = time_law(_path(), half), time_law(_path(), full)
+    alim, jlim = np.asarray(ex.acceleration_limits), np.asarray(ex.jerk_limits)
+    assert np.all(np.abs(mh.accelerations) <= 0.5 * alim + 1e-9)
+    assert np.all(np.abs(mh.jerks) <= 0.5 * jlim + 1e-6)
+    assert np.abs(mf.accelerations).max() > 0.6 * alim.max()  # beyond the half: the full limits
+    assert mf.duration < mh.duration
+    with pytest.raises(ValueError, match="acceleration_scaling"):
+        dataclasses.replace(ex, acceleration_scaling=0.0).check("execution")

@@ -1,3 +1,4 @@
+import dataclasses
 import json
 
 import numpy as np
@@ -273,7 +274,12 @@ def test_a_failed_plan_carries_no_trajectory_but_the_reason(ckpts, collision, tm
 
     scene, start, end = _blocked_line(collision)  # the straight line hits a cup midway
     assert not collision.is_segment_valid(start, end, scene.capsules)
-    r = planner.plan(scene, n_candidates=1, seed=1, refine=False, fallback="none", deadline_ms=0)
+    one_goal = dataclasses.replace(planner.planner_cfg, goal_alternatives=0)  # (another
+    # IK branch plans it: test_other_goals_plan_where_the_best_goal_is_boxed_in)
+    r = planner.plan(
+        scene, n_candidates=1, seed=1, refine=False, fallback="none", deadline_ms=0,
+        anytime_cfg=one_goal,
+    )  # fmt: skip
     assert not r.success_strict and r.trajectory is None
     assert r.failure.startswith("no candidate"), r.failure
     if r.rejected_trajectory is not None:
@@ -491,3 +497,31 @@ def test_the_joint_line_joins_the_first_batch_and_is_chosen_where_valid(ckpts, c
     )
     r = off.plan(scene, n_candidates=4, seed=0, fallback="none", full_check=True)
     assert r.selection.n == 4
+
+
+def test_other_goals_plan_where_the_best_goal_is_boxed_in(ckpts, collision):
+    """The blocked scene of the failed-plan test: with ``planner.goal_alternatives`` the
+    ``other_goals`` step aims a first batch at the IK's next solutions of the same pose,
+    and the plan ends exactly on one of them; the fallback, too, plans to the goal set."""
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    from tests.planner.test_refinement import _blocked_line
+
+    scene, _, _ = _blocked_line(collision)
+    ik = planner.solve_goal_result(scene, 1)
+    assert len(ik.solutions) >= 2
+    kw = dict(n_candidates=1, seed=1, refine=False, fallback="none", deadline_ms=0)
+    only = dataclasses.replace(planner.planner_cfg, goal_alternatives=0, order=("other_goals",))
+    alt = dataclasses.replace(planner.planner_cfg, goal_alternatives=3, order=("other_goals",))
+    assert not planner.plan(scene, anytime_cfg=only, **kw).success_strict
+    r = planner.plan(scene, anytime_cfg=alt, **kw)
+    assert r.success_strict
+    assert not np.array_equal(r.q_goal, ik.q)
+    assert any(np.array_equal(r.q_goal, s) for s in ik.solutions[1:4])
+    np.testing.assert_array_equal(r.trajectory[-1], r.q_goal)
+    np.testing.assert_array_equal(r.trajectory[0], scene.q_start)
+    # RRTConnect alone to the goal set: its path ends on a member, bit-exact
+    rr = planner.plan(scene, sampler="rrtconnect", seed=1, anytime_cfg=alt)
+    assert rr.success_strict and rr.fallback_used
+    assert any(np.array_equal(rr.trajectory[-1], s) for s in ik.solutions[:4])
+    np.testing.assert_array_equal(rr.q_goal, rr.trajectory[-1])

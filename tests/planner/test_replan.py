@@ -65,3 +65,22 @@ def test_a_robot_at_rest_without_a_plan_searches_longer_each_cycle(ckpts, monkey
     moving = Commanded(0, 125.0, q, np.full_like(q, 0.1), np.zeros_like(q))
     r = replan(planner, scene, 0.5, moving, prev, cfg)
     assert r.deadline_ms == 10.0
+
+
+def test_a_robot_at_rest_runs_a_new_motion_without_a_cross_fade(params):
+    """A cross-fade from rest into a motion timed near the acceleration limit exceeds it;
+    at rest where the motion starts, the motion itself is the first junction tried."""
+    from hatraj.core.config import check_params
+    from hatraj.execution.junction import Commanded, within_limits
+    from hatraj.execution.time_law import time_law
+    from hatraj.planner.replan import _junctions
+
+    ex = check_params(params).execution
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    m = time_law(np.linspace(up, up + 1.0, 32), ex)
+    rest = Commanded.at_rest(up, 10, m.rate_hz)
+    first, *fades = list(_junctions(rest, m, 10, (0.1, 0.2)))
+    np.testing.assert_array_equal(first.q, m.positions)
+    assert first.i0 == 10 and within_limits(None, first, ex) and len(fades) == 2
+    moving = Commanded.from_motion(m, 0)  # mid-motion: only the cross-fades
+    assert len(list(_junctions(moving, m, 20, (0.1, 0.2)))) == 2

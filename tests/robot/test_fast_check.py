@@ -70,3 +70,17 @@ def test_compiled_distances_equal_the_numpy_distances(collision, scene_cfg, rng)
             parts.append(ref.env.reshape(len(q), -1).min(-1))
         np.testing.assert_allclose(low, np.minimum.reduce(parts), atol=1e-12)
         np.testing.assert_array_equal(reason, collision.reference_reason(q, obs)[0])
+
+
+def test_compiled_hinge_sums_equal_the_hinges_of_the_distances(collision, scene_cfg, rng):
+    """``hinge_sums``: per configuration the squared hinges ``relu(m - d)^2`` of the obstacle,
+    self and table distances, summed without storing them (the correction's cost)."""
+    q = _configurations(collision, rng)
+    for obs in (None, sample_human(scene_cfg, rng)["capsules"]):
+        for m in (collision.cfg.clearance, 0.05):
+            env, slf, flr = collision.fast.distances(q, obs, m)
+            h = collision.fast.hinge_sums(q, obs, m)
+            for k, d in enumerate((env, slf, flr)):
+                ref = (np.clip(m - d, 0.0, None) ** 2).reshape(len(q), -1).sum(1)
+                np.testing.assert_allclose(h[:, k], ref, rtol=1e-12, atol=1e-15)
+            assert h.shape == (len(q), 3) and np.all(h >= 0)

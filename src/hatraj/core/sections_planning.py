@@ -179,9 +179,11 @@ class ExecutionConfig:
 
     velocity_limits: tuple[float, ...]  # rad/s per joint (UR5 URDF)
     acceleration_limits: tuple[float, ...]  # rad/s^2 per joint
-    jerk_limits: tuple[float, ...]  # rad/s^3 per joint (reported against; TOPP-RA has none)
+    jerk_limits: tuple[float, ...]  # rad/s^3 per joint
     rate_hz: float  # controller rate the motion is sampled at (125 CB3, 500 e-Series)
     gridpoints: int  # TOPP-RA discretization points along the path
+    jerk_filter: bool  # TOPP-RA's profile averaged over 2 a / j s (false: uniform stretch only)
+    acceleration_scaling: float  # of the acceleration and jerk limits the time law may use
     human_speed: float  # m/s, approach speed of the human (ISO 13855 hand: 2.0)
     reaction_time: float  # s, robot reaction time T_r (ISO/TS 15066)
     stopping_time: float  # s, robot stopping time T_s
@@ -202,6 +204,12 @@ class ExecutionConfig:
             _require(all(x > 0 for x in v), f"{name}.{key}", "must be > 0")
         _require(self.rate_hz > 0, f"{name}.rate_hz", "must be > 0 (Hz)")
         _require(self.gridpoints >= 2, f"{name}.gridpoints", "must be >= 2")
+        _require(
+            0 < self.acceleration_scaling <= 1,
+            f"{name}.acceleration_scaling",
+            "must be in (0, 1]: the fraction of the acceleration and jerk limits the time law "
+            "may use",
+        )
         for key in ("human_speed", "reaction_time", "stopping_time", "intrusion"):
             _require(getattr(self, key) >= 0, f"{name}.{key}", "must be >= 0")
         _require(self.uncertainty >= 0, f"{name}.uncertainty", "must be >= 0")
@@ -222,7 +230,7 @@ class ExecutionConfig:
 def _check_order(order: tuple[str, ...], where: str) -> None:
     """An anytime call's steps after its first batch: each a known step, distinct but for
     ``correct`` (once per round: after the first batch, after ``more_candidates``)."""
-    steps = ("correct", "more_candidates", "refine", "fallback")
+    steps = ("correct", "other_goals", "more_candidates", "refine", "fallback")
     once = [st for st in order if st != "correct"]
     _require(
         all(st in steps for st in order)
@@ -253,9 +261,15 @@ class PlannerConfig:
     line_first: bool  # the line checked before sampling: where it passes, no network call
     escape_steps: tuple[float, ...]  # rad: straight moves tried out of a start in the margin
     escape_directions: int  # random directions tried at each step (after the cost gradient)
+    goal_alternatives: int  # further IK solutions aimed at (other_goals, the fallback's set)
 
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
+        _require(
+            self.goal_alternatives >= 0,
+            f"{name}.goal_alternatives",
+            "must be >= 0 (0: the max-manipulability IK goal only)",
+        )
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
         _check_order(self.order, f"{name}.order")
         _require(

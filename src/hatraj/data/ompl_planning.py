@@ -118,7 +118,9 @@ def plan_path(
     stop_at_first: bool,
     time_limit_s: float | None = None,
 ) -> PlanOutcome:
-    """Plan from ``q_start [6]`` to ``q_goal [6]`` among ``obstacles [N, 7]``.
+    """Plan from ``q_start [6]`` to ``q_goal [6]`` among ``obstacles [N, 7]``; either may be
+    a set ``[S, 6]`` (several starts in the start tree, an ``ob.GoalStates`` goal: the path
+    joins one of each, bit-exact; the invalid members dropped).
 
     ``planner``: "rrt", "rrtstar" or "rrtconnect"; ``max_iterations``: planner-loop budget;
     ``range_``: extension length (rad, Euclidean), 0 = OMPL's default; ``stop_at_first``:
@@ -131,11 +133,13 @@ def plan_path(
     if planner not in PLANNERS:
         raise ValueError(f"planner must be one of {sorted(PLANNERS)}, got {planner!r}")
     t0 = time.perf_counter()
-    q_start = np.asarray(q_start, dtype=float)
-    q_goal = np.asarray(q_goal, dtype=float)
-    if not collision.is_valid(q_start, obstacles):
+    starts = np.asarray(q_start, dtype=float).reshape(-1, DOF)
+    goals = np.asarray(q_goal, dtype=float).reshape(-1, DOF)
+    starts = starts[np.atleast_1d(collision.is_valid(starts, obstacles))]
+    if not len(starts):
         return PlanOutcome(None, "start_invalid", 0.0, 0)
-    if not collision.is_valid(q_goal, obstacles):
+    goals = goals[np.atleast_1d(collision.is_valid(goals, obstacles))]
+    if not len(goals):
         return PlanOutcome(None, "goal_invalid", 0.0, 0)
 
     space = ob.RealVectorStateSpace(DOF)
@@ -150,7 +154,15 @@ def plan_path(
     si.setMotionValidator(validator)
     si.setup()
     pdef = ob.ProblemDefinition(si)
-    pdef.setStartAndGoalStates(_fill(space, q_start), _fill(space, q_goal))
+    if len(starts) == 1 and len(goals) == 1:
+        pdef.setStartAndGoalStates(_fill(space, starts[0]), _fill(space, goals[0]))
+    else:
+        for q in starts:
+            pdef.addStartState(_fill(space, q))
+        goal_set = ob.GoalStates(si)
+        for q in goals:
+            goal_set.addState(_fill(space, q))
+        pdef.setGoal(goal_set)
     pl = PLANNERS[planner](si)
     if range_ > 0:
         pl.setRange(range_)
@@ -179,6 +191,7 @@ def plan_path(
         if smooth_bspline:
             simplifier.smoothBSpline(path)
     states = np.array([_to_np(s) for s in path.getStates()])
-    # OMPL keeps the start and goal states; make them bit-exact
-    states[0], states[-1] = q_start, q_goal
+    # OMPL keeps the start and goal states; make them bit-exact (the nearest of each set)
+    states[0] = starts[np.argmin(np.abs(starts - states[0]).max(1))]
+    states[-1] = goals[np.argmin(np.abs(goals - states[-1]).max(1))]
     return PlanOutcome(states, "ok", time.perf_counter() - t0, count[0])

@@ -254,10 +254,11 @@ def markdown_tables(
             "",
             "### Table V — The executed motion (every method's selected path, one time law)",
             "",
-            "TOPP-RA within the UR5's velocity and acceleration limits, stretched for the jerk "
-            "limit, with the speed-and-separation bound near the human (`execution.*`), "
-            "sampled at the controller rate; jerk from the executed positions at that period "
-            "(Tables I-III use the fixed 40 ms waypoint clock).",
+            "TOPP-RA within the UR5's velocity and acceleration limits, its profile averaged "
+            "over a window for the jerk limit (`execution.jerk_filter`, "
+            "`acceleration_scaling`), with the speed-and-separation bound near the human "
+            "(`execution.*`), sampled at the controller rate; jerk from the executed positions "
+            "at that period (Tables I-III use the fixed 40 ms waypoint clock).",
         ]
         out += _method_table(summary, timed, ex_cols, labels)
     out += _jerk_claim_table(claims)

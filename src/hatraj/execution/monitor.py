@@ -12,9 +12,11 @@ finite differences low-passed over ``monitor.velocity_filter_s``, along the dire
 the human's closest point to the robot's; ``execution.human_speed`` when untracked, ISO
 13855's worst case) and ``v_r`` the robot point's speed toward the human (its path
 velocity times ``s``). The largest ``s`` with ``d >= S_p`` is the override the separation
-allows; the override follows it down as fast as the joint limits let the scaled motion
-decelerate and rises at most ``monitor.resume_rate`` per second: a robot passing a still
-person slowly creeps by. Where at most ``monitor.stop_override`` is allowed (0: the
+allows (the separation of the binding pairs measured on the robot's meshes with
+``collision.exact_check``: the capsules bound it from below, and the exact value decides,
+as in the one verdict); the override follows it down as fast as the joint limits let the
+scaled motion decelerate and rises at most ``monitor.resume_rate`` per second: a robot
+passing a still person slowly creeps by. Where at most ``monitor.stop_override`` is allowed (0: the
 separation is below the protective distance even at standstill) the robot brakes to a
 protective stop and resumes once ``monitor.resume_override`` is allowed again. With
 ``monitor.retreat`` a robot point that does not close in on a human capsule it does not
@@ -85,14 +87,23 @@ class SeparationMonitor:
         ex: ExecutionConfig,
         cfg: MonitorConfig,
         rate_hz: float | None = None,
+        exact: bool | None = None,
     ) -> None:
         """``collision``: the :class:`hatraj.robot.collision.CollisionModel` whose capsules
-        are the robot's shape; ``rate_hz``: the controller rate (``execution.rate_hz``)."""
+        are the robot's shape; ``rate_hz``: the controller rate (``execution.rate_hz``);
+        ``exact``: the binding separations measured on the meshes (default
+        ``collision.exact_check``; False: the capsules' lower bound decides)."""
         self.collision, self.ex, self.cfg = collision, ex, cfg
         self.dt = 1.0 / float(rate_hz or ex.rate_hz)
         self.acc_lim = np.asarray(ex.acceleration_limits, float)
         self.jerk_lim = np.asarray(ex.jerk_limits, float)
         self.radius = np.asarray(collision.caps.radius, float)
+        # with collision.exact_check the separations that bind are measured on the meshes
+        # (the capsules only bound them from below: a path planned plan_margin off a still
+        # person on the meshes crept to a stop C + Z off it on the capsules)
+        if exact is None:
+            exact = bool(getattr(getattr(collision, "cfg", None), "exact_check", False))
+        self._links = collision.exact.capsule_links() if exact else None
         self.reset()
 
     def reset(self, s: float = 1.0) -> None:
@@ -152,10 +163,33 @@ class SeparationMonitor:
             s_pair = np.where(
                 v_r > 1e-9, budget / (v_r * (tr + ts / 2)), np.where(budget >= 0, np.inf, 0.0)
             )
+        away = np.zeros(d.shape, bool)
         if self.cfg.retreat:  # a point that does not close in on a person it does not touch
             away = (approach < -_RETREAT) | ((approach <= _RETREAT) & (v_h <= _STILL))
             s_pair = np.where(away & (d > 0), np.inf, s_pair)
         k = np.unravel_index(int(np.argmin(s_pair if np.isfinite(s_pair).any() else d)), d.shape)
+        if self._links is not None:  # exact in the band: the binding pairs on the meshes
+            measured = np.zeros((int(self._links.max()) + 1, n), bool)
+            while s_pair[k] < 1.0 and not measured[self._links[k[0]], k[1]]:
+                link = self._links[k[0]]
+                measured[link, k[1]] = True
+                dm = float(self.collision.exact.capsule_obstacle_distances(
+                    q, human, np.array([[k[0], k[1]]])
+                )[0])  # fmt: skip
+                # every capsule of that link is at least as far as the link's mesh
+                rows = self._links == link
+                d[rows, k[1]] = np.maximum(d[rows, k[1]], dm)
+                bud = d[rows, k[1]] - v_h[rows, k[1]] * (tr + ts) - ex.intrusion - ex.uncertainty
+                vr_ = v_r[rows, k[1]]
+                with np.errstate(divide="ignore", invalid="ignore"):
+                    sp_ = np.where(
+                        vr_ > 1e-9, bud / (vr_ * (tr + ts / 2)), np.where(bud >= 0, np.inf, 0.0)
+                    )
+                sp_ = np.where(away[rows, k[1]] & (d[rows, k[1]] > 0), np.inf, sp_)
+                s_pair[rows, k[1]] = sp_
+                k = np.unravel_index(
+                    int(np.argmin(s_pair if np.isfinite(s_pair).any() else d)), d.shape
+                )
         s_max = float(np.clip(s_pair[k], 0.0, 1.0))
         sp = float(protective_distance(v_h[k], v_r[k], ex))
         return s_max, float(d[k]), sp, float(v_h[k]), float(v_r[k])

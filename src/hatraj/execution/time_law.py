@@ -4,13 +4,20 @@ TOPP-RA (``toppra``: time-optimal path parameterization by reachability analysis
 fastest timing of the path within the per-joint velocity and acceleration limits
 (``execution.*``), at rest at both ends, optionally under the speed-and-separation bound of
 :mod:`hatraj.execution.separation` as a path-dependent velocity constraint. TOPP-RA has no
-jerk limit (its acceleration is piecewise constant), so the motion, sampled at the controller
-period, is then stretched uniformly in time by ``k >= 1`` until velocity, acceleration and
-the finite-difference jerk at that period are all within their limits (a stretch by ``k``
-divides them by ``k``, ``k^2`` and, for TOPP-RA's acceleration steps, ``k^2``). The
-geometric path is a cubic spline through the waypoints, parameterized by joint-space arc
-length; :func:`path_deviation` measures how far the executed positions leave the checked
-polyline, and the planner checks them with the strict verdict.
+jerk limit: its path acceleration is piecewise constant, a step at every gridpoint. With
+``execution.jerk_filter`` the path parameter ``s(t)`` is then averaged over a moving window
+of ``w = max_i 2 a_i / j_i`` seconds (the time the jerk limit takes to reverse the full
+acceleration), in closed form: the acceleration becomes continuous, the jerk of each step is
+its height over ``w``, and the motion lasts ``w`` longer (a start at speed: TOPP-RA plans to
+``w / 2`` times that speed short of the end, which the average reaches). Either way the
+motion, sampled at the controller period, is stretched uniformly in time by ``k >= 1``
+until velocity, acceleration and the finite-difference jerk at that period are all within
+their limits (a stretch by ``k`` divides them by ``k``, ``k^2`` and ``k^3``; unfiltered,
+TOPP-RA's steps fall within one period whatever ``k`` and their jerk shrinks as ``k^2`` only:
+the stretch slowed every motion about 2x). The geometric path is a cubic spline through the
+waypoints, parameterized by joint-space arc length; :func:`path_deviation` measures how far
+the executed positions leave the checked polyline, and the planner checks them with the
+strict verdict.
 """
 
 from __future__ import annotations
@@ -147,12 +154,12 @@ def time_law(
     if len(wp) < 2:
         return _at_rest(path[0], cfg, rate, use_sep)
     vlim = np.asarray(cfg.velocity_limits, float)
-    alim = np.asarray(cfg.acceleration_limits, float)
-    jlim = np.asarray(cfg.jerk_limits, float)
+    # the online layer's headroom (blends, brakes, the monitor's override) kept free
+    alim = cfg.acceleration_scaling * np.asarray(cfg.acceleration_limits, float)
+    jlim = cfg.acceleration_scaling * np.asarray(cfg.jerk_limits, float)
     ta.setup_logging("WARNING")
     spline = ta.SplineInterpolator(s, wp)
     acc = constraint.JointAccelerationConstraint(np.stack([-alim, alim], 1))
-    grid = np.linspace(0.0, s[-1], cfg.gridpoints)
     if use_sep:
         sep_s, cap_s = separation.s, separation.max_path_speed(cfg)  # ds/dt bound on arc s
 
@@ -161,42 +168,59 @@ def time_law(
             v = np.minimum(vlim, np.maximum(np.abs(spline(x, 1)) * cap, 1e-6))
             return np.stack([-v, v], -1)
 
-        on_grid = bounds(grid)  # TOPP-RA asks at its gridpoints: tabulated once
+        def vel_constraint(grid: np.ndarray):
+            on_grid = bounds(grid)  # TOPP-RA asks at its gridpoints: tabulated once
 
-        def vfun(x: float) -> np.ndarray:
-            i = round(float(x) / grid[-1] * (len(grid) - 1))
-            if 0 <= i < len(grid) and abs(grid[i] - x) <= 1e-12 * max(1.0, grid[-1]):
-                return on_grid[i]
-            return bounds(np.array([x]))[0]
+            def vfun(x: float) -> np.ndarray:
+                i = round(float(x) / grid[-1] * (len(grid) - 1))
+                if 0 <= i < len(grid) and abs(grid[i] - x) <= 1e-12 * max(1.0, grid[-1]):
+                    return on_grid[i]
+                return bounds(np.array([x]))[0]
 
-        vel = constraint.JointVelocityConstraintVarying(vfun)
+            return constraint.JointVelocityConstraintVarying(vfun)
     else:
-        vel = constraint.JointVelocityConstraint(np.stack([-vlim, vlim], 1))
-    inst = algo.TOPPRA(
-        [vel, acc],
-        spline,
-        gridpoints=grid,
-        parametrizer="ParametrizeConstAccel",
-    )
+        fixed = constraint.JointVelocityConstraint(np.stack([-vlim, vlim], 1))
+
+        def vel_constraint(grid: np.ndarray):
+            return fixed
+
     sd0 = 0.0
     if start_velocity is not None:
         tangent = spline(np.array([0.0]), 1)[0]
         sd0 = max(0.0, float(np.dot(start_velocity, tangent)) / max(tangent @ tangent, 1e-12))
-    sd = None
-    if sd0 > 0.0:  # an infeasible start speed is expected here (then from rest): no warning
-        quiet = logging.getLogger("toppra")
-        level = quiet.level
+    window = float(np.max(2.0 * alim / jlim)) if cfg.jerk_filter else 0.0
+
+    def solve(v0: float) -> tuple[np.ndarray, np.ndarray | None]:
+        # filtered, a start at speed v0 ends w v0 / 2 further than TOPP-RA's profile
+        end = s[-1] - 0.5 * window * v0
+        grid = np.linspace(0.0, end, cfg.gridpoints) if end > 0.5 * s[-1] else None
+        if grid is None:
+            return np.linspace(0.0, s[-1], cfg.gridpoints), None
+        inst = algo.TOPPRA(
+            [vel_constraint(grid), acc], _Prefix(spline, end), gridpoints=grid,
+            parametrizer="ParametrizeConstAccel",
+        )  # fmt: skip
+        if v0 == 0.0:
+            return grid, inst.compute_parameterization(0.0, 0.0)[1]
+        quiet = logging.getLogger("toppra")  # an infeasible start speed is expected here
+        level = quiet.level  # (then from rest): no warning
         quiet.setLevel(logging.ERROR)
         try:
-            sd = inst.compute_parameterization(sd0, 0.0)[1]
+            return grid, inst.compute_parameterization(v0, 0.0)[1]
         finally:
             quiet.setLevel(level)
+
+    sd = None
+    if sd0 > 0.0:
+        grid, sd = solve(sd0)
     if sd is None or not np.all(np.isfinite(sd)):
         sd0 = 0.0
-        sd = inst.compute_parameterization(0.0, 0.0)[1]
+        grid, sd = solve(0.0)
     if sd is None or not np.all(np.isfinite(sd)):
         raise TimeLawError("TOPP-RA found no feasible time parameterization of the path")
-    jt = _ConstAccel(spline, np.asarray(inst.problem_data.gridpoints), np.maximum(sd, 0.0))
+    jt: _ConstAccel = _ConstAccel(spline, grid, np.maximum(sd, 0.0))
+    if window > 0.0:
+        jt = _WindowAverage(jt, window, sd0, s[-1])
     period = 1.0 / rate
     dur = float(jt.duration)
     k = 1.0
@@ -214,9 +238,10 @@ def time_law(
             1.0,
             float((np.abs(qd) / vlim).max()),
             math.sqrt(float((np.abs(qdd) / alim).max())),
-            # an acceleration step of TOPP-RA falls within one period whatever k: its
-            # finite-difference jerk shrinks as 1 / k^2 (a smooth one as 1 / k^3)
-            math.sqrt(float((np.abs(j) / jlim).max())),
+            # filtered, the jerk is continuous and shrinks as 1 / k^3; unfiltered, an
+            # acceleration step of TOPP-RA falls within one period whatever k: its
+            # finite-difference jerk shrinks as 1 / k^2
+            float((np.abs(j) / jlim).max()) ** (1.0 / 3.0 if window > 0.0 else 0.5),
         )
         if r <= 1.0 + 1e-9:
             break
@@ -226,6 +251,26 @@ def time_law(
     q = jt(u)
     q[0], q[-1] = path[0], path[-1]
     return Motion(t, q, qd, qdd, _limits(cfg), rate, float(k), use_sep)
+
+
+class _Prefix:
+    """The geometric path ``path`` on ``[0, end]`` only (TOPP-RA's gridpoints span the path
+    interval): the same spline, a shorter interval."""
+
+    def __init__(self, path, end: float) -> None:
+        self.path, self.end = path, float(end)
+        self.dof = path.dof
+
+    @property
+    def path_interval(self) -> np.ndarray:
+        return np.array([0.0, self.end])
+
+    @property
+    def waypoints(self):
+        return None
+
+    def __call__(self, x, order: int = 0) -> np.ndarray:
+        return self.path(x, order)
 
 
 class _ConstAccel:
@@ -252,6 +297,55 @@ class _ConstAccel:
         if order == 1:
             return self.path(s, 1) * v[:, None]
         return self.path(s, 2) * (v**2)[:, None] + self.path(s, 1) * u[:, None]
+
+
+class _WindowAverage:
+    """A path-parameter profile ``s(t)`` averaged over the window ``[t - w, t]``:
+    ``s_w(t) = d + (1/w) int s``, ``s_w' = (s(t) - s(t - w)) / w``, ``s_w'' = (s'(t) - s'(t -
+    w)) / w`` (closed form from the base profile's antiderivative), before ``t = 0`` the base
+    moving at its start speed ``v0``, after its end at rest; ``d = w v0 / 2`` keeps
+    ``s_w(0) = 0``. Its acceleration is continuous, the motion ``w`` longer."""
+
+    def __init__(self, base: _ConstAccel, window: float, v0: float, length: float) -> None:
+        self.base, self.w, self.v0, self.length = base, float(window), float(v0), float(length)
+        self.path = base.path
+        self.offset = 0.5 * self.w * self.v0
+        self.duration = base.duration + self.w
+        b = base
+        dt = np.diff(b.t)  # the integral of s over each constant-acceleration interval
+        full = b.s[:-1] * dt + 0.5 * b.v[:-1] * dt**2 + b.u * dt**3 / 6.0
+        self.S = np.concatenate([[0.0], np.cumsum(full)])
+
+    def _base(self, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The base profile's ``(s, s', int_0^t s)`` at ``t`` (any real times)."""
+        b = self.base
+        i = np.clip(np.searchsorted(b.t, t, side="right") - 1, 0, len(b.u) - 1)
+        tc = np.clip(t, 0.0, b.duration)
+        dt = tc - b.t[i]
+        u, v0, s0 = b.u[i], b.v[i], b.s[i]
+        s = s0 + dt * v0 + 0.5 * dt**2 * u
+        v = v0 + dt * u
+        S = self.S[i] + s0 * dt + 0.5 * v0 * dt**2 + u * dt**3 / 6.0
+        end = b.s[-1]
+        before, after = t < 0.0, t > b.duration
+        s = np.where(before, self.v0 * t, np.where(after, end, s))
+        v = np.where(before, self.v0, np.where(after, 0.0, v))
+        S = np.where(before, 0.5 * self.v0 * t**2, S + np.where(after, end * (t - b.duration), 0))
+        return s, v, S
+
+    def __call__(self, t: np.ndarray, order: int = 0) -> np.ndarray:
+        """Joint positions / velocities / accelerations ``[len(t), 6]`` at times ``t``."""
+        t = np.asarray(t, dtype=float)
+        s1, v1, S1 = self._base(t)
+        s0, v0, S0 = self._base(t - self.w)
+        s = np.clip(self.offset + (S1 - S0) / self.w, 0.0, self.length)
+        if order == 0:
+            return self.path(s)
+        sd = (s1 - s0) / self.w
+        if order == 1:
+            return self.path(s, 1) * sd[:, None]
+        sdd = (v1 - v0) / self.w
+        return self.path(s, 2) * (sd**2)[:, None] + self.path(s, 1) * sdd[:, None]
 
 
 def path_deviation(motion: Motion, path: np.ndarray) -> float:

@@ -39,13 +39,9 @@ def hinge_cost(
 ) -> np.ndarray:
     """``C(q) [M]`` (m^2) of ``q [M, 6]``: the squared hinges ``relu(margin - d)^2`` of the
     compiled capsule distances to ``obstacles [N, 7]``, the robot itself and the table."""
-    env, slf, flr = collision.fast.distances(q, obstacles, margin)
+    h = collision.fast.hinge_sums(q, obstacles, margin)
     cfg = collision.cfg
-
-    def hinge(d: np.ndarray) -> np.ndarray:
-        return (np.clip(margin - d, 0.0, None) ** 2).reshape(len(q), -1).sum(1)
-
-    return hinge(env) + cfg.self_weight * hinge(slf) + cfg.floor_weight * hinge(flr)
+    return h[:, 0] + cfg.self_weight * h[:, 1] + cfg.floor_weight * h[:, 2]
 
 
 def least_colliding(

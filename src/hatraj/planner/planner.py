@@ -156,6 +156,19 @@ class Planner(Stages):
         scene = Scene("warm-up", up, fk.ee_pos, fk.ee_rot, far, ["far"])
         sampler = "consistency" if self.consistency is not None else "diffusion"
         self.plan(scene, n_candidates=2, sampler=sampler, deadline_ms=0.0, fallback="none")
+        # the steps a free scene never reaches: the correction's compiled hinge and one
+        # refinement iteration (their first use cost a call up to 2 s past its deadline)
+        from hatraj.learning.condition import Condition
+        from hatraj.planner.correction import hinge_cost
+        from hatraj.planner.refinement import refine_trajectories
+        from hatraj.sampling.guidance import constraint_cost
+
+        line = np.linspace(up, up + 0.3, self.diffusion.horizon)
+        hinge_cost(self.collision, line, far, self.correct_cfg.margin)
+        cond = Condition.from_scenes([scene], (up + 0.3)[None]).to(self.device)
+        q = torch.as_tensor(line[None], dtype=torch.float32, device=self.device)
+        cost = constraint_cost(self.collision, cond)
+        refine_trajectories(q, cost, self.refine_cfg, iterations=1, stop=lambda: False)
 
     # ---- planning ------------------------------------------------------------------------
     def check_scene(self, scene: Scene) -> list[str]:
@@ -309,6 +322,8 @@ class Planner(Stages):
                 self._sample_and_check(todo, rest[0], call, gen, clock, reserve)
             elif step == "correct":
                 self._correct_stage(todo, call, clock, reserve)
+            elif step == "other_goals":
+                self._other_goals_stage(todo, first, call, gen, clock, reserve)
             elif step == "refine":
                 self._refine_stage(todo, call, clock, reserve)
             elif step == "fallback":

@@ -106,6 +106,21 @@ def shifted_plan(
     return out
 
 
+def _junctions(commanded: Commanded, motion, i_s: int, blend_s):
+    """The commanded motions that switch to ``motion`` at sample ``i_s``, tried in turn: a
+    robot at rest where the motion starts at rest runs the motion itself (no cross-fade:
+    one into a motion timed near the acceleration limit exceeds it), then the cross-fades of
+    ``follow.blend_s`` (shortest first)."""
+    q_c, v_c, a_c = commanded.state(i_s)
+    if (
+        not np.any(v_c) and not np.any(a_c) and np.array_equal(motion.positions[0], q_c)
+        and not np.any(motion.velocities[0]) and not np.any(motion.accelerations[0])
+    ):  # fmt: skip
+        yield Commanded.from_motion(motion, i_s)
+    for w in blend_s:
+        yield blend(commanded, motion, i_s, w)
+
+
 def _valid(planner: Planner, q: np.ndarray, obstacles: np.ndarray) -> bool:
     """Every commanded position ``q [N, 6]`` strictly valid (densified between samples)."""
     return bool(planner.collision.trajectories_verdict(q[None], obstacles, first=False)[0] < 0)
@@ -232,8 +247,7 @@ def replan(
         )
         failure = f"time law: {why}" if motion is None else ""
         if motion is not None:
-            for w in cfg.blend_s:
-                cmd = blend(commanded, motion, i_s, w)
+            for cmd in _junctions(commanded, motion, i_s, cfg.blend_s):
                 if within_limits(a_before, cmd, ex) and _valid(planner, cmd.q, obs):
                     return done(cmd, res.trajectory, res.q_goal, "plan", plan=res)
             failure = "no cross-fade into the new motion within the limits and valid"

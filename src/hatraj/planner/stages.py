@@ -215,6 +215,50 @@ class Stages:
                 j.add(q, fixed, corrected=True)
             self._check_stage(j, call, clock, reserve_ms)
 
+    def _other_goals_stage(
+        self,
+        jobs: list[_Job],
+        size: int,
+        call: _Call,
+        gen: torch.Generator,
+        clock: Clock,
+        reserve_ms: float = 0.0,
+    ) -> None:
+        """Stage ``other_goals``: the same goal pose reached by another IK solution. For each
+        job, its next ``planner.goal_alternatives`` distinct valid solutions (by
+        manipulability: :attr:`IKResult.solutions`) each get a first batch (the line and
+        ``size`` candidates, one batched sampler call for all), checked like the first; a
+        job with a pass adopts that goal and its candidates (the best goal's candidates are
+        dropped), else it keeps its own for the later steps. Where the best goal is boxed in
+        (every candidate and RRTConnect fail toward it), another branch of the arm is
+        usually free: ``reports/levers/goal_alternatives.md``."""
+        subs: list[tuple[_Job, _Job]] = []
+        for j in jobs:
+            for g in self._alternatives(j, call)[: call.cfg.goal_alternatives]:
+                sub = _Job(scene=j.scene, sampler=j.sampler, warnings=j.warnings, ik=j.ik)
+                sub.q_goal, sub.timing = g.copy(), j.timing  # one clock for the job
+                subs.append((j, sub))
+        if not subs:
+            return
+        self._sample_stage([sub for _, sub in subs], size, call, gen, clock)
+        for j, sub in subs:
+            if j.found or clock.expired(reserve_ms):
+                continue
+            self._check_stage(sub, call, clock, reserve_ms)
+            if sub.found:
+                for f in ("q_goal", "q", "cands", "invalid", "corrected", "selection", "motion"):
+                    setattr(j, f, getattr(sub, f))
+                j.time_rejected += sub.time_rejected
+
+    @staticmethod
+    def _alternatives(job: _Job, call: _Call) -> list[np.ndarray]:
+        """The IK's other distinct valid solutions of the job's goal pose, best first (at most
+        ``planner.goal_alternatives``; none without an IK result)."""
+        if job.ik is None or job.q_goal is None or call.cfg.goal_alternatives <= 0:
+            return []
+        sols = [q for q in job.ik.solutions if not np.array_equal(q, job.q_goal)]
+        return sols[: call.cfg.goal_alternatives]
+
     def _refine_stage(
         self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
     ) -> None:
@@ -297,7 +341,8 @@ class Stages:
                     )
                     return
             q_from = prefix[-1]
-            a, b = (qg, q_from) if gen.plan_reversed else (q_from, qg)
+            goals = np.stack([qg, *self._alternatives(job, call)])  # the goal set
+            a, b = (goals, q_from) if gen.plan_reversed else (q_from, goals)
             res = plan_path(
                 self.collision,
                 caps,
@@ -317,6 +362,7 @@ class Stages:
                 return
             path = res.path[::-1] if gen.plan_reversed else res.path
             path = np.concatenate([prefix[:-1], path])
+            qg = path[-1].copy()  # the member of the goal set it reached, bit-exact
             raw = resample_path(path, gen.horizon, gen.resample)
             raw[0], raw[-1] = q0, qg
             # the path low-passed in its lowest sine modes (smooth, as the sampled
@@ -330,6 +376,7 @@ class Stages:
         chk, motion = self._select_timed(job, fb, None, call, clock)
         if chk.best_strict >= 0:
             job.use_fallback(fb, chk, motion)
+            job.q_goal = qg
 
     def _result(self, job: _Job, call: _Call, clock: Clock, full_check: bool) -> PlanResult:
         """Selection: the chosen candidate, its clearance on the meshes, the failure."""

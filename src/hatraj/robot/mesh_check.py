@@ -170,6 +170,25 @@ class MeshChecker:
                 out.setdefault(f"{self.links[i]}|table", []).append(d)
         return {k: np.asarray(v) for k, v in out.items()}
 
+    def capsule_obstacle_distances(
+        self, q: np.ndarray, obstacles: np.ndarray, pairs: np.ndarray
+    ) -> np.ndarray:
+        """``[K]`` mesh distances (m) at ``q [6]`` of the ``pairs [K, 2]`` (robot capsule,
+        obstacle index): the link mesh that capsule belongs to (the tool's cylinder for its
+        cover) to the obstacle capsule ``obstacles[k] [7]`` (the exact separation a capsule
+        distance bounds from below)."""
+        tf = self._transforms(np.asarray(q, float).reshape(1, -1))[0]
+        obs = _obstacle_geoms(np.asarray(obstacles, float).reshape(-1, 7))
+        out = np.empty(len(pairs))
+        for i, (c, k) in enumerate(np.asarray(pairs, dtype=np.int64).reshape(-1, 2)):
+            link = int(self._cap_link[c])
+            out[i] = self._dist(self.geoms[link], tf[link], *obs[k])
+        return out
+
+    def capsule_links(self) -> np.ndarray:
+        """``[C]``: the mesh link index of each robot capsule."""
+        return self._cap_link.copy()
+
     # ---- verdicts ------------------------------------------------------------------------
     def check(
         self,
