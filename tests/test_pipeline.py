@@ -34,6 +34,9 @@ def test_tiny_dvc_repro_all_stages(tmp_path, params):
         return res
 
     run(sys.executable, "-m", "dvc", "init", "--no-scm", "-q")
+    # the repository's own ignores (byte-code and numba caches written next to the sources
+    # by a later stage are not a change of the code an earlier one depends on)
+    shutil.copy(ROOT / ".dvcignore", repo / ".dvcignore")
     run(sys.executable, "-m", "dvc", "repro")
     metrics = json.loads((repo / "reports/metrics.json").read_text())
     for m in (
