@@ -60,6 +60,22 @@ def protective_distance(v_h: np.ndarray, v_r: np.ndarray, ex: ExecutionConfig) -
     return v_h * (tr + ts) + v_r * tr + v_r * ts / 2 + ex.intrusion + ex.uncertainty
 
 
+def _pair_overrides(
+    d: np.ndarray, v_h: np.ndarray, v_r: np.ndarray, away: np.ndarray, ex: ExecutionConfig
+) -> np.ndarray:
+    """Per pair the largest override with ``d >= S_p`` (broadcast arrays: separation ``d``,
+    the human's and the robot point's speeds toward each other at override 1, m / m/s; inf
+    where any override keeps it, or where the point retreats from a person it does not
+    touch: ``away``)."""
+    tr, ts = ex.reaction_time, ex.stopping_time
+    budget = d - v_h * (tr + ts) - ex.intrusion - ex.uncertainty
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = np.where(
+            v_r > 1e-9, budget / (v_r * (tr + ts / 2)), np.where(budget >= 0, np.inf, 0.0)
+        )
+    return np.where(away & (d > 0), np.inf, s)
+
+
 @dataclasses.dataclass
 class MonitorTick:
     """One controller tick: the override ``s`` and its rate ``s_dot`` (1/s), ``stop`` (a
@@ -157,39 +173,32 @@ class SeparationMonitor:
         )
         approach = -(vr * u).sum(-1)  # the robot point's speed toward the human (< 0: away)
         v_r = np.maximum(approach, 0.0)
-        tr, ts = ex.reaction_time, ex.stopping_time
-        budget = d - v_h * (tr + ts) - ex.intrusion - ex.uncertainty
-        with np.errstate(divide="ignore", invalid="ignore"):
-            s_pair = np.where(
-                v_r > 1e-9, budget / (v_r * (tr + ts / 2)), np.where(budget >= 0, np.inf, 0.0)
-            )
         away = np.zeros(d.shape, bool)
         if self.cfg.retreat:  # a point that does not close in on a person it does not touch
             away = (approach < -_RETREAT) | ((approach <= _RETREAT) & (v_h <= _STILL))
-            s_pair = np.where(away & (d > 0), np.inf, s_pair)
-        k = np.unravel_index(int(np.argmin(s_pair if np.isfinite(s_pair).any() else d)), d.shape)
+        s_pair = _pair_overrides(d, v_h, v_r, away, ex)
+
+        def binding() -> tuple[int, ...]:
+            return np.unravel_index(
+                int(np.argmin(s_pair if np.isfinite(s_pair).any() else d)), d.shape
+            )
+
+        k = binding()
         if self._links is not None:  # exact in the band: the binding pairs on the meshes
             measured = np.zeros((int(self._links.max()) + 1, n), bool)
             while s_pair[k] < 1.0 and not measured[self._links[k[0]], k[1]]:
-                link = self._links[k[0]]
-                measured[link, k[1]] = True
-                dm = float(self.collision.exact.capsule_obstacle_distances(
-                    q, human, np.array([[k[0], k[1]]])
-                )[0])  # fmt: skip
+                c, h = k
+                link = self._links[c]
+                measured[link, h] = True
+                exact = self.collision.exact
+                dm = float(exact.capsule_obstacle_distances(q, human, np.array([[c, h]]))[0])
                 # every capsule of that link is at least as far as the link's mesh
                 rows = self._links == link
-                d[rows, k[1]] = np.maximum(d[rows, k[1]], dm)
-                bud = d[rows, k[1]] - v_h[rows, k[1]] * (tr + ts) - ex.intrusion - ex.uncertainty
-                vr_ = v_r[rows, k[1]]
-                with np.errstate(divide="ignore", invalid="ignore"):
-                    sp_ = np.where(
-                        vr_ > 1e-9, bud / (vr_ * (tr + ts / 2)), np.where(bud >= 0, np.inf, 0.0)
-                    )
-                sp_ = np.where(away[rows, k[1]] & (d[rows, k[1]] > 0), np.inf, sp_)
-                s_pair[rows, k[1]] = sp_
-                k = np.unravel_index(
-                    int(np.argmin(s_pair if np.isfinite(s_pair).any() else d)), d.shape
+                d[rows, h] = np.maximum(d[rows, h], dm)
+                s_pair[rows, h] = _pair_overrides(
+                    d[rows, h], v_h[rows, h], v_r[rows, h], away[rows, h], ex
                 )
+                k = binding()
         s_max = float(np.clip(s_pair[k], 0.0, 1.0))
         sp = float(protective_distance(v_h[k], v_r[k], ex))
         return s_max, float(d[k]), sp, float(v_h[k]), float(v_r[k])

@@ -234,7 +234,7 @@ class Stages:
         usually free: ``reports/levers/goal_alternatives.md``."""
         subs: list[tuple[_Job, _Job]] = []
         for j in jobs:
-            for g in self._alternatives(j, call)[: call.cfg.goal_alternatives]:
+            for g in self._alternatives(j, call):
                 sub = _Job(scene=j.scene, sampler=j.sampler, warnings=j.warnings, ik=j.ik)
                 sub.q_goal, sub.timing = g.copy(), j.timing  # one clock for the job
                 subs.append((j, sub))

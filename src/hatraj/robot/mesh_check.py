@@ -178,7 +178,7 @@ class MeshChecker:
         cover) to the obstacle capsule ``obstacles[k] [7]`` (the exact separation a capsule
         distance bounds from below)."""
         tf = self._transforms(np.asarray(q, float).reshape(1, -1))[0]
-        obs = _obstacle_geoms(np.asarray(obstacles, float).reshape(-1, 7))
+        obs = self._obstacles(np.asarray(obstacles, float).reshape(-1, 7))
         out = np.empty(len(pairs))
         for i, (c, k) in enumerate(np.asarray(pairs, dtype=np.int64).reshape(-1, 2)):
             link = int(self._cap_link[c])
