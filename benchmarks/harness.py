@@ -10,6 +10,7 @@ Scripts run as ``python benchmarks/<name>.py`` (this folder is then on ``sys.pat
 from __future__ import annotations
 
 import argparse
+import json
 import os
 import platform
 from collections.abc import Iterable, Sequence
@@ -18,8 +19,19 @@ from typing import Any
 
 from hatraj.core.config import Params, apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
+from hatraj.data.families import draw_family
+from hatraj.data.scene import Scene, load_scenes, scene_to_dict
 
-__all__ = ["add_run_args", "machine_specs", "md_table", "params_with", "write_report"]
+__all__ = [
+    "add_run_args",
+    "family_scenes",
+    "machine_specs",
+    "md_table",
+    "params_with",
+    "write_report",
+]
+
+SCENE_CACHE = Path("build/shifted_scenes")  # family draws, kept for every run compared on them
 
 
 def add_run_args(ap: argparse.ArgumentParser, out: str) -> None:
@@ -55,3 +67,20 @@ def write_report(stem: str | Path, lines: Sequence[str], record: dict[str, Any])
     stem = Path(stem)
     write_json_atomic(record, stem.with_suffix(".json"))
     write_text_atomic("\n".join(lines).rstrip("\n") + "\n", stem.with_suffix(".md"))
+
+
+def family_scenes(collision, params: Params, family: str, n: int, seed: int) -> list[Scene]:
+    """``n`` scenes of a shifted ``family`` drawn from ``seed``
+    (:func:`hatraj.data.families.draw_family`), drawn once and kept under
+    :data:`SCENE_CACHE` (the same draw for every planner setting compared on them; a longer
+    draw of the same seed serves a shorter one: draws are sequential)."""
+    f = SCENE_CACHE / f"{family}-{seed}-{n}.jsonl"
+    if f.exists():
+        return load_scenes(f)
+    for g in sorted(f.parent.glob(f"{family}-{seed}-*.jsonl")):
+        if int(g.stem.rsplit("-", 1)[1]) >= n:
+            return load_scenes(g)[:n]
+    scenes = draw_family(collision, params, family, n, seed)
+    f.parent.mkdir(parents=True, exist_ok=True)
+    write_text_atomic("".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes), f)
+    return scenes

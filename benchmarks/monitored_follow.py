@@ -10,7 +10,8 @@ success, contacts; the handover (s from the first command to at rest at the goal
 scenes: the arrival after the reach ends); replan p50 / p95; for the monitored cell the
 smallest ``separation - protective`` over the ticks where the robot moves (capsules), and the
 executed motion's largest velocity / acceleration / jerk over the limits (finite
-differences). Run alone::
+differences). ``--ways`` / ``--kinds`` pick some of the three ways and the two scene sets
+(a monitor lever: ``--ways monitored -S monitor.lookahead_s=0.2``). Run alone::
 
     python benchmarks/monitored_follow.py --n 20 --seed 8383
 """
@@ -75,6 +76,8 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=20, help="static scenes and moving scenes each")
     ap.add_argument("--seed", type=int, default=8383, help="a seed never used before")
     ap.add_argument("--family", default="nominal")
+    ap.add_argument("--ways", default="worst-case,no-bound,monitored", help="of these three")
+    ap.add_argument("--kinds", default="static,moving", help="scene sets: static, moving")
     add_run_args(ap, "reports/monitored_follow")
     args = ap.parse_args()
     params = params_with(args.params, args.set)
@@ -82,17 +85,19 @@ def main() -> None:
     free_params = params_with(args.params, [*args.set, "execution.separation=false"])
     free = Planner.load(args.checkpoint, device="cpu", params=free_params)
     ex = bound.exec_cfg
-    sets = {
-        "static": draw_family(bound.collision, params, args.family, args.n, args.seed),
-        "moving": draw_moving_scenes(
+    draws = {
+        "static": lambda: draw_family(bound.collision, params, args.family, args.n, args.seed),
+        "moving": lambda: draw_moving_scenes(
             bound.collision, params.scene, params.moving, args.n, args.seed, ik_cfg=params.ik
         ),
     }
-    ways = {
-        "worst-case bound": (bound, None),
-        "no bound (no monitor)": (free, None),
-        "monitored": (bound, params.monitor),
+    sets = {k: draws[k]() for k in args.kinds.split(",")}
+    every = {
+        "worst-case": ("worst-case bound", (bound, None)),
+        "no-bound": ("no bound (no monitor)", (free, None)),
+        "monitored": ("monitored", (bound, params.monitor)),
     }
+    ways = dict(every[w] for w in args.ways.split(","))
     rows: list[dict] = []
     for kind, scenes in sets.items():
         for way, (planner, mon) in ways.items():
@@ -134,8 +139,12 @@ def main() -> None:
             print(table[-1], flush=True)
     cmd = f"python benchmarks/monitored_follow.py --n {args.n} --seed {args.seed}"
     cmd += f" --family {args.family}" + "".join(f" -S {x}" for x in args.set)
+    if args.ways != "worst-case,no-bound,monitored":
+        cmd += f" --ways {args.ways}"
+    if args.kinds != "static,moving":
+        cmd += f" --kinds {args.kinds}"
     lines = [
-        "# Handover under online separation monitoring: three ways on the same scenes\n",
+        "# Handover under online separation monitoring, side by side on the same scenes\n",
         f"`{cmd}` on {machine_specs()}, torch {torch.__version__}, CPU; checkpoint "
         f"`{args.checkpoint}`. Time: static scenes the handover (first command to at rest "
         "at the goal), moving scenes the arrival after the reach ends (s, median / p95 of "

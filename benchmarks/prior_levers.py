@@ -18,6 +18,13 @@ plus the extra parts; its validation split: the pipeline's. The ``jerk`` teacher
     scene.shoulder_abduction_deg=[0,45];scene.elbow_flexion_deg=[20,120];\\
     generate.n_scenes=2000"
 
+``--parts-only`` trains on the parts alone, e.g. paths planned with a larger clearance than
+the one judged (``collision.clearance`` only while generating: the IK goals and the RRT paths
+of the data keep 2.5 cm; the planner's verdicts keep ``params.yaml``'s 1 cm)::
+
+    python benchmarks/prior_levers.py --name clear25 --parts-only --max-train 1000 \\
+        --part "collision.clearance=0.025;generate.n_scenes=2600"
+
 (the broad ranges reach part of the ``wide`` / ``seated`` families': azimuth to +-80 deg of
 their +-100 deg, the pelvis to -0.3 m of their -0.25 to -0.45 m).
 Results: ``reports/levers/data_levers.md``.
@@ -58,6 +65,12 @@ def main() -> None:
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--data", default="data/generated")
     ap.add_argument("--splits", default="data/splits")
+    ap.add_argument(
+        "--parts-only", action="store_true", help="train on the extra parts alone (not the data)"
+    )
+    ap.add_argument(
+        "--max-train", type=int, default=0, help="at most this many trajectories (0: all)"
+    )
     args = ap.parse_args()
     base = load_params(args.params)
     p = override(base, args.set)
@@ -71,7 +84,7 @@ def main() -> None:
         ]
     ).column("scene_id")
     tables = []
-    for f in sorted(Path(args.data).glob("shard-*.parquet")):
+    for f in sorted(Path(args.data).glob("shard-*.parquet")) if not args.parts_only else []:
         t = pq.read_table(f)
         tables.append(t.filter(pc.invert(pc.is_in(t.column("scene_id"), value_set=held))))
     parts = []
@@ -85,6 +98,8 @@ def main() -> None:
     train = pa.concat_tables(
         [t.replace_schema_metadata(None) for t in tables], promote_options="default"
     )
+    if args.max_train > 0:  # the same training-set size as the lever it is compared with
+        train = train.slice(0, args.max_train)
     splits = root / "splits"
     splits.mkdir(exist_ok=True)
     pq.write_table(train, splits / "train.parquet")
@@ -107,6 +122,8 @@ def main() -> None:
         "name": args.name,
         "overrides": args.set,
         "parts": args.part,
+        "parts_only": args.parts_only,
+        "max_train": args.max_train,
         "part_reports": parts,
         "train_rows": train.num_rows,
         "wall_s": time.perf_counter() - t0,

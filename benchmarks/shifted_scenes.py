@@ -34,11 +34,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from harness import machine_specs
+from harness import family_scenes, machine_specs
 from hatraj.core.config import apply_overrides, check_params, load_params
 from hatraj.core.io import write_json_atomic, write_text_atomic
-from hatraj.data.families import FAMILIES, draw_family
-from hatraj.data.scene import load_scenes, scene_to_dict
+from hatraj.data.families import FAMILIES
 from hatraj.evaluation.shifted import CALLS, call_key, plan_family, summarize_family
 from hatraj.planner.planner import Planner
 from hatraj.robot.boundary import boundary_of
@@ -60,21 +59,6 @@ def _first_batch(planner: Planner, scene, seed: int) -> dict:
         return {"pass_rate": 0.0, "at1": False, "at_n": False}
     strict = r.selection.strict
     return {"pass_rate": float(strict.mean()), "at1": bool(strict[0]), "at_n": bool(strict.any())}
-
-
-def _scenes(col, params, family: str, n: int, seed: int) -> list:
-    """The family's scenes, drawn once and kept under ``build/shifted_scenes`` (the same
-    draw for every planner setting compared on them)."""
-    f = Path("build/shifted_scenes") / f"{family}-{seed}-{n}.jsonl"
-    if f.exists():
-        return load_scenes(f)
-    for g in sorted(f.parent.glob(f"{family}-{seed}-*.jsonl")):
-        if int(g.stem.rsplit("-", 1)[1]) >= n:  # draws are sequential: a prefix is the draw
-            return load_scenes(g)[:n]
-    scenes = draw_family(col, params, family, n, seed)
-    f.parent.mkdir(parents=True, exist_ok=True)
-    write_text_atomic("".join(json.dumps(scene_to_dict(s)) + "\n" for s in scenes), f)
-    return scenes
 
 
 def _summary(rows: list[dict]) -> dict:
@@ -153,7 +137,7 @@ def main() -> None:
     try:
         for fam in args.families.split(","):
             t0 = time.perf_counter()
-            scenes = _scenes(col, planner.params, fam, args.n, args.seed)
+            scenes = family_scenes(col, planner.params, fam, args.n, args.seed)
             print(f"[{fam}] {len(scenes)} scenes drawn in {time.perf_counter() - t0:.0f} s")
 
             def more(i: int, s, row: dict) -> None:

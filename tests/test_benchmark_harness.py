@@ -32,3 +32,26 @@ def test_every_benchmark_script_uses_the_harness_machine_line():
     for f in sorted((ROOT / "benchmarks").glob("*.py")):
         text = f.read_text()
         assert "platform.machine()" not in text or f.name == "harness.py", f.name
+
+
+def test_family_scenes_are_drawn_once_and_kept(params, collision, tmp_path, monkeypatch):
+    """A family's draw is kept: a second call (and a shorter one of the same seed) reads it
+    back instead of drawing again."""
+    from hatraj.core.config import check_params
+    from hatraj.data.scene import scene_to_dict
+
+    h = load_benchmark("harness")
+    monkeypatch.setattr(h, "SCENE_CACHE", tmp_path)
+    typed = check_params(params)
+    first = h.family_scenes(collision, typed, "nominal", 2, 31)
+    assert (tmp_path / "nominal-31-2.jsonl").is_file()
+
+    def no_draw(*a, **k):
+        raise AssertionError("drawn again")
+
+    monkeypatch.setattr(h, "draw_family", no_draw)
+    again = h.family_scenes(collision, typed, "nominal", 2, 31)
+    shorter = h.family_scenes(collision, typed, "nominal", 1, 31)
+    as_dicts = [json.dumps(scene_to_dict(s)) for s in first]
+    assert [json.dumps(scene_to_dict(s)) for s in again] == as_dicts
+    assert [json.dumps(scene_to_dict(s)) for s in shorter] == as_dicts[:1]

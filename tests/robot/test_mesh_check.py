@@ -246,3 +246,24 @@ def test_hull_bounds_and_vertex_table_distances_keep_the_mesh_values(collision, 
         np.testing.assert_allclose(v.distance[below], full[below], atol=1e-9)
         assert (v.distance[~below] >= tol - 1e-9).all()
         assert ((v.reason >= 0) == below).all()
+
+
+def test_margin_check_keeps_the_reasons_and_the_distances_below_the_clearance(collision, rng):
+    """``margin_check`` (pairs whose bound cannot beat the smallest distance only tested
+    against the clearance) gives :meth:`check`'s reason everywhere and its distance wherever
+    that is below the clearance, on configurations near the robot itself, an obstacle and the
+    table."""
+    mesh = collision.exact
+    obs, q = _beside_the_wrist(collision, rng)
+    low = q.copy()
+    low[:, 1] = rng.uniform(-0.3, 0.3, len(q))  # the arm lowered toward the table
+    wrist = rng.normal(0.0, 0.15, (40, 6))  # about q = 0: the wrist at the obstacle
+    q = np.concatenate([q, low, wrist])
+    full = mesh.check(q, obs)
+    fast = mesh.margin_check(q, obs)
+    assert fast.reason.tolist() == full.reason.tolist()
+    below = full.distance < collision.cfg.clearance
+    assert below.sum() > 10 and (full.reason[below] > 0).all()
+    np.testing.assert_array_equal(fast.distance[below], full.distance[below])
+    assert (fast.distance[~below] >= collision.cfg.clearance).all()
+    assert {r for r in full.reason.tolist()} >= {1, 2, 3}  # every kind of pair exercised

@@ -238,6 +238,76 @@ class MeshChecker:
                     reason[m] = why
         return MeshVerdict(distance=distance, reason=reason, closest=closest)
 
+    def margin_check(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> MeshVerdict:
+        """:meth:`check` at ``collision.clearance`` where only the distances below it matter
+        (a path's leading run inside the margin): the same ``reason``, and the same
+        ``distance`` wherever it is below the clearance (elsewhere a value of at least it).
+        A configuration's pairs are measured smallest capsule bound first; a pair whose
+        bound cannot beat the smallest distance so far is only tested against the clearance
+        (``coal.collide``, as :meth:`verdict`), and only while it could still set an earlier
+        reason (environment, self, table)."""
+        q = np.atleast_2d(np.asarray(q, float))
+        if q.ndim != 2 or q.shape[1] != DOF:
+            raise ValueError(f"q must be [M, {DOF}], got {q.shape}")
+        tol = self.collision.cfg.clearance
+        obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
+        M = len(q)
+        env_lb, self_lb, floor_lb = self._lower_bounds(q, obs)
+        lim = ~np.all((q >= self.collision.lower) & (q <= self.collision.upper), axis=-1)
+        distance = np.full(M, _BIG)
+        closest = [""] * M
+        reason = np.where(lim, 0, -1)
+        need = (env_lb < tol).any((1, 2)) | (self_lb < tol).any(1) | (floor_lb < tol).any(1)
+        rows = np.nonzero(need & ~lim)[0]
+        if not len(rows):
+            return MeshVerdict(distance=distance, reason=reason, closest=closest)
+        req = coal.CollisionRequest()
+        req.security_margin = tol
+        req.num_max_contacts = 1
+        res = coal.CollisionResult()
+
+        def hit(g1, t1, g2, t2) -> bool:
+            res.clear()
+            return bool(coal.collide(g1, t1, g2, t2, req, res))
+
+        obs_geoms = self._obstacles(obs)
+        tfs = self._transforms(q[rows])
+        for r, m in enumerate(rows):
+            tf = tfs[r]
+            checks = []  # (bound, reason, pair name, link a, link b or -1, geometry b, frame)
+            for i, k in zip(*np.nonzero(env_lb[m] < tol)):
+                og, ot = obs_geoms[k]
+                checks.append((env_lb[m, i, k], 1, f"{self.links[i]}|obstacle {k}", i, -1, og, ot))
+            for p in np.nonzero(self_lb[m] < tol)[0]:
+                a, b = self.self_pairs[p]
+                checks.append((self_lb[m, p], 2, f"{self.links[a]}|{self.links[b]}", a, b, None,
+                               None))  # fmt: skip
+            for i in np.nonzero(floor_lb[m] < tol)[0]:
+                checks.append((floor_lb[m, i], 3, f"{self.links[i]}|table", i, -1, self._table,
+                               None))  # fmt: skip
+            order = np.argsort([c[0] for c in checks], kind="stable")
+            why_m = 99
+            for c in order:
+                bound, why, name, a, b, g2, t2 = checks[c]
+                if bound < distance[m]:
+                    dist = self._bounded_distance(a, b, g2, t2, tf, tol)
+                    if dist < distance[m]:
+                        distance[m], closest[m] = dist, name
+                    if dist < tol:
+                        why_m = min(why_m, why)
+                elif why < why_m:
+                    if g2 is self._table:
+                        failed = self._table_hit(a, tf[a], tol, hit)
+                    elif b >= 0:
+                        failed = hit(self.geoms[a], tf[a], self.geoms[b], tf[b])
+                    else:
+                        failed = hit(self.geoms[a], tf[a], g2, t2)
+                    if failed:
+                        why_m = why
+            if why_m < 99:
+                reason[m] = why_m
+        return MeshVerdict(distance=distance, reason=reason, closest=closest)
+
     def verdict(
         self, q: np.ndarray, obstacles: np.ndarray | None = None, clearance: float | None = None
     ) -> np.ndarray:

@@ -277,23 +277,28 @@ class Verdicts:
         first_reason = -1  # reason of configuration 0 while the path has not left it
         prev = -math.inf  # mesh distance of the margin run's last configuration so far
         for c in range(0, len(dense), _VERDICT_CHUNK):
+            chunk = dense[c : c + _VERDICT_CHUNK]
             cr = capsule_reason[c : c + _VERDICT_CHUNK]
             reason = np.where(cr == 0, 0, -1)
-            rows = np.nonzero(cr > 0)[0]
             if left:  # only the verdicts matter now
-                if len(rows):
-                    reason[rows] = self.exact.verdict(dense[c : c + _VERDICT_CHUNK][rows], obs)
-                idx = np.nonzero(reason >= 0)[0]
-                if len(idx):
-                    return int(reason[idx[0]])
+                bad = self._first_mesh_failure(chunk, cr, obs, ordered=False)
+                if bad >= 0:
+                    return bad
                 continue
+            # the leading margin run: measured on the meshes (distances) a few at a time
+            # until its first clear configuration; after it only the verdicts matter
+            end = int(np.argmax(cr < 0)) if (cr < 0).any() else len(cr)
             distance = np.full(len(cr), _MESH_BIG)
-            if len(rows):
-                v = self.exact.check(dense[c : c + _VERDICT_CHUNK][rows], obs)
-                reason[rows], distance[rows] = v.reason, v.distance
-            bad = reason >= 0
-            clear = np.nonzero(~bad)[0]
-            end = clear[0] if len(clear) else len(bad)
+            for i in range(0, end, _PATH_CHUNK):
+                j = min(i + _PATH_CHUNK, end)
+                rows = i + np.nonzero(cr[i:j] > 0)[0]
+                if len(rows):
+                    v = self.exact.margin_check(chunk[rows], obs)
+                    reason[rows], distance[rows] = v.reason, v.distance
+                clear = np.nonzero(reason[i:j] < 0)[0]
+                if len(clear):
+                    end = i + int(clear[0])
+                    break
             if c == 0 and end > 0:
                 first_reason = int(reason[0])
             # leading margin run: collision-free, not a joint-limit failure, not closing in
@@ -305,13 +310,36 @@ class Verdicts:
                 return int(reason[lead_bad[0]])
             if end:
                 prev = float(run[-1])
-            if not len(clear):
+            if end == len(cr):
                 continue
             left = True
-            bad[:end] = False
-            idx = np.nonzero(bad)[0]
-            if len(idx):
-                return int(reason[idx[0]])
+            bad = self._first_mesh_failure(chunk[end + 1 :], cr[end + 1 :], obs, ordered=True)
+            if bad >= 0:
+                return bad
         return -1 if left else first_reason
+
+    def _first_mesh_failure(
+        self,
+        dense: np.ndarray,
+        capsule_reason: np.ndarray,
+        obs: np.ndarray | None,
+        ordered: bool,
+    ) -> int:
+        """The reason (index into :data:`REASONS`) of the first of ``dense [M, 6]`` that fails
+        on the meshes, -1 if none: the capsule failures ``capsule_reason [M] > 0`` decided by
+        the cheap mesh verdict (collide); ``ordered``: the first failing one's reason then
+        measured as :meth:`MeshChecker.check` orders it (environment, self, table), else the
+        verdict's (the first found)."""
+        reason = np.where(capsule_reason == 0, 0, -1)
+        rows = np.nonzero(capsule_reason > 0)[0]
+        if len(rows):
+            reason[rows] = self.exact.verdict(dense[rows], obs)
+        idx = np.nonzero(reason >= 0)[0]
+        if not len(idx):
+            return -1
+        i = int(idx[0])
+        if reason[i] == 0 or not ordered:
+            return int(reason[i])
+        return int(self.exact.check(dense[i : i + 1], obs).reason[0])
 
     # ---- differentiable constraint cost (torch or numpy) -----------------------------
