@@ -287,6 +287,9 @@ execution:                      # time law: the selected path re-timed to run on
 planner:                        # the product's call (hatraj plan, Planner.plan): anytime search
   deadline_ms: 500.0            # a call returns within this (+ one bounded step); 0 = none
   first_candidates: 8           # sampled and checked first; the rest of n only if none passes
+  round_size: 48                # more_candidates samples the rest this many a scene per network
+                                #   call, checked before the next (a scene stops at a pass; the
+                                #   deadline tested between calls); 0 = all in one call
   order: [other_goals, correct, fallback, more_candidates, refine]  # then, while none
                                 #   passes, in turn (other_goals first: the same successes,
                                 #   p95 -20 to -70 ms, reports/levers/goal_alternatives.md)

@@ -525,3 +525,57 @@ def test_other_goals_plan_where_the_best_goal_is_boxed_in(ckpts, collision):
     assert rr.success_strict and rr.fallback_used
     assert any(np.array_equal(rr.trajectory[-1], s) for s in ik.solutions[:4])
     np.testing.assert_array_equal(rr.q_goal, rr.trajectory[-1])
+
+
+def test_more_candidates_are_sampled_in_rounds_that_the_deadline_can_stop(ckpts, collision):
+    """``more_candidates`` samples the rest ``planner.round_size`` at a time, checking each
+    round before the next (a scene stops at its first pass); a deadline reached after a
+    round ends the step there instead of after one network call on the whole rest."""
+    d, p = ckpts
+    params = _with_planner(p, first_candidates=2, round_size=3, order=["more_candidates"])
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
+    from tests.planner.test_refinement import _blocked_line
+
+    scene = _blocked_line(collision)[0]
+    sizes: list[int] = []
+    inner = planner._sample_stage
+
+    def record(jobs, size, call, gen, clock, stop_after=None):
+        sizes.append(size)
+        inner(jobs, size, call, gen, clock)
+        if stop_after is not None and len(sizes) == stop_after:
+            clock.expired = lambda reserve_ms=0.0: True  # the deadline comes now
+
+    kw = dict(n_candidates=11, seed=1, refine=False, fallback="none", deadline_ms=0.0)
+    planner._sample_stage = record
+    r = planner.plan(scene, **kw)
+    assert sizes[0] == 2 and all(s <= 3 for s in sizes[1:])
+    assert sum(sizes[1:]) == 9 or r.success_strict  # every round, or stopped at a pass
+    if not r.success_strict:
+        assert sizes[1:] == [3, 3, 3]
+    sizes.clear()
+    planner._sample_stage = lambda *a: record(*a, stop_after=2)
+    planner.plan(scene, **kw)
+    assert sizes == [2, 3]  # the first batch, one round, then the deadline
+
+
+def test_no_refinement_is_started_that_could_not_finish_an_iteration(ckpts, collision):
+    """An anytime call skips the refinement when the time left cannot hold one L-BFGS
+    iteration at the planner's measured rates (an interrupted iteration is undone: it would
+    only overrun the deadline); with time enough it refines, and the warm-up measures the
+    rates."""
+    d, p = ckpts
+    params = _with_planner(p, first_candidates=2, order=["refine"])
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
+    from tests.planner.test_refinement import _blocked_line
+
+    planner.warm_up()
+    assert planner.refine_cost_ms(100, 4) > 0.0
+    scene = _blocked_line(collision)[0]
+    kw = dict(n_candidates=2, seed=1, fallback="none", deadline_ms=5000.0)
+    planner._refine_rates = (1.0, 1.0)  # 1 s a candidate: never enough time
+    r = planner.plan(scene, **kw)
+    assert not r.success_strict and r.timing_ms["refinement"] == 0.0  # it was reached
+    planner._refine_rates = (1e-9, 1e-9)
+    r = planner.plan(scene, **kw)
+    assert r.timing_ms["refinement"] > 0.0

@@ -249,6 +249,7 @@ class PlannerConfig:
 
     deadline_ms: float  # a call returns within this (+ one bounded step); 0 = no deadline
     first_candidates: int  # sampled and checked first; the rest of n only when none passes
+    round_size: int  # the rest sampled at most this many a scene per network call (0: at once)
     order: tuple[str, ...]  # steps after the first batch while none passes: correct,
     #   more_candidates, refine, fallback (each once; correct at most twice)
     fallback: str  # none | rrtconnect: OMPL inside the deadline when no candidate passes
@@ -271,6 +272,11 @@ class PlannerConfig:
             "must be >= 0 (0: the max-manipulability IK goal only)",
         )
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
+        _require(
+            self.round_size >= 0,
+            f"{name}.round_size",
+            "must be >= 0 (0: the rest of the candidates in one network call)",
+        )
         _check_order(self.order, f"{name}.order")
         _require(
             self.fallback in ("none", "rrtconnect"),

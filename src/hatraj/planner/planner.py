@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import time
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
@@ -165,10 +166,21 @@ class Planner(Stages):
 
         line = np.linspace(up, up + 0.3, self.diffusion.horizon)
         hinge_cost(self.collision, line, far, self.correct_cfg.margin)
+        # and the refinement's rates (ranking, one cost evaluation) at its usual size: an
+        # anytime call starts no refinement that could not finish one iteration in time
+        n = max(self.refine_cfg.candidates, 1)
+        lines = np.repeat(line[None], 8 * n, axis=0)
+        t0 = time.perf_counter()
+        hinge_cost(self.collision, lines, far, self.correct_cfg.margin)
+        rank_s = time.perf_counter() - t0
         cond = Condition.from_scenes([scene], (up + 0.3)[None]).to(self.device)
-        q = torch.as_tensor(line[None], dtype=torch.float32, device=self.device)
-        cost = constraint_cost(self.collision, cond)
-        refine_trajectories(q, cost, self.refine_cfg, iterations=1, stop=lambda: False)
+        q = torch.as_tensor(lines[:n], dtype=torch.float32, device=self.device)
+        cost = constraint_cost(self.collision, cond).subset(torch.zeros(n, dtype=torch.long))
+        evals: list[float] = []
+        refine_trajectories(
+            q, cost, self.refine_cfg, iterations=1, stop=lambda: False, eval_s=evals
+        )
+        self._measured_refine(rank_s, len(lines), evals, n)
 
     # ---- planning ------------------------------------------------------------------------
     def check_scene(self, scene: Scene) -> list[str]:
@@ -319,7 +331,9 @@ class Planner(Stages):
             if clock.expired(reserve):  # no time for this step: on to the fallback
                 continue
             if step == "more_candidates" and rest:
-                self._sample_and_check(todo, rest[0], call, gen, clock, reserve)
+                self._sample_and_check(
+                    todo, rest[0], call, gen, clock, reserve, call.cfg.round_size
+                )
             elif step == "correct":
                 self._correct_stage(todo, call, clock, reserve)
             elif step == "other_goals":
@@ -344,11 +358,23 @@ class Planner(Stages):
         gen: torch.Generator,
         clock: Clock,
         reserve_ms: float,
+        round_size: int = 0,
     ) -> None:
-        if jobs:
-            self._sample_stage(jobs, size, call, gen, clock)
+        """``size`` more candidates a scene, sampled (one batched network call) and checked;
+        with ``round_size`` > 0 (``more_candidates``: ``planner.round_size``) in rounds of at
+        most that many a scene while a scene has none that passes and the clock (less
+        ``reserve_ms``) allows: a scene stops at the first round with a pass, and the deadline
+        is tested between network calls (one call is not interruptible)."""
+        left = size
+        while left > 0 and jobs:
+            n = min(round_size, left) if round_size > 0 else left
+            self._sample_stage(jobs, n, call, gen, clock)
             for j in jobs:
                 self._check_stage(j, call, clock, reserve_ms)
+            left -= n
+            jobs = [j for j in jobs if not j.found]
+            if clock.expired(reserve_ms):
+                return
 
     def _call(
         self, n, sampler, steps, seed, fallback, refine, deadline_ms, anytime, cfg=None

@@ -16,6 +16,7 @@ kink (the covariant-gradient idea of CHOMP, truncated). Shapes: ``q [B, T, 6]`` 
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Callable
 
 import torch
@@ -65,6 +66,7 @@ def refine_trajectories(
     stop: Callable[[], bool] | None = None,
     patience: int = 0,
     min_improvement: float = 0.0,
+    eval_s: list[float] | None = None,
 ) -> torch.Tensor:
     """Refined copies of ``q [B, T, 6]`` (rad): at most ``cfg.iterations`` L-BFGS iterations
     (initial step ``cfg.lr``, strong-Wolfe line search) on
@@ -79,7 +81,9 @@ def refine_trajectories(
     ``stop()`` is true or after ``patience`` iterations whose total objective fell by less
     than ``min_improvement`` (relative) below the best so far; ``stop`` is also tested before
     each cost evaluation of a line search, and an iteration it interrupts is undone. Without
-    them, one L-BFGS call of all the iterations (the same iterates)."""
+    them, one L-BFGS call of all the iterations (the same iterates). ``eval_s``: the wall
+    time (s) of each completed cost evaluation is appended to it (the planner's estimate of
+    what one iteration costs)."""
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {tuple(q.shape)}")
     n_iter = cfg.iterations if iterations is None else int(iterations)
@@ -124,6 +128,7 @@ def refine_trajectories(
     def closure() -> torch.Tensor:
         if stop is not None and stop():  # mid line search: abandon the step (see below)
             raise _DeadlineError
+        t0 = time.perf_counter()
         opt.zero_grad(set_to_none=True)
         full = compose()
         loss = cost(upsample(full, cfg.upsample))
@@ -132,6 +137,8 @@ def refine_trajectories(
             loss = loss + cfg.jerk_weight * third_difference_cost(full)
         loss = loss.sum()
         loss.backward()
+        if eval_s is not None:
+            eval_s.append(time.perf_counter() - t0)
         return loss
 
     with torch.enable_grad():

@@ -265,11 +265,24 @@ class Stages:
         """Stage ``refinement`` for scenes with no passing candidate: the
         ``refine.candidates`` lowest-cost candidates of each, refined together
         (:func:`hatraj.planner.refinement.refine_trajectories`; the anytime call stops at
-        the deadline or when the cost stops improving), then checked again."""
+        the deadline or when the cost stops improving), then checked again. An anytime call
+        does not start it when the time left (less ``reserve_ms``) cannot hold the ranking and
+        one L-BFGS iteration (two cost evaluations) at this planner's measured rates
+        (:meth:`refine_cost_ms`): an iteration the deadline interrupts is undone, so it
+        would only have overrun the deadline (by up to 280 ms on a 2-core CPU)."""
         cfg = self.refine_cfg
         dev = self.device
+        n_all = sum(len(j.cands) for j in jobs)
+        n_ref = sum(len(j.cands) if cfg.candidates < 0 else min(cfg.candidates, len(j.cands))
+                    for j in jobs)  # fmt: skip
+        if call.anytime and clock.bounded:
+            need = self.refine_cost_ms(n_all, n_ref)
+            if need is not None and 1e3 * clock.left_s() - reserve_ms < need:
+                return
+        evals: list[float] = []
         with clock.stage("refinement", [j.timing for j in jobs]):
             picks, qs = [], []
+            t0 = time.perf_counter()
             for j in jobs:  # the lowest-cost candidates: C on the compiled distances (a torch
                 # C of every candidate took most of a deadline)
                 best = least_colliding(
@@ -279,6 +292,7 @@ class Stages:
                 pick = torch.as_tensor(best, dtype=torch.long, device=dev)
                 picks.append(pick)
                 qs.append(j.q[pick])
+            rank_s = time.perf_counter() - t0
             cond = Condition.from_scenes(
                 [j.scene for j in jobs], np.stack([j.q_goal for j in jobs])
             ).to(dev)
@@ -294,8 +308,10 @@ class Stages:
                     "min_improvement": call.cfg.refine_min_improvement,
                 }
             better = refine_trajectories(
-                torch.cat(qs), cost, cfg, fixed_goal=bool(self.diffusion.inpaint_goal), **anytime
-            )
+                torch.cat(qs), cost, cfg, fixed_goal=bool(self.diffusion.inpaint_goal),
+                eval_s=evals, **anytime,
+            )  # fmt: skip
+            self._measured_refine(rank_s, n_all, evals, n_ref)
             start = 0
             for j, pick in zip(jobs, picks):
                 new = better[start : start + len(pick)].double().cpu().numpy()
@@ -309,6 +325,26 @@ class Stages:
                 j.refined = True
         for j in jobs:
             self._check_stage(j, call, clock, reserve_ms)
+
+    def refine_cost_ms(self, n_ranked: int, n_refined: int) -> float | None:
+        """The expected ms of ranking ``n_ranked`` candidates and one L-BFGS iteration (two
+        cost evaluations) on ``n_refined`` of them, from the rates measured so far (the
+        warm-up's and every refinement's since); None before any was measured."""
+        rates = getattr(self, "_refine_rates", None)
+        if rates is None:
+            return None
+        return 1e3 * (rates[0] * n_ranked + 2.0 * rates[1] * n_refined)
+
+    def _measured_refine(
+        self, rank_s: float, n_ranked: int, evals: list[float], n_refined: int
+    ) -> None:
+        """Fold one refinement's ranking time and cost evaluations (s) into the per-candidate
+        rates of :meth:`refine_cost_ms` (the mean of the old rate and the new one)."""
+        if not evals or n_ranked <= 0 or n_refined <= 0:
+            return
+        new = (rank_s / n_ranked, float(np.mean(evals)) / n_refined)
+        old = getattr(self, "_refine_rates", None)
+        self._refine_rates = new if old is None else tuple(0.5 * (a + b) for a, b in zip(old, new))
 
     def _fallback_stage(self, job: _Job, call: _Call, clock: Clock) -> None:
         """Stage ``fallback``: OMPL RRTConnect + shortcut from the start to the IK goal on the
