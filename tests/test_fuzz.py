@@ -7,6 +7,7 @@ import math
 from pathlib import Path
 
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
@@ -233,3 +234,23 @@ def test_a_strict_success_always_passes_the_planners_own_strict_check(
     cos = (np.trace(end.ee_rot.T @ scene.goal_rotation) - 1) / 2
     angle = math.degrees(math.acos(min(1.0, max(-1.0, cos))))
     assert angle < p["evaluate"]["orientation_tol_deg"]
+
+
+EDGE_VALUES = [0, -1, 1, 2, 0.0, -1.0, 0.5, 1e9, -1e9, math.nan, math.inf, None, "x", [], [0],
+               [1, 2, 3], [[0, 0]], True, {}]  # fmt: skip
+
+
+@pytest.mark.parametrize("section", sorted(REAL))
+def test_every_key_at_the_edge_values_gives_params_or_an_error_naming_it(section):
+    """Every key of a section, one edge value at a time (zero, negative, huge, NaN, the
+    wrong type): valid params or a ConfigError naming that section and key (the fuzz above
+    samples the same space at random; a modulo by a zero ``model.groups`` and cross-field
+    messages naming only the other key were found there)."""
+    for key in REAL[section]:
+        for value in EDGE_VALUES:
+            params = json.loads(json.dumps(REAL))
+            params[section][key] = value
+            try:
+                check_params(params)
+            except ConfigError as exc:
+                assert f"{section}.{key}" in str(exc), (key, value, str(exc))

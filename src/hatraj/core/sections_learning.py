@@ -63,11 +63,13 @@ class ModelConfig:
         _require(self.base_width >= 1, f"{name}.base_width", "must be >= 1")
         _require(len(self.dim_mults) >= 1, f"{name}.dim_mults", "needs at least one level")
         _require(self.kernel_size % 2 == 1, f"{name}.kernel_size", "must be odd")
+        _require(self.groups >= 1, f"{name}.groups", "must be >= 1 (GroupNorm groups)")
         for m in self.dim_mults:
             _require(
                 (self.base_width * m) % self.groups == 0,
                 f"{name}.groups",
-                f"must divide every width base_width * dim_mults (got {self.base_width * m})",
+                f"must divide every width {name}.base_width * {name}.dim_mults (got "
+                f"{self.base_width * m})",
             )
         _require(self.emb_dim % 2 == 0, f"{name}.emb_dim", "must be even")
         _require(self.obstacle_dim >= 1, f"{name}.obstacle_dim", "must be >= 1")

@@ -218,7 +218,8 @@ class ExecutionConfig:
             0.03 <= self.servoj_lookahead <= 0.2, f"{name}.servoj_lookahead", "must be 0.03-0.2 s"
         )
         _require(100 <= self.servoj_gain <= 2000, f"{name}.servoj_gain", "must be 100-2000")
-        _require(self.sim_kp > 0 and self.sim_kv >= 0, f"{name}.sim_kp", "must be > 0")
+        _require(self.sim_kp > 0, f"{name}.sim_kp", "must be > 0 (N m/rad)")
+        _require(self.sim_kv >= 0, f"{name}.sim_kv", "must be >= 0 (N m s/rad)")
         _require(
             0 < self.sim_timestep <= 1.0 / self.rate_hz,
             f"{name}.sim_timestep",
@@ -325,7 +326,7 @@ class MonitorConfig:
         _require(
             0 <= self.stop_override < self.resume_override <= 1,
             f"{name}.stop_override",
-            "and resume_override must satisfy 0 <= stop_override < resume_override <= 1",
+            f"and {name}.resume_override must satisfy 0 <= stop_override < resume_override <= 1",
         )
         _require(self.resume_rate > 0, f"{name}.resume_rate", "must be > 0 (1/s)")
         _require(self.plan_margin >= 0, f"{name}.plan_margin", "must be >= 0 (m)")
