@@ -331,8 +331,8 @@ monitor:                        # online speed and separation monitoring (ISO/TS
                                 #   no slack, a path at exactly C + Z creeps to a stop)
   lookahead_s: 0.1              # s: the override allowed this far along the path (at the
                                 #   current override) bounds the current one: it cannot fall at once
-  retreat: true                 # a robot point not closing in on a person it does not touch
-                                #   (moving away; along a still person) is not bound by that pair
+  retreat: true                 # a robot point moving away from a person it does not touch
+                                #   faster than the person approaches is not bound by that pair
                                 #   (false: ISO/TS 15066 read strictly, a robot stopped within
                                 #   C + Z of a person never moves again)
 

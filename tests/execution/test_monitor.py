@@ -13,6 +13,7 @@ from hatraj.execution.time_law import Motion
 from hatraj.robot.kinematics import forward_kinematics
 
 Q0 = np.array([0.0, -1.57, 1.2, -1.2, -1.57, 0.0])
+_START_ACCEL = 4.0  # m/s^2: a walker's start from rest
 
 
 def _motion(q0, q1, duration: float, rate: float = 125.0) -> Motion:
@@ -43,8 +44,8 @@ def _within_limits(out, ex, rate):
     a = np.diff(v, axis=0) * rate
     j = np.diff(a, axis=0) * rate
     assert np.all(np.abs(v) <= np.asarray(ex.velocity_limits) * 1.001)
-    assert np.all(np.abs(a) <= np.asarray(ex.acceleration_limits) * 1.05)
-    assert np.all(np.abs(j) <= np.asarray(ex.jerk_limits) * 1.1)
+    assert np.all(np.abs(a) <= np.asarray(ex.acceleration_limits) * 1.001)
+    assert np.all(np.abs(j) <= np.asarray(ex.jerk_limits) * 1.001)
 
 
 def test_a_person_still_at_1_m_leaves_full_speed(setup):
@@ -127,3 +128,76 @@ def test_the_binding_separation_is_the_meshes_not_the_capsules(setup, collision)
     assert all(t.separation >= t.protective - 1e-9 for t in ticks)
     assert out["time_from_start"][-1] <= out_c["time_from_start"][-1] + 1e-9
     assert min(t.separation for t in ticks) > min(t.separation for t in ticks_c)
+
+
+def test_people_walking_at_a_timed_motion_keep_the_protective_distance_and_the_limits(
+    setup, collision
+):
+    """A torso and a forearm walking from 1.2-2.5 m at 0.5-1.6 m/s toward the base from
+    every side, starting at random instants (from rest: the protective distance cannot hold
+    at the tick a person jumps to full speed), against straight paths timed by the time law:
+    until a protective stop the separation is at least the protective distance at every
+    tick (the braking envelope: the override falls before the allowed one does), and the
+    executed samples keep the limits by finite differences (the override landing softly
+    at 1 and at its target)."""
+    import dataclasses
+
+    from hatraj.execution.time_law import time_law
+
+    ex, cfg, _ = setup
+    ex = dataclasses.replace(ex, separation=False)
+    rng = np.random.default_rng(0)
+    stopped = 0
+    for _ in range(12):
+        q1 = Q0 + rng.uniform(-1, 1, 6) * [1.5, 0.5, 0.6, 0.8, 0.8, 1.0]
+        m = time_law(Q0 + np.linspace(0, 1, 32)[:, None] * (q1 - Q0), ex)
+        az = rng.uniform(-np.pi, np.pi)
+        r0, speed, stop = rng.uniform(1.2, 2.5), rng.uniform(0.5, 1.6), rng.uniform(0.35, 0.7)
+        t0, u = rng.uniform(0, 0.8), np.array([np.cos(az), np.sin(az)])
+
+        def walker(t, u=u, r0=r0, speed=speed, stop=stop, t0=t0):
+            w = max(t - t0, 0.0)  # from rest at 4 m/s^2 (a brisk start) to the walking speed
+            ramp = speed / _START_ACCEL
+            walked = 0.5 * _START_ACCEL * min(w, ramp) ** 2 + speed * max(w - ramp, 0.0)
+            r = max(r0 - walked, stop)
+            (x, y), (fx, fy) = r * u, (r - 0.3) * u
+            return np.array([[x, y, -0.2, x, y, 0.5, 0.15], [x, y, 0.4, fx, fy, 0.35, 0.05]])
+
+        out, ticks = play_monitored(m, walker, SeparationMonitor(collision, ex, cfg), 3.0)
+        first = next((i for i, t in enumerate(ticks) if t.stop), len(ticks))
+        stopped += first < len(ticks)
+        # (within 1 mm: the envelope assumes the tracked speeds hold; the walker accelerates)
+        assert all(t.separation >= t.protective - 1e-3 for t in ticks[:first])
+        _within_limits(out, ex, m.rate_hz)
+    assert stopped >= 3  # the draw holds protective stops
+
+
+def test_a_robot_inside_the_margin_of_a_still_hand_does_not_creep_along_it(
+    setup, params, collision
+):
+    """A start 12 mm from a still hand on the meshes (inside ``C + Z``, 20 mm): a motion
+    along it (the tool spinning in place) does not start (``monitor.retreat`` frees only
+    points whose separation grows; it used to let them creep along inside the protective
+    distance), and read strictly nothing moves at all."""
+    ex, _, mon = setup
+    q1 = Q0 + np.array([0.6, 0.35, -0.5, 0.1, 0.0, 0.0])
+    fk = forward_kinematics(collision.chain, q1)
+    u = fk.ee_rot[:, 2]
+    hand = np.array([[*(fk.ee_pos + 0.1 * u), *(fk.ee_pos + 0.35 * u), 0.045]])
+    pairs = np.array([[c, 0] for c in range(len(collision.caps.radius))])
+
+    def meshes() -> float:  # the start's separation from the hand on the robot's meshes
+        return float(np.min(collision.exact.capsule_obstacle_distances(q1, hand, pairs)))
+
+    for _ in range(8):  # the hand moved along the tool until the start is 12 mm off it
+        hand[0, :6] += np.tile((0.012 - meshes()) * u, 2)
+    assert abs(meshes() - 0.012) < 2e-4
+    along = _motion(q1, q1 + np.array([0.0, 0.0, 0.0, 0.0, 0.0, 1.0]), 1.0)
+    out, ticks = play_monitored(along, lambda t: hand, mon, 2.0)
+    assert out["tau"][-1] < 1e-6 and ticks[-1].stop
+    assert np.abs(out["velocities"]).max() < 1e-6
+    strict = SeparationMonitor(
+        collision, ex, from_params(MonitorConfig, {**params["monitor"], "retreat": False}, "m")
+    )
+    out_s, _ = play_monitored(along, lambda t: hand, strict, 2.0)
+    assert out_s["tau"][-1] < 1e-6

@@ -14,20 +14,26 @@ the human's closest point to the robot's; ``execution.human_speed`` when untrack
 velocity times ``s``). The largest ``s`` with ``d >= S_p`` is the override the separation
 allows (the separation of the binding pairs measured on the robot's meshes with
 ``collision.exact_check``: the capsules bound it from below, and the exact value decides,
-as in the one verdict); the override follows it down as fast as the joint limits let the
-scaled motion decelerate and rises at most ``monitor.resume_rate`` per second: a robot
-passing a still person slowly creeps by. Where at most ``monitor.stop_override`` is allowed (0: the
+as in the one verdict), within the braking envelope (:func:`_pair_overrides`: the override
+cannot fall at once, so it falls before the allowed one does); the override follows it down
+as fast as the joint limits let the executed samples decelerate and rises at most
+``monitor.resume_rate`` per second, landing softly: a robot passing a still person slowly
+creeps by. Where at most ``monitor.stop_override`` is allowed (0: the
 separation is below the protective distance even at standstill) the robot brakes to a
 protective stop and resumes once ``monitor.resume_override`` is allowed again. With
 ``monitor.retreat`` a robot point that does not close in on a human capsule it does not
-touch is not bound by that pair: one moving away from it, or one moving along it while the
-person holds still (the separation does not fall): a robot stopped close to a person may
-back off.
+touch is not bound by that pair where it moves away from it (at the current override)
+faster than the person approaches, or from a still person (the separation grows): a robot
+stopped close to a person may back off, while one moving along a still person inside
+``C + Z`` stops (it used to creep along: 4 mm inside the protective distance on a recorded
+handover).
 
 Scaling keeps the path: the executed positions are the motion's at the playhead ``tau``
 (``d tau / dt = s``), its velocity ``s q'(tau)`` and acceleration
 ``s^2 q''(tau) + s' q'(tau)``, with ``s'`` chosen within the acceleration and jerk limits
-(the path's own motion is within them, so holding ``s`` is always feasible).
+(the path's own motion is within them, so holding ``s`` is always feasible); with the
+playhead's ``advance`` (the next sample's position) the limits hold for the executed
+samples' finite differences, the stream a servo controller receives.
 
 :class:`SeparationMonitor` is the function a control loop calls each tick (state + tracked
 human -> override and the stop decision); :func:`play_monitored` plays a timed motion under
@@ -46,7 +52,13 @@ from hatraj.core.config import ExecutionConfig, MonitorConfig
 from hatraj.execution.time_law import Motion
 from hatraj.robot.geometry import segment_closest
 
-__all__ = ["MonitorTick", "SeparationMonitor", "play_monitored", "protective_distance"]
+__all__ = [
+    "MonitorTick",
+    "OverrideFall",
+    "SeparationMonitor",
+    "play_monitored",
+    "protective_distance",
+]
 
 _FK_STEP = 1e-4  # s: the robot points' velocity by a forward difference along the path
 _RETREAT = 1e-3  # m/s: a robot point moving away from the human faster than this retreats
@@ -60,19 +72,55 @@ def protective_distance(v_h: np.ndarray, v_r: np.ndarray, ex: ExecutionConfig) -
     return v_h * (tr + ts) + v_r * tr + v_r * ts / 2 + ex.intrusion + ex.uncertainty
 
 
+@dataclasses.dataclass(frozen=True)
+class OverrideFall:
+    """How fast the override can fall from ``s`` (the joint limits at the path state): its
+    largest fall rate ``r`` (1/s) and the change of that rate ``a`` (1/s^2) of a fall that
+    starts and ends at rest (whatever the override does now: the envelope does not depend
+    on its own last step, which would let it chatter)."""
+
+    s: float
+    r: float
+    a: float
+
+    def fallen(self, h: np.ndarray) -> np.ndarray:
+        """The largest fall of the override within ``h`` s (broadcast; inf for inf)."""
+        r, a = self.r, self.a
+        h1 = r / a
+        with np.errstate(invalid="ignore"):
+            return np.where(h <= h1, 0.5 * a * h**2, 0.5 * r * h1 + r * (h - h1))
+
+
 def _pair_overrides(
-    d: np.ndarray, v_h: np.ndarray, v_r: np.ndarray, away: np.ndarray, ex: ExecutionConfig
+    d: np.ndarray,
+    v_h: np.ndarray,
+    v_r: np.ndarray,
+    away: np.ndarray,
+    ex: ExecutionConfig,
+    fall: OverrideFall | None = None,
 ) -> np.ndarray:
     """Per pair the largest override with ``d >= S_p`` (broadcast arrays: separation ``d``,
     the human's and the robot point's speeds toward each other at override 1, m / m/s; inf
     where any override keeps it, or where the point retreats from a person it does not
-    touch: ``away``)."""
+    touch: ``away``). ``fall``: the override cannot fall at once, so it is bounded by the
+    braking envelope too: the separation closing at today's speeds (``v_h + s v_r``), for
+    every ``h`` until the budget ``d - v_h (T_r + T_s) - C - Z`` is spent the override
+    allowed ``h`` s later plus how far it can fall meanwhile, and by then it must have
+    fallen to 0 (convex in ``h``: its minimum in closed form)."""
     tr, ts = ex.reaction_time, ex.stopping_time
     budget = d - v_h * (tr + ts) - ex.intrusion - ex.uncertainty
+    k = tr + ts / 2
+    moving = v_r > 1e-9
     with np.errstate(divide="ignore", invalid="ignore"):
-        s = np.where(
-            v_r > 1e-9, budget / (v_r * (tr + ts / 2)), np.where(budget >= 0, np.inf, 0.0)
-        )
+        s = np.where(moving, budget / (v_r * k), np.where(budget >= 0, np.inf, 0.0))
+        if fall is not None and fall.r > 0 and fall.a > 0:
+            closing = v_h + fall.s * v_r
+            spent = np.where(closing > 1e-9, np.maximum(budget, 0.0) / closing, np.inf)
+            slope = np.where(moving, closing / (v_r * k), 0.0)  # the allowed one's fall, 1/s
+            h = np.where(slope >= fall.r, spent, np.minimum(slope / fall.a, spent))
+            h = np.where(np.isfinite(h), h, 0.0)
+            env = np.where(moving, s - slope * h + fall.fallen(h), fall.fallen(spent))
+            s = np.where(budget >= 0, np.minimum(s, env), s)
     return np.where(away & (d > 0), np.inf, s)
 
 
@@ -128,6 +176,8 @@ class SeparationMonitor:
         self._pts: np.ndarray | None = None
         self._vel: np.ndarray | None = None
         self._acc: np.ndarray | None = None
+        self._dq: np.ndarray | None = None  # the last executed step q_k - q_{k-1} (rad)
+        self._a_fd: np.ndarray | None = None  # its second difference / dt^2 (rad/s^2)
 
     def observe(self, human: np.ndarray) -> np.ndarray:
         """Track the human's capsules ``[N, 7]`` of this tick; their endpoint velocities
@@ -143,14 +193,27 @@ class SeparationMonitor:
         return self._vel
 
     def allowed(
-        self, q: np.ndarray, qd: np.ndarray, human: np.ndarray, vel: np.ndarray
+        self,
+        q: np.ndarray,
+        qd: np.ndarray,
+        human: np.ndarray,
+        vel: np.ndarray,
+        fall: OverrideFall | None = None,
+        leave: np.ndarray | None = None,
     ) -> tuple[float, float, float, float, float]:
         """``(s_max, separation, protective, v_h, v_r)``: the largest override the separation
         allows at ``q [6]`` moving along ``qd [6]`` (rad/s at override 1) among ``human
-        [N, 7]`` with endpoint velocities ``vel [2N, 3]``; the rest at the pair that binds
-        (the closest pair when none does), protective at override 1."""
+        [N, 7]`` with endpoint velocities ``vel [2N, 3]`` (``fall``: within the braking
+        envelope, :func:`_pair_overrides`; ``leave [6]``: where the path is at rest, the way it
+        leaves it, for ``monitor.retreat``); the rest at the pair that binds (the closest pair
+        when none does), protective at override 1."""
         col, ex = self.collision, self.ex
-        qs = np.stack([q, q + _FK_STEP * np.asarray(qd, float)])
+        lead = np.asarray(qd, float)
+        at_rest = leave is not None and float(np.max(np.abs(lead))) < 1e-9
+        if at_rest:  # the direction a path at rest here leaves in (scaled to 1 rad/s)
+            lead = np.asarray(leave, float)
+            lead = lead / max(float(np.max(np.abs(lead))), 1e-300)
+        qs = np.stack([q, q + _FK_STEP * lead])
         p1, p2 = col.capsules_world(qs)  # [2, C, 3]
         v1, v2 = (p1[1] - p1[0]) / _FK_STEP, (p2[1] - p2[0]) / _FK_STEP
         n = len(human)
@@ -172,11 +235,15 @@ class SeparationMonitor:
             else np.full(d.shape, ex.human_speed)
         )
         approach = -(vr * u).sum(-1)  # the robot point's speed toward the human (< 0: away)
-        v_r = np.maximum(approach, 0.0)
+        v_r = np.zeros(d.shape) if at_rest else np.maximum(approach, 0.0)
         away = np.zeros(d.shape, bool)
-        if self.cfg.retreat:  # a point that does not close in on a person it does not touch
-            away = (approach < -_RETREAT) | ((approach <= _RETREAT) & (v_h <= _STILL))
-        s_pair = _pair_overrides(d, v_h, v_r, away, ex)
+        if self.cfg.retreat:  # a point whose separation from a person it does not touch
+            # grows: it moves away (at the current override) faster than the person
+            # approaches, or a still person and the path leads away (a stopped robot backs off)
+            s_now = 0.0 if at_rest else (self.s if fall is None else fall.s)
+            away = v_h + s_now * approach < -_RETREAT
+            away |= (v_h <= _STILL) & (approach < -_RETREAT)
+        s_pair = _pair_overrides(d, v_h, v_r, away, ex, fall)
 
         def binding() -> tuple[int, ...]:
             return np.unravel_index(
@@ -196,7 +263,7 @@ class SeparationMonitor:
                 rows = self._links == link
                 d[rows, h] = np.maximum(d[rows, h], dm)
                 s_pair[rows, h] = _pair_overrides(
-                    d[rows, h], v_h[rows, h], v_r[rows, h], away[rows, h], ex
+                    d[rows, h], v_h[rows, h], v_r[rows, h], away[rows, h], ex, fall
                 )
                 k = binding()
         s_max = float(np.clip(s_pair[k], 0.0, 1.0))
@@ -211,15 +278,63 @@ class SeparationMonitor:
         x2 = np.where(moving, a_hi / np.where(moving, qd, 1.0), np.inf)
         return float(np.max(np.minimum(x1, x2))), float(np.min(np.maximum(x1, x2)))
 
-    def _rate_bounds(self, qd: np.ndarray, qdd: np.ndarray) -> tuple[float, float]:
-        """The override rates ``s'`` (1/s) keeping ``s^2 q'' + s' q'`` within the
-        acceleration limits and within one tick's jerk of the last commanded acceleration
-        (the acceleration limits alone where the two disagree)."""
-        base = self.s**2 * qdd
-        prev = base + self.s_dot * qd if self._acc is None else self._acc
-        acc = self._interval(-self.acc_lim - base, self.acc_lim - base, qd)
+    def _landing(self, accel: float, gap: float) -> float:
+        """The largest override rate (1/s) from which it still stops within ``gap`` (>= 0)
+        slowing at ``accel`` (1/s^2) from the next tick on: ``v dt + v^2 / (2 accel)``."""
+        ad = accel * self.dt
+        return float(np.sqrt(ad * ad + 2.0 * accel * max(gap, 0.0)) - ad)
+
+    def _override_accel(self, qd: np.ndarray) -> float:
+        """The override's largest second derivative (1/s^2): half the jerk limit over
+        ``|q'|`` (the rest is the path's own jerk)."""
+        return 0.5 * float(np.min(self.jerk_lim / np.maximum(np.abs(qd), 1e-9)))
+
+    def fall(self, qd: np.ndarray, qdd: np.ndarray) -> OverrideFall:
+        """How fast the override can fall from now at path state ``qd``, ``qdd`` ``[6]``
+        (:class:`OverrideFall`: the acceleration limits less the path's own ``s^2 q''``
+        bound its rate, :meth:`_override_accel` the rate's change)."""
+        moving = np.abs(qd) > 1e-9
+        if not moving.any():
+            return OverrideFall(self.s, 0.0, 0.0)
+        room = np.maximum(self.acc_lim - self.s**2 * np.abs(qdd), 0.0)
+        r = float(np.min(room[moving] / np.abs(qd[moving])))
+        # a fall that ends at rest: the rate ramps up and back down, at half the change
+        return OverrideFall(self.s, r, 0.5 * self._override_accel(qd))
+
+    def _rate_bounds(self, qd: np.ndarray, qdd: np.ndarray, x0: float) -> tuple[float, float]:
+        """The override rates ``s'`` (1/s) keeping the executed acceleration
+        ``(s + s' dt)^2 q'' + s' q'`` (the new override's: linear in ``s'`` about ``x0``)
+        within the acceleration limits and within one tick's jerk of the last commanded
+        acceleration (the acceleration limits alone where the two disagree)."""
+        s_new = self.s + x0 * self.dt
+        gain = 2.0 * s_new * self.dt * qdd + qd  # d acceleration / d s' at x0
+        base = s_new**2 * qdd + x0 * qd - gain * x0
+        prev = self.s**2 * qdd + self.s_dot * qd if self._acc is None else self._acc
+        acc = self._interval(-self.acc_lim - base, self.acc_lim - base, gain)
         step = self.jerk_lim * self.dt
-        jerk = self._interval(prev - step - base, prev + step - base, qd)
+        jerk = self._interval(prev - step - base, prev + step - base, gain)
+        lo, hi = max(acc[0], jerk[0]), min(acc[1], jerk[1])
+        return (lo, hi) if lo <= hi else acc
+
+    def _sample_bounds(
+        self, q: np.ndarray, advance: Callable[[float], np.ndarray], x0: float
+    ) -> tuple[float, float]:
+        """The override rates ``s'`` (1/s) keeping the executed samples' second difference
+        ``(q_{k+1} - 2 q_k + q_{k-1}) / dt^2`` within the acceleration limits and within one
+        tick's jerk of the last one (the acceleration limits alone where the two disagree),
+        ``q_{k+1} = advance(s + s' dt)`` linear in ``s'`` about ``x0``."""
+        dt = self.dt
+        dq = np.zeros_like(q) if self._dq is None else self._dq
+        prev = np.zeros_like(q) if self._a_fd is None else self._a_fd
+        x = self.s + x0 * dt
+        eps = 1e-4
+        p0, p1 = advance(x), advance(x + eps)
+        a0 = (p0 - q - dq) / dt**2
+        gain = (p1 - p0) / eps / dt  # d a / d s'
+        base = a0 - gain * x0
+        acc = self._interval(-self.acc_lim - base, self.acc_lim - base, gain)
+        step = self.jerk_lim * dt
+        jerk = self._interval(prev - step - base, prev + step - base, gain)
         lo, hi = max(acc[0], jerk[0]), min(acc[1], jerk[1])
         return (lo, hi) if lo <= hi else acc
 
@@ -230,21 +345,29 @@ class SeparationMonitor:
         qdd: np.ndarray,
         human: np.ndarray | None,
         ahead: tuple[np.ndarray, np.ndarray] | None = None,
+        advance: Callable[[float], np.ndarray] | None = None,
     ) -> MonitorTick:
         """One tick at path state ``q``, ``qd = q'``, ``qdd = q''`` (``[6]``, rad, per unit
         of the motion's own time) among the tracked ``human [N, 7]`` (None: nobody seen):
         the new override and the stop decision. ``ahead``: ``(q, q')`` of the path
         ``monitor.lookahead_s`` further on at the current override; the override allowed
-        there bounds this tick's too (the override cannot fall at once)."""
+        there bounds this tick's too (the override cannot fall at once). ``advance``: the
+        path's position ``[6]`` once the playhead moves on by ``x`` ticks at override 1 (the
+        next executed sample at override ``x``): the limits then hold for the executed
+        samples' finite differences (servo streams of positions), else for the scaled
+        analytic acceleration ``s^2 q'' + s' q'``."""
         cfg = self.cfg
         if human is None or len(human) == 0:
             s_max, d, sp, v_h, v_r = 1.0, np.inf, 0.0, 0.0, 0.0
         else:
             hum = np.asarray(human, float)
             vel = self.observe(hum)
-            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel)
+            fall = self.fall(np.asarray(qd, float), np.asarray(qdd, float))
+            # at rest on the path: the way it leaves (the next sample at full speed)
+            leave = qdd if advance is None else advance(1.0) - np.asarray(q, float)
+            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel, fall, leave)
             if ahead is not None:
-                s_max = min(s_max, self.allowed(ahead[0], ahead[1], hum, vel)[0])
+                s_max = min(s_max, self.allowed(ahead[0], ahead[1], hum, vel, fall, leave)[0])
         if self.stopped and s_max >= cfg.resume_override:
             self.stopped = False
         elif not self.stopped and s_max <= cfg.stop_override:
@@ -252,15 +375,25 @@ class SeparationMonitor:
         target = 0.0 if self.stopped else s_max
         want = (target - self.s) / self.dt
         want = min(want, cfg.resume_rate)
-        # approach the target with s' -> 0 (no acceleration step where it is reached): the
-        # override's own second derivative is bounded by half the jerk limit over |q'|
-        qd_abs = np.abs(np.asarray(qd, float))
-        s_ddot = 0.5 * float(np.min(self.jerk_lim / np.maximum(qd_abs, 1e-9)))
-        want = max(want, -float(np.sqrt(2.0 * s_ddot * max(self.s - target, 0.0))))
-        lo, hi = self._rate_bounds(np.asarray(qd, float), np.asarray(qdd, float))
-        s_dot = float(np.clip(want, lo, hi))
+        # approach the target with s' -> 0 from either side (no acceleration step where it
+        # is reached): the override's second derivative is at most half the jerk over |q'|
+        s_ddot = self._override_accel(np.asarray(qd, float))
+        want = max(want, -self._landing(s_ddot, self.s - target))
+        want = min(want, self._landing(s_ddot, target - self.s))
+        qd, qdd = np.asarray(qd, float), np.asarray(qdd, float)
+        s_dot = self.s_dot
+        for _ in range(2):  # the bounds linear about the last rate, then about the new one
+            if advance is None:
+                lo, hi = self._rate_bounds(qd, qdd, s_dot)
+            else:
+                lo, hi = self._sample_bounds(np.asarray(q, float), advance, s_dot)
+            s_dot = float(np.clip(want, lo, hi))
         s_new = float(np.clip(self.s + s_dot * self.dt, 0.0, 1.0))
         s_dot = (s_new - self.s) / self.dt
+        if advance is not None:
+            nxt = advance(s_new) - np.asarray(q, float)
+            prev = np.zeros_like(nxt) if self._dq is None else self._dq
+            self._a_fd, self._dq = (nxt - prev) / self.dt**2, nxt
         self.s, self.s_dot = s_new, s_dot
         self._acc = s_new**2 * np.asarray(qdd, float) + s_dot * np.asarray(qd, float)
         sp = float(protective_distance(v_h, v_r * s_new, self.ex)) if np.isfinite(d) else 0.0
@@ -303,7 +436,11 @@ def play_monitored(
     while True:
         q, qd, qdd = _hermite(motion, tau)
         qa, va, _ = _hermite(motion, tau + monitor.cfg.lookahead_s * monitor.s)
-        tick = monitor.step(q, qd, qdd, human_at(t), ahead=(qa, va))
+
+        def advance(x: float, tau: float = tau) -> np.ndarray:
+            return _hermite(motion, min(end, tau + x * dt))[0]
+
+        tick = monitor.step(q, qd, qdd, human_at(t), ahead=(qa, va), advance=advance)
         rows.append((t, tau, q, tick.s * qd, tick.s**2 * qdd + tick.s_dot * qd))
         ticks.append(tick)
         if tau >= end - 1e-12 or t >= timeout_s:

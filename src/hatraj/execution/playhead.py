@@ -88,7 +88,9 @@ class Playhead:
         q, qd, qdd = self.state(self.tau)
         look = self.monitor.cfg.lookahead_s * self.monitor.s * self.rate
         qa, va, _ = self.state(self.tau + look)
-        m = self.monitor.step(q, qd, qdd, human, ahead=(qa, va))
+        m = self.monitor.step(
+            q, qd, qdd, human, ahead=(qa, va), advance=lambda x: self.state(self.tau + x)[0]
+        )
         out = PlayheadTick(q, m.s * qd, m.s**2 * qdd + m.s_dot * qd, self.tau, m)
         self.tau += m.s
         return out
