@@ -325,6 +325,9 @@ monitor:                        # online speed and separation monitoring (ISO/TS
                                 #   faster than the person approaches is not bound by that pair
                                 #   (false: ISO/TS 15066 read strictly, a robot stopped within
                                 #   C + Z of a person never moves again)
+  human_acceleration: true      # the braking envelope predicts a tracked person speeding up
+                                #   toward the robot (up to execution.human_speed); false: at
+                                #   the tracked speed
 
 moving:                         # moving humans (hatraj scenes --moving, the follow stage)
   rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach

@@ -126,8 +126,11 @@ def test_the_binding_separation_is_the_meshes_not_the_capsules(setup, collision)
     out, ticks = play_monitored(m, lambda t: hand, mon, 20.0)
     out_c, ticks_c = play_monitored(m, lambda t: hand, caps_only, 20.0)
     assert all(t.separation >= t.protective - 1e-9 for t in ticks)
-    assert out["time_from_start"][-1] <= out_c["time_from_start"][-1] + 1e-9
-    assert min(t.separation for t in ticks) > min(t.separation for t in ticks_c)
+    # both arrive; on the meshes (farther than the capsules) sooner, never slowed as much
+    assert out["tau"][-1] == pytest.approx(m.duration) == out_c["tau"][-1]
+    assert out["time_from_start"][-1] < out_c["time_from_start"][-1]
+    assert min(t.s for t in ticks) > min(t.s for t in ticks_c)
+    assert min(t.separation for t in ticks) >= min(t.separation for t in ticks_c)
 
 
 def test_people_walking_at_a_timed_motion_keep_the_protective_distance_and_the_limits(
@@ -201,3 +204,23 @@ def test_a_robot_inside_the_margin_of_a_still_hand_does_not_creep_along_it(
     )
     out_s, _ = play_monitored(along, lambda t: hand, strict, 2.0)
     assert out_s["tau"][-1] < 1e-6
+
+
+def test_a_person_speeding_up_lowers_the_allowed_override_never_raises_it(setup):
+    """The braking envelope with the tracked approach acceleration: a person speeding up
+    toward the robot allows at most what the same person at a constant speed does, less
+    where the budget would run out within the override's fall; none: the same."""
+    from hatraj.execution.monitor import OverrideFall, _pair_overrides
+
+    ex, _, _ = setup
+    rng = np.random.default_rng(3)
+    d = rng.uniform(0.2, 1.2, 500)
+    v_h, v_r = rng.uniform(0.0, 1.6, 500), rng.uniform(0.0, 1.5, 500)
+    away = np.zeros(500, bool)
+    fall = OverrideFall(s=1.0, r=5.0, a=40.0)
+    still = _pair_overrides(d, v_h, v_r, away, ex, fall)
+    same = _pair_overrides(d, v_h, v_r, away, ex, fall, np.zeros(500))
+    faster = _pair_overrides(d, v_h, v_r, away, ex, fall, np.full(500, 6.0))
+    np.testing.assert_array_equal(same, still)
+    assert np.all(faster <= still + 1e-12)
+    assert np.mean(faster < still - 1e-6) > 0.2

@@ -320,6 +320,7 @@ class MonitorConfig:
     plan_margin: float  # m, a monitored cell plans around every capsule grown by this
     lookahead_s: float  # s, the override allowed this far along the path bounds the current
     retreat: bool  # a robot point moving away from a person it does not touch is not bound
+    human_acceleration: bool  # the braking envelope predicts the tracked approach acceleration
 
     def check(self, name: str) -> None:
         _require(self.velocity_filter_s >= 0, f"{name}.velocity_filter_s", "must be >= 0 (s)")

@@ -98,6 +98,7 @@ def _pair_overrides(
     away: np.ndarray,
     ex: ExecutionConfig,
     fall: OverrideFall | None = None,
+    a_h: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per pair the largest override with ``d >= S_p`` (broadcast arrays: separation ``d``,
     the human's and the robot point's speeds toward each other at override 1, m / m/s; inf
@@ -106,7 +107,10 @@ def _pair_overrides(
     braking envelope too: the separation closing at today's speeds (``v_h + s v_r``), for
     every ``h`` until the budget ``d - v_h (T_r + T_s) - C - Z`` is spent the override
     allowed ``h`` s later plus how far it can fall meanwhile, and by then it must have
-    fallen to 0 (convex in ``h``: its minimum in closed form)."""
+    fallen to 0 (convex in ``h``: its minimum in closed form). ``a_h``: the human's tracked
+    acceleration toward the robot (m/s^2): where it is positive the envelope predicts the
+    speed growing at it, up to ``execution.human_speed`` (ISO 13855's), and is measured on a
+    grid of ``h`` (:func:`_accelerating_envelope`)."""
     tr, ts = ex.reaction_time, ex.stopping_time
     budget = d - v_h * (tr + ts) - ex.intrusion - ex.uncertainty
     k = tr + ts / 2
@@ -121,7 +125,55 @@ def _pair_overrides(
             h = np.where(np.isfinite(h), h, 0.0)
             env = np.where(moving, s - slope * h + fall.fallen(h), fall.fallen(spent))
             s = np.where(budget >= 0, np.minimum(s, env), s)
+            if a_h is not None and np.any(a_h > 0):
+                acc = _accelerating_envelope(d, v_h, v_r, a_h, ex, fall)
+                s = np.where((a_h > 0) & (budget >= 0), np.minimum(s, acc), s)
     return np.where(away & (d > 0), np.inf, s)
+
+
+_GRID = 24  # points of the accelerating envelope's horizon
+
+
+def _accelerating_envelope(
+    d: np.ndarray,
+    v_h: np.ndarray,
+    v_r: np.ndarray,
+    a_h: np.ndarray,
+    ex: ExecutionConfig,
+    fall: OverrideFall,
+) -> np.ndarray:
+    """The braking envelope of :func:`_pair_overrides` for a person speeding up toward the
+    robot at ``a_h`` (m/s^2, up to ``execution.human_speed``): on a grid of ``h`` up to the
+    time the override needs to reach 0, the override allowed then plus its fall meanwhile,
+    and its fall by the time the budget is spent (interpolated between grid points)."""
+    tr, ts = ex.reaction_time, ex.stopping_time
+    k, total = tr + ts / 2, tr + ts
+    r, a = fall.r, fall.a
+    h1 = r / a
+    if fall.s <= 0.5 * r * h1:  # the time the override needs to reach 0
+        stop = float(np.sqrt(2.0 * fall.s / a))
+    else:
+        stop = h1 + (fall.s - 0.5 * r * h1) / r
+    h = np.linspace(0.0, max(stop, 1e-6), _GRID)  # [K]
+    v0, vr, ah, dd = (x[..., None] for x in (v_h, v_r, a_h, d))
+    cap = np.maximum(v0, ex.human_speed)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        th = np.where(ah > 0, np.maximum(cap - v0, 0.0) / ah, np.inf)
+        hc = np.minimum(h, th)
+        walked = v0 * hc + 0.5 * ah * hc**2 + cap * (h - hc)  # the person's approach, m
+        speed = v0 + ah * hc
+        budget = dd - walked - fall.s * vr * h - speed * total - ex.intrusion - ex.uncertainty
+        fallen = fall.fallen(h)
+        env = np.where((budget >= 0) & (vr > 1e-9), budget / (vr * k) + fallen, np.inf).min(-1)
+        neg = budget < 0
+        first = np.argmax(neg, axis=-1)  # the first grid point past the spent budget
+        hit = neg.any(-1) & (first > 0)
+        i0 = np.maximum(first - 1, 0)
+        b0 = np.take_along_axis(budget, i0[..., None], -1)[..., 0]
+        b1 = np.take_along_axis(budget, first[..., None], -1)[..., 0]
+        h0 = h[i0] + (h[first] - h[i0]) * b0 / np.where(b0 > b1, b0 - b1, 1.0)
+        env = np.where(hit, np.minimum(env, fall.fallen(h0)), env)
+    return env
 
 
 @dataclasses.dataclass
@@ -175,6 +227,7 @@ class SeparationMonitor:
         self.s, self.s_dot, self.stopped = float(s), 0.0, False
         self._pts: np.ndarray | None = None
         self._vel: np.ndarray | None = None
+        self._hacc: np.ndarray | None = None  # endpoint accelerations [2N, 3] (m/s^2)
         self._acc: np.ndarray | None = None
         self._dq: np.ndarray | None = None  # the last executed step q_k - q_{k-1} (rad)
         self._a_fd: np.ndarray | None = None  # its second difference / dt^2 (rad/s^2)
@@ -185,10 +238,14 @@ class SeparationMonitor:
         pts = np.concatenate([human[:, :3], human[:, 3:6]])
         if self._pts is None or self._pts.shape != pts.shape:
             self._vel = np.zeros_like(pts)
+            self._hacc = np.zeros_like(pts)
         else:
             raw = (pts - self._pts) / self.dt
             alpha = self.dt / (self.cfg.velocity_filter_s + self.dt)
-            self._vel = self._vel + alpha * (raw - self._vel)
+            vel = self._vel + alpha * (raw - self._vel)
+            # the acceleration: the filtered velocity's differences, low-passed the same way
+            self._hacc = self._hacc + alpha * ((vel - self._vel) / self.dt - self._hacc)
+            self._vel = vel
         self._pts = pts
         return self._vel
 
@@ -229,6 +286,10 @@ class SeparationMonitor:
         d = norm - self.radius[:, None] - human[None, :, 6]
         vr = v1[:, None] + a[..., None] * (v2 - v1)[:, None]
         vh = w1 + b[..., None] * (w2 - w1)
+        a_h = None
+        if self.cfg.tracked and self.cfg.human_acceleration and self._hacc is not None:
+            g1, g2 = self._hacc[None, :n], self._hacc[None, n:]
+            a_h = np.maximum(((g1 + b[..., None] * (g2 - g1)) * u).sum(-1), 0.0)
         v_h = (
             np.maximum((vh * u).sum(-1), 0.0)
             if self.cfg.tracked
@@ -243,7 +304,7 @@ class SeparationMonitor:
             s_now = 0.0 if at_rest else (self.s if fall is None else fall.s)
             away = v_h + s_now * approach < -_RETREAT
             away |= (v_h <= _STILL) & (approach < -_RETREAT)
-        s_pair = _pair_overrides(d, v_h, v_r, away, ex, fall)
+        s_pair = _pair_overrides(d, v_h, v_r, away, ex, fall, a_h)
 
         def binding() -> tuple[int, ...]:
             return np.unravel_index(
@@ -263,7 +324,13 @@ class SeparationMonitor:
                 rows = self._links == link
                 d[rows, h] = np.maximum(d[rows, h], dm)
                 s_pair[rows, h] = _pair_overrides(
-                    d[rows, h], v_h[rows, h], v_r[rows, h], away[rows, h], ex, fall
+                    d[rows, h],
+                    v_h[rows, h],
+                    v_r[rows, h],
+                    away[rows, h],
+                    ex,
+                    fall,
+                    None if a_h is None else a_h[rows, h],
                 )
                 k = binding()
         s_max = float(np.clip(s_pair[k], 0.0, 1.0))
