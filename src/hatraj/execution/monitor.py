@@ -83,6 +83,13 @@ class OverrideFall:
     r: float
     a: float
 
+    def time_to_stop(self) -> float:
+        """s until the override reaches 0 falling as fast as it can."""
+        h1 = self.r / self.a
+        if self.s <= 0.5 * self.r * h1:
+            return float(np.sqrt(2.0 * self.s / self.a))
+        return float(h1 + (self.s - 0.5 * self.r * h1) / self.r)
+
     def fallen(self, h: np.ndarray) -> np.ndarray:
         """The largest fall of the override within ``h`` s (broadcast; inf for inf)."""
         r, a = self.r, self.a
@@ -148,13 +155,7 @@ def _accelerating_envelope(
     and its fall by the time the budget is spent (interpolated between grid points)."""
     tr, ts = ex.reaction_time, ex.stopping_time
     k, total = tr + ts / 2, tr + ts
-    r, a = fall.r, fall.a
-    h1 = r / a
-    if fall.s <= 0.5 * r * h1:  # the time the override needs to reach 0
-        stop = float(np.sqrt(2.0 * fall.s / a))
-    else:
-        stop = h1 + (fall.s - 0.5 * r * h1) / r
-    h = np.linspace(0.0, max(stop, 1e-6), _GRID)  # [K]
+    h = np.linspace(0.0, max(fall.time_to_stop(), 1e-6), _GRID)  # [K]
     v0, vr, ah, dd = (x[..., None] for x in (v_h, v_r, a_h, d))
     cap = np.maximum(v0, ex.human_speed)
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -377,6 +378,14 @@ class SeparationMonitor:
         gain = 2.0 * s_new * self.dt * qdd + qd  # d acceleration / d s' at x0
         base = s_new**2 * qdd + x0 * qd - gain * x0
         prev = self.s**2 * qdd + self.s_dot * qd if self._acc is None else self._acc
+        return self._limited(base, gain, prev)
+
+    def _limited(
+        self, base: np.ndarray, gain: np.ndarray, prev: np.ndarray
+    ) -> tuple[float, float]:
+        """The ``s'`` with ``base + gain s'`` (rad/s^2, per joint) within the acceleration
+        limits and within one tick's jerk of ``prev`` (the acceleration limits alone where the
+        two disagree)."""
         acc = self._interval(-self.acc_lim - base, self.acc_lim - base, gain)
         step = self.jerk_lim * self.dt
         jerk = self._interval(prev - step - base, prev + step - base, gain)
@@ -398,12 +407,7 @@ class SeparationMonitor:
         p0, p1 = advance(x), advance(x + eps)
         a0 = (p0 - q - dq) / dt**2
         gain = (p1 - p0) / eps / dt  # d a / d s'
-        base = a0 - gain * x0
-        acc = self._interval(-self.acc_lim - base, self.acc_lim - base, gain)
-        step = self.jerk_lim * dt
-        jerk = self._interval(prev - step - base, prev + step - base, gain)
-        lo, hi = max(acc[0], jerk[0]), min(acc[1], jerk[1])
-        return (lo, hi) if lo <= hi else acc
+        return self._limited(a0 - gain * x0, gain, prev)
 
     def step(
         self,
@@ -430,8 +434,9 @@ class SeparationMonitor:
             hum = np.asarray(human, float)
             vel = self.observe(hum)
             fall = self.fall(np.asarray(qd, float), np.asarray(qdd, float))
-            # at rest on the path: the way it leaves (the next sample at full speed)
-            leave = qdd if advance is None else advance(1.0) - np.asarray(q, float)
+            leave = None  # at rest on the path: the way it leaves (the next sample at 1)
+            if float(np.max(np.abs(qd))) < 1e-9:
+                leave = qdd if advance is None else advance(1.0) - np.asarray(q, float)
             s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel, fall, leave)
             if ahead is not None:
                 s_max = min(s_max, self.allowed(ahead[0], ahead[1], hum, vel, fall, leave)[0])
