@@ -70,6 +70,8 @@ families:                       # shifted scene families of the new-scene benchm
   second_person_distance: [0.75, 1.10]
   near_distance: [0.002, 0.012] # near_start: the start this close (m, on the meshes) to
   near_kinds: [table, self, human, tool]  #   each of these in turn
+  max_draws_per_scene: 40        # draws per scene asked for before a family's draw gives up
+                                #   (seated keeps ~1 in 10: its goals are often out of reach)
 
 ik:
   damping: 0.001                # lambda of the damped least-squares step

@@ -48,6 +48,21 @@ def test_an_unknown_family_is_named(typed, collision):
         draw_family(collision, typed, "flying", 1, 0)
 
 
+def test_a_family_draws_at_most_max_draws_per_scene_and_names_the_key(typed, collision):
+    """A family whose goals are often out of reach (seated) gets
+    ``families.max_draws_per_scene`` draws a scene; past them the error names the key."""
+    import dataclasses
+
+    d: dict[str, int] = {}
+    few = dataclasses.replace(
+        typed, families=dataclasses.replace(typed.families, max_draws_per_scene=1)
+    )
+    with pytest.raises(ValueError, match=r"families\.max_draws_per_scene"):
+        draw_family(collision, few, "seated", 3, 31, discarded=d)
+    assert sum(d.values()) >= 1  # the seated draws it skipped, by reason
+    assert len(draw_family(collision, typed, "seated", 3, 31)) == 3
+
+
 def test_hatraj_scenes_draws_a_family(tmp_path, capsys):
     """``hatraj scenes --family``: the family's scenes as JSONL, named by the family; the
     CLI's choices are the library's families."""

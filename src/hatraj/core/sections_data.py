@@ -161,12 +161,14 @@ class FamiliesConfig:
     second_person_distance: tuple[float, float]  # torso distance of a second person's arm
     near_distance: tuple[float, float]  # m: mesh distance of a near_start start
     near_kinds: tuple[str, ...]  # boundaries the near_start starts are near (in turn)
+    max_draws_per_scene: int  # a family's draws end after this many per scene asked for
 
     def check(self, name: str) -> None:
         for f in dataclasses.fields(self):
-            if f.name != "near_kinds":
+            if f.name not in ("near_kinds", "max_draws_per_scene"):
                 _range(getattr(self, f.name), f"{name}.{f.name}")
         _require(self.clutter_count[0] >= 1, f"{name}.clutter_count", "must be >= 1")
+        _require(self.max_draws_per_scene >= 1, f"{name}.max_draws_per_scene", "must be >= 1")
         _require(self.near_distance[0] > 0, f"{name}.near_distance", "must be > 0 m")
         _require(
             len(self.near_kinds) >= 1 and set(self.near_kinds) <= set(BOUNDARIES),

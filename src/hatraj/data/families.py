@@ -137,4 +137,5 @@ def draw_family(
         discarded=discarded,
         sample=_sampler(params, family),
         start=start,
+        max_draws=params.families.max_draws_per_scene * n,
     )

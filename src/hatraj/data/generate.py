@@ -102,23 +102,26 @@ def draw_scenes(
     discarded: dict[str, int] | None = None,
     sample: Callable[[SceneConfig, np.random.Generator], dict[str, Any]] = sample_human,
     start: Callable[[np.ndarray, np.random.Generator], np.ndarray | None] | None = None,
+    max_draws: int | None = None,
 ) -> list[Scene]:
     """``n`` scenes drawn as the dataset draws them (human, goal near the hand, valid start),
     from ``SeedSequence([seed, i])``: with a seed other than ``generate.seed`` they are new
     to the model. Scenes without a valid start are skipped and redrawn; with ``ik_cfg``, so
     are scenes whose goal has no valid IK solution (what the dataset keeps: ``solve_ik``
-    seeded by the draw). At most ``10 n`` draws in all (then a ``ValueError`` names the
-    params that make such scenes that rare). ``discarded``, when given, counts the skipped
-    draws by reason (``start_invalid``, ``ik_not_converged``, ``ik_no_valid_solution``).
-    ``sample`` and ``start``: as :func:`draw_scene`'s (the shifted families,
-    :mod:`hatraj.data.families`)."""
+    seeded by the draw). At most ``max_draws`` draws in all (None: ``10 n``; then a
+    ``ValueError`` names the params that make such scenes that rare). ``discarded``, when
+    given, counts the skipped draws by reason (``start_invalid``, ``ik_not_converged``,
+    ``ik_no_valid_solution``). ``sample`` and ``start``: as :func:`draw_scene`'s (the
+    shifted families, :mod:`hatraj.data.families`)."""
     out: list[Scene] = []
     i = 0
+    cap = 10 * n if max_draws is None else int(max_draws)
     while len(out) < n:
-        if i >= 10 * n:
+        if i >= cap:
             raise ValueError(
                 f"only {len(out)} of {n} scenes kept in {i} draws: raise "
-                "scene.max_start_tries or make the human (scene.*) leave the robot more room"
+                "scene.max_start_tries, families.max_draws_per_scene (a shifted family) or "
+                "make the human (scene.*) leave the robot more room"
             )
         rng = np.random.default_rng(np.random.SeedSequence([seed, i]))
         d, q = draw_scene(collision, scene_cfg, rng, sample, start)
