@@ -120,3 +120,33 @@ def test_a_monitored_cell_hands_over_sooner_within_the_limits(planner, collision
     sep = np.array([np.inf if d is None else d for d in m["separation"]])
     moving = np.abs(np.asarray(mon["executed"]["velocities"])).max(1) > 1e-6
     assert np.all((sep - np.asarray(m["protective"]))[moving] >= -1e-3)
+
+
+@pytest.mark.slow
+def test_a_monitored_cell_plans_a_goal_the_grown_person_leaves_no_ik_solution_for(
+    planner, collision, params
+):
+    """A still forearm 22 mm (meshes) from the robot at its goal: around the person grown
+    by ``monitor.plan_margin`` (15 mm) the goal has no valid IK solution (10 mm clearance);
+    the cell then plans around the person as seen, and the monitor keeps C + Z (20 mm)."""
+    from hatraj.core.config import MonitorConfig, from_params
+
+    mcfg = from_params(MonitorConfig, params["monitor"], "monitor")
+    q_goal = UP + np.array([0.9, 0.3, -0.5, 0.2, 0.3, 0.1])
+    tool = forward_kinematics(collision.chain, q_goal).ee_pos
+    out = np.array([*tool[:2], 0.0]) / np.linalg.norm(tool[:2])
+    gap = 0.15
+    for _ in range(4):  # the forearm moved along ``out`` until the meshes are 22 mm apart
+        hand = tool + gap * out
+        arm = np.array([[*hand, *(hand + 0.25 * out), 0.04]])
+        d = collision.exact.pair_distances(q_goal[None], arm)
+        gap -= min(float(v[0]) for k, v in d.items() if "|obstacle" in k) - 0.022
+    scene = _scene(collision, [0.0], [arm], sid="close-handover")
+    grown = scene.grown(mcfg.plan_margin)
+    assert planner.solve_goal_result(grown, 0).success is False
+    assert planner.solve_goal_result(scene, 0).success
+    mon = follow_scene(planner, scene, "replan", monitor=mcfg)
+    assert mon["success"] and mon["contacts"] == 0, mon["warnings"]
+    assert any("plan_margin" in w for w in mon["warnings"])
+    ex = planner.exec_cfg
+    assert mon["min_separation_m"] >= ex.intrusion + ex.uncertainty - 1e-3  # C + Z

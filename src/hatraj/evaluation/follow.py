@@ -174,10 +174,22 @@ def _follow_monitored(
         if method != "plan_once" or k == 0:
             seen, stale = (scene, False) if observer is None else observer.seen_scene(t, period)
             sampler = "rrtconnect" if method == "rrtconnect" else "consistency"
+            margin = _margin(planner, head, cmd, seen.at(t), mcfg, period)
             r = replan(
-                planner, seen.grown(_margin(planner, head, cmd, seen.at(t), mcfg, period)), t, cmd,
-                prev, cfg, sampler, stale, at=head.time, execution=ex,
+                planner, seen.grown(margin), t, cmd, prev, cfg, sampler, stale, at=head.time,
+                execution=ex,
             )  # fmt: skip
+            if margin > 0 and r.plan is not None and r.plan.q_goal is None:
+                # the goal has no IK solution around the grown person (a hand close to the
+                # handover pose): plan around the person as seen; the monitor keeps C + Z
+                r2 = replan(
+                    planner, seen, t, cmd, prev, cfg, sampler, stale, at=head.time, execution=ex
+                )
+                r = dataclasses.replace(r2, ms=r.ms + r2.ms)
+                note = "no IK goal around the person grown by monitor.plan_margin: planned "
+                note += "around the person as seen"
+                if note not in warnings:
+                    warnings.append(note)
             _log(replans, warnings, t, r, period)
             head.add(r.commanded)
             cmd, prev = r.commanded, r

@@ -25,6 +25,7 @@ import torch
 
 from hatraj.core.config import (
     CollisionConfig,
+    ExecutionConfig,
     Params,
     PlannerConfig,
     RobotConfig,
@@ -262,6 +263,8 @@ class Planner(Stages):
         anytime: bool = True,
         warm: Sequence[WarmStart | None] | None = None,
         anytime_cfg: PlannerConfig | None = None,
+        execution: ExecutionConfig | None = None,
+        start_velocity: np.ndarray | None = None,
     ) -> list[PlanResult]:
         """Plan several scenes; the sampler runs batched over the scenes of each round.
 
@@ -287,12 +290,23 @@ class Planner(Stages):
         selected trajectory (:func:`hatraj.execution.timed_motion`, sampled at ``rate_hz``,
         default ``execution.rate_hz``) into ``PlanResult.motion``. ``warm``: a
         :class:`WarmStart` (or None) per scene, tried before the first batch (stage
-        ``warm_start``); ``anytime_cfg``: the anytime settings instead of ``planner:``."""
+        ``warm_start``); ``anytime_cfg``: the anytime settings instead of ``planner:``;
+        ``execution``: the time law's settings instead of ``execution:`` and
+        ``start_velocity [6]`` (rad/s) the robot's velocity at every scene's start (a
+        replan's switch state; None: at rest), so that a selection whose motion the time law
+        rejects falls through to the next candidate there too."""
         call = self._call(
             n_candidates, sampler, steps, seed, fallback, refine, deadline_ms, anytime,
             anytime_cfg,
         )  # fmt: skip
-        call = dataclasses.replace(call, timed=bool(timed), rate_hz=rate_hz)
+        if start_velocity is not None:
+            start_velocity = np.asarray(start_velocity, dtype=float)
+            if start_velocity.shape != (6,):
+                raise ValueError(f"start_velocity must be [6] rad/s, got {start_velocity.shape}")
+        call = dataclasses.replace(
+            call, timed=bool(timed), rate_hz=rate_hz, execution=execution,
+            start_velocity=start_velocity,
+        )  # fmt: skip
         if not scenes:
             return []
         if warm is not None and len(warm) != len(scenes):

@@ -40,7 +40,6 @@ from hatraj.core.config import ExecutionConfig, FollowConfig
 from hatraj.data.scene import Scene, SceneError
 from hatraj.data.trajectory import resample_path
 from hatraj.execution.junction import Commanded, blend, brake, within_limits
-from hatraj.execution.time_law import timed_motion
 from hatraj.robot.kinematics import forward_kinematics, rotation_angle
 
 if TYPE_CHECKING:
@@ -230,22 +229,24 @@ def replan(
             fallback_reserve_ms=cfg.fallback_reserve_ms * deadline / cfg.deadline_ms,
         )
         used = deadline
+        # timed inside the call from the switch state: a candidate whose motion the time
+        # law rejects falls through to the next one, then to the fallback, in the deadline
         res = planner.plan_batch(
             [plan_scene],
             sampler=sampler,
-            timed=False,
+            rate_hz=rate,
             warm=[warm],
             anytime_cfg=anytime,
             fallback="rrtconnect",
+            execution=ex,
+            start_velocity=v_s,
         )[0]
         failure = res.failure
     except SceneError as exc:  # the human is (predicted) at the robot's current position
         failure = str(exc)
     if res is not None and res.trajectory is not None:
-        motion, why = timed_motion(
-            planner.collision, res.trajectory, obs, ex, rate, start_velocity=v_s
-        )
-        failure = f"time law: {why}" if motion is None else ""
+        motion = res.motion
+        failure = "" if motion is not None else failure or "time law: no motion"
         if motion is not None:
             for cmd in _junctions(commanded, motion, i_s, cfg.blend_s):
                 if within_limits(a_before, cmd, ex) and _valid(planner, cmd.q, obs):

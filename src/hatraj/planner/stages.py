@@ -172,8 +172,9 @@ class Stages:
                 return sel, None
             with clock.stage("time_law", [job.timing]):
                 motion, why = timed_motion(
-                    self.collision, cands[b], job.scene.capsules, self.exec_cfg, call.rate_hz
-                )
+                    self.collision, cands[b], job.scene.capsules,
+                    call.execution or self.exec_cfg, call.rate_hz, call.start_velocity,
+                )  # fmt: skip
             if motion is not None:
                 return sel, motion
             job.time_rejected.append(why)

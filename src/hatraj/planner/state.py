@@ -11,6 +11,7 @@ import numpy as np
 import torch
 
 from hatraj.core.config import (
+    ExecutionConfig,
     PlannerConfig,
 )
 from hatraj.data.scene import Scene
@@ -114,6 +115,8 @@ class _Call:
     cfg: PlannerConfig  # the anytime settings of the call (planner:, or a replan's)
     timed: bool = True  # a selection counts only once the time law accepts its motion
     rate_hz: float | None = None  # the motion's sample rate (None: execution.rate_hz)
+    execution: ExecutionConfig | None = None  # the time law's settings (None: execution:)
+    start_velocity: np.ndarray | None = None  # [6] rad/s at the start (None: at rest)
 
 
 @dataclasses.dataclass
