@@ -267,3 +267,31 @@ def test_margin_check_keeps_the_reasons_and_the_distances_below_the_clearance(co
     np.testing.assert_array_equal(fast.distance[below], full.distance[below])
     assert (fast.distance[~below] >= collision.cfg.clearance).all()
     assert {r for r in full.reason.tolist()} >= {1, 2, 3}  # every kind of pair exercised
+
+
+def test_the_hull_prefilter_keeps_the_verdict_of_the_meshes_at_the_clearance(collision, rng):
+    """:meth:`MeshChecker.verdict` tests a pair on the meshes' convex hulls first (a pair
+    they clear is clear on the meshes): its verdict is still the full mesh distances' one,
+    on configurations a hair either side of the clearance from the robot itself, the tool
+    and an obstacle, where the hulls clear some pairs and not others."""
+    from hatraj.robot.boundary import config_near
+
+    mesh = collision.exact
+    obs, q = _beside_the_wrist(collision, rng)
+    tol = collision.cfg.clearance
+    near = [
+        config_near(collision, obs, kind, tol + side * 2e-4, rng)
+        for kind in ("self", "tool", "human")
+        for side in (-1, 1)
+    ]
+    q = np.concatenate([q, np.asarray([c for c in near if c is not None])])
+    full = np.min(np.stack(list(mesh.pair_distances(q, obs).values())), axis=0)
+    v = mesh.verdict(q, obs)
+    assert ((v < 0) == (full >= tol)).all()
+    assert ((full > tol - 1e-3) & (full < tol + 1e-3)).sum() >= 4  # the ones at the clearance
+    hulls = mesh.hulls
+    try:  # the meshes alone: the same verdict
+        mesh.hulls = [None] * len(hulls)
+        assert ((mesh.verdict(q, obs) < 0) == (v < 0)).all()
+    finally:
+        mesh.hulls = hulls

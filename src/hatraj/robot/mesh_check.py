@@ -36,6 +36,10 @@ from hatraj.robot.ur5 import DOF
 __all__ = ["MeshChecker", "MeshVerdict"]
 
 _BIG = 1e3
+# a pair a mesh's convex hull clears by this much more than the clearance is clear on the
+# mesh too (the hull encloses it; the margin covers GJK's tolerance, so the hull never
+# clears a pair the mesh itself would fail)
+_HULL_SLACK = 1e-6
 
 
 @dataclasses.dataclass
@@ -238,6 +242,37 @@ class MeshChecker:
                     reason[m] = why
         return MeshVerdict(distance=distance, reason=reason, closest=closest)
 
+    def _hit_tests(self, tol: float):
+        """``(hit, mesh_hit)`` at the clearance ``tol`` (m): ``hit(g1, t1, g2, t2)``, a
+        ``coal.collide`` with ``tol`` as its security margin (true exactly where the distance
+        is below it); ``mesh_hit(a, t_a, g2, t2, b=-1)``, ``hit`` of link ``a`` and link
+        ``b`` (or the geometry ``g2``) tested first on the meshes' convex hulls (GJK, ~10x
+        cheaper than a mesh's BVH): a pair the hulls clear is clear on the meshes (they
+        enclose them), so only the others are tested on the meshes."""
+        req = coal.CollisionRequest()
+        req.security_margin = tol
+        req.num_max_contacts = 1
+        req_hull = coal.CollisionRequest()
+        req_hull.security_margin = tol + _HULL_SLACK
+        req_hull.num_max_contacts = 1
+        res = coal.CollisionResult()
+
+        def hit(g1, t1, g2, t2) -> bool:
+            res.clear()
+            return bool(coal.collide(g1, t1, g2, t2, req, res))
+
+        def mesh_hit(a: int, ta, g2, t2, b: int = -1) -> bool:
+            ha, hb = self.hulls[a], (self.hulls[b] if b >= 0 else None)
+            if ha is not None or hb is not None:
+                res.clear()
+                ga = ha if ha is not None else self.geoms[a]
+                gb = hb if hb is not None else g2
+                if not coal.collide(ga, ta, gb, t2, req_hull, res):
+                    return False
+            return hit(self.geoms[a], ta, g2, t2)
+
+        return hit, mesh_hit
+
     def margin_check(self, q: np.ndarray, obstacles: np.ndarray | None = None) -> MeshVerdict:
         """:meth:`check` at ``collision.clearance`` where only the distances below it matter
         (a path's leading run inside the margin): the same ``reason``, and the same
@@ -261,15 +296,7 @@ class MeshChecker:
         rows = np.nonzero(need & ~lim)[0]
         if not len(rows):
             return MeshVerdict(distance=distance, reason=reason, closest=closest)
-        req = coal.CollisionRequest()
-        req.security_margin = tol
-        req.num_max_contacts = 1
-        res = coal.CollisionResult()
-
-        def hit(g1, t1, g2, t2) -> bool:
-            res.clear()
-            return bool(coal.collide(g1, t1, g2, t2, req, res))
-
+        hit, mesh_hit = self._hit_tests(tol)
         obs_geoms = self._obstacles(obs)
         tfs = self._transforms(q[rows])
         for r, m in enumerate(rows):
@@ -299,9 +326,9 @@ class MeshChecker:
                     if g2 is self._table:
                         failed = self._table_hit(a, tf[a], tol, hit)
                     elif b >= 0:
-                        failed = hit(self.geoms[a], tf[a], self.geoms[b], tf[b])
+                        failed = mesh_hit(a, tf[a], self.geoms[b], tf[b], b)
                     else:
-                        failed = hit(self.geoms[a], tf[a], g2, t2)
+                        failed = mesh_hit(a, tf[a], g2, t2)
                     if failed:
                         why_m = why
             if why_m < 99:
@@ -330,15 +357,7 @@ class MeshChecker:
         rows = np.nonzero(need & ~lim)[0]
         if not len(rows):
             return reason
-        req = coal.CollisionRequest()
-        req.security_margin = tol
-        req.num_max_contacts = 1
-        res = coal.CollisionResult()
-
-        def hit(g1, t1, g2, t2) -> bool:
-            res.clear()
-            return bool(coal.collide(g1, t1, g2, t2, req, res))
-
+        hit, mesh_hit = self._hit_tests(tol)
         obs_geoms = self._obstacles(obs)
         tfs = self._transforms(q[rows])
         for r, m in enumerate(rows):
@@ -351,7 +370,7 @@ class MeshChecker:
             env = np.nonzero(env_lb[m] < tol)
             for j in np.argsort(env_lb[m][env], kind="stable"):
                 i, k = env[0][j], env[1][j]
-                if hit(self.geoms[i], tf[i], *obs_geoms[k]):
+                if mesh_hit(i, tf[i], *obs_geoms[k]):
                     reason[m] = 1
                     break
             if reason[m] >= 0:
@@ -359,7 +378,7 @@ class MeshChecker:
             pairs = np.nonzero(self_lb[m] < tol)[0]
             for p in pairs[np.argsort(self_lb[m][pairs], kind="stable")]:
                 a, b = self.self_pairs[p]
-                if hit(self.geoms[a], tf[a], self.geoms[b], tf[b]):
+                if mesh_hit(a, tf[a], self.geoms[b], tf[b], b):
                     reason[m] = 2
                     break
         return reason
