@@ -451,28 +451,18 @@ def test_a_start_3_mm_from_the_table_is_planned_out_of(ckpts, collision):
 
 
 def test_a_motion_the_time_law_rejects_falls_through_to_the_next_candidate(
-    ckpts, collision, monkeypatch
+    ckpts, collision, request
 ):
     """The selected candidate's motion is rejected (constructed: the time law refuses the
     first one it is given): the call goes on to the next strictly valid candidate (or the
     fallback) instead of failing, and says so in a warning."""
-    import hatraj.planner.stages as planner_module  # the stages time the candidates
-
     d, p = ckpts
     planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
     scene = _scene(collision, "rejected")
     opts = {"n_candidates": 4, "seed": 2, "fallback": "rrtconnect", "deadline_ms": 0.0}
     first = planner.plan(scene, **opts)
     assert first.success_strict
-    real, seen = planner_module.timed_motion, []
-
-    def refuse_first(collision_, path, *args, **kwargs):
-        seen.append(np.array(path))
-        if len(seen) == 1:
-            return None, "the timed motion leaves the checked path's clearance"
-        return real(collision_, path, *args, **kwargs)
-
-    monkeypatch.setattr(planner_module, "timed_motion", refuse_first)
+    seen = request.getfixturevalue("time_law_refusing_first")  # from here on
     r = planner.plan(scene, **opts)
     assert r.success_strict and r.motion is not None, r.failure
     assert len(seen) >= 2 and not np.array_equal(r.trajectory, seen[0])

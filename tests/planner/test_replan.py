@@ -87,14 +87,13 @@ def test_a_robot_at_rest_runs_a_new_motion_without_a_cross_fade(params):
 
 
 def test_a_replan_whose_motion_the_time_law_rejects_plans_the_next_candidate(
-    ckpts, collision, monkeypatch
+    ckpts, collision, time_law_refusing_first
 ):
     """A replan times its candidates inside the planner's call, from the switch state: the
     time law refusing the first one (constructed) sends the call to the next candidate or
     the fallback, and the cycle still plans (it used to brake)."""
     import dataclasses
 
-    import hatraj.planner.stages as stages
     from hatraj.execution.junction import Commanded
     from hatraj.planner.planner import Planner
     from hatraj.planner.replan import replan
@@ -107,15 +106,7 @@ def test_a_replan_whose_motion_the_time_law_rejects_plans_the_next_candidate(
     fk = forward_kinematics(collision.chain, q0 + np.array([0.6, 0.2, -0.3, 0.1, 0.2, 0.1]))
     scene = Scene("rejected", q0, fk.ee_pos, fk.ee_rot, FAR_CAPS, ["arm"])
     rest = Commanded.at_rest(q0, 0, planner.exec_cfg.rate_hz)
-    real, seen = stages.timed_motion, []
-
-    def refuse_first(collision_, path, *args, **kwargs):
-        seen.append(np.array(path))
-        if len(seen) == 1:
-            return None, "the timed motion leaves the checked path's clearance"
-        return real(collision_, path, *args, **kwargs)
-
-    monkeypatch.setattr(stages, "timed_motion", refuse_first)
+    seen = time_law_refusing_first
     r = replan(planner, scene, 0.0, rest, None, cfg)
     assert r.action == "plan", r.failure
     assert len(seen) >= 2 and not np.array_equal(r.path, seen[0])

@@ -244,14 +244,11 @@ def replan(
         failure = res.failure
     except SceneError as exc:  # the human is (predicted) at the robot's current position
         failure = str(exc)
-    if res is not None and res.trajectory is not None:
-        motion = res.motion
-        failure = "" if motion is not None else failure or "time law: no motion"
-        if motion is not None:
-            for cmd in _junctions(commanded, motion, i_s, cfg.blend_s):
-                if within_limits(a_before, cmd, ex) and _valid(planner, cmd.q, obs):
-                    return done(cmd, res.trajectory, res.q_goal, "plan", plan=res)
-            failure = "no cross-fade into the new motion within the limits and valid"
+    if res is not None and res.motion is not None:  # a timed call: a plan has its motion
+        for cmd in _junctions(commanded, res.motion, i_s, cfg.blend_s):
+            if within_limits(a_before, cmd, ex) and _valid(planner, cmd.q, obs):
+                return done(cmd, res.trajectory, res.q_goal, "plan", plan=res)
+        failure = "no cross-fade into the new motion within the limits and valid"
     if tail_valid and prev_path is not None:
         return done(tail, prev_path, prev_goal, "hold", failure, res)
     for b in cfg.brake_s:
