@@ -295,3 +295,28 @@ def test_the_hull_prefilter_keeps_the_verdict_of_the_meshes_at_the_clearance(col
         assert ((mesh.verdict(q, obs) < 0) == (v < 0)).all()
     finally:
         mesh.hulls = hulls
+
+
+def test_the_capsule_bounds_per_link_pair_are_the_smallest_capsule_distance_of_the_pair(
+    collision, rng
+):
+    """The per-link-pair lower bounds (one gather and ``reduceat`` per kind of pair) equal
+    the smallest of the pair's capsule distances, computed pair by pair, and a link pair
+    without a measured capsule keeps the 'not measured' value."""
+    from hatraj.robot.mesh_check import _BIG, Distances
+
+    mesh = collision.exact
+    obs, q = _beside_the_wrist(collision, rng)
+    cfg = collision.cfg
+    d = Distances(*collision.fast.distances(q, obs, max(cfg.clearance, cfg.cost_margin)))
+    env, self_lb, floor = mesh._lower_bounds(q, obs, d)
+    for lb, values, group in (
+        (env, d.env, mesh._cap_link),
+        (self_lb, d.self, mesh._self_pair_id),
+        (floor, d.floor, mesh._floor_cap_link),
+    ):
+        want = np.full_like(lb, _BIG)
+        for k, g in enumerate(group):
+            want[:, g] = np.minimum(want[:, g], values[:, k])
+        np.testing.assert_array_equal(lb, want)
+    assert (floor == _BIG).any()  # the base and shoulder: never measured against the table

@@ -55,6 +55,49 @@ class MeshVerdict:
     closest: list[str]
 
 
+class _GroupMin:
+    """The smallest value of each group of columns: ``out[:, g] = min(out[:, g], values[:,
+    k] for k with group[k] == g)`` (``values [M, K, ...]``, ``out [M, G, ...]``); the result
+    of ``np.minimum.at`` at a fraction of its cost (one gather and one ``reduceat``)."""
+
+    def __init__(self, group: np.ndarray) -> None:
+        group = np.asarray(group, dtype=np.int64)
+        self.order = np.argsort(group, kind="stable")
+        sorted_group = group[self.order]
+        self.starts = np.nonzero(np.r_[True, sorted_group[1:] != sorted_group[:-1]])[0]
+        self.groups = sorted_group[self.starts]
+
+    def __call__(self, values: np.ndarray, out: np.ndarray) -> None:
+        if values.shape[1] == 0:
+            return
+        low = np.minimum.reduceat(values[:, self.order], self.starts, axis=1)
+        out[:, self.groups] = np.minimum(out[:, self.groups], low)
+
+
+class _Frames:
+    """The world frames ``R [G, 3, 3]``, ``p [G, 3]`` of one configuration's meshes, each
+    made a ``coal.Transform3s`` when first asked for (``frames[g]``): a verdict asks for a
+    few of them, and building every one cost as much as the tests."""
+
+    __slots__ = ("R", "made", "p")
+
+    def __init__(self, R: np.ndarray, p: np.ndarray) -> None:
+        self.R, self.p = R, p
+        self.made: list[coal.Transform3s | None] = [None] * len(R)
+
+    def __len__(self) -> int:
+        return len(self.made)
+
+    def __getitem__(self, g: int) -> coal.Transform3s:
+        tf = self.made[g]
+        if tf is None:
+            tf = self.made[g] = coal.Transform3s(self.R[g], self.p[g])
+        return tf
+
+    def __iter__(self):
+        return (self[g] for g in range(len(self.made)))
+
+
 class MeshChecker:
     """Exact mesh distances and validity for one capsule model's robot."""
 
@@ -126,6 +169,9 @@ class MeshChecker:
         # link of each table distance, in Distances.floor order (the tabulated upper arm last)
         self._floor_cap_link = np.append(fl, index["upper_arm_link"])
         self._n_links = L
+        self._env_min = _GroupMin(self._cap_link)
+        self._self_min = _GroupMin(self._self_pair_id)
+        self._floor_min = _GroupMin(self._floor_cap_link)
 
     def _obstacles(self, obs: np.ndarray) -> list[tuple[coal.Capsule, coal.Transform3s]]:
         """coal capsules of ``obs [N, 7]``, kept for the last obstacle set (a planner checks
@@ -136,16 +182,14 @@ class MeshChecker:
         return self._obs_geoms
 
     # ---- pair distances on the meshes ----------------------------------------------------
-    def _transforms(self, q: np.ndarray) -> list[list[coal.Transform3s]]:
-        """Each mesh's world frame at ``q [M, 6]`` (the compiled joint frames)."""
+    def _transforms(self, q: np.ndarray) -> list[_Frames]:
+        """Each mesh's world frame at ``q [M, 6]`` (the compiled joint frames), a
+        :class:`_Frames` per configuration."""
         rot, pos = self.collision.fast.frames(q)
         Rj = rot[:, self.joints]  # [M, G, 3, 3]
         R = Rj @ self._local_R  # [M, G, 3, 3]
         p = (Rj @ self._local_p[..., None])[..., 0] + pos[:, self.joints]  # [M, G, 3]
-        return [
-            [coal.Transform3s(R[m, g], p[m, g]) for g in range(len(self.joints))]
-            for m in range(len(q))
-        ]
+        return [_Frames(R[m], p[m]) for m in range(len(q))]
 
     def _dist(self, g1, t1, g2, t2) -> float:
         self._res.clear()
@@ -406,11 +450,11 @@ class MeshChecker:
         M, L = len(q), self._n_links
         env_lb = np.full((M, L, len(obs)), _BIG)
         if len(obs):
-            np.minimum.at(env_lb, (slice(None), self._cap_link), d.env)
+            self._env_min(d.env, env_lb)
         self_lb = np.full((M, len(self.self_pairs)), _BIG)
-        np.minimum.at(self_lb, (slice(None), self._self_pair_id), d.self)
+        self._self_min(d.self, self_lb)
         floor_lb = np.full((M, L), _BIG)
-        np.minimum.at(floor_lb, (slice(None), self._floor_cap_link), d.floor)
+        self._floor_min(d.floor, floor_lb)
         return env_lb, self_lb, floor_lb
 
     def _bounded_distance(self, a: int, b: int, g2, t2, tf, tol: float) -> float:
