@@ -315,6 +315,10 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
                                 #   may aim at when the best one's candidates fail: the
                                 #   other_goals step samples a first batch toward each, the
                                 #   fallback plans to the set; 0 = the best goal only (paper)
+  goal_alternatives_first: 1    # of those, sampled in other_goals' first network call (its
+                                #   line checked first); the others in a second only where it
+                                #   fails (0: all in one call; 1: the calls reaching it 15-24 ms
+                                #   faster, reports/levers/goal_alternatives_first.md)
 
 monitor:                        # online speed and separation monitoring (ISO/TS 15066) of an
                                 #   executing motion: a speed override in [0, 1] per controller

@@ -517,6 +517,57 @@ def test_other_goals_plan_where_the_best_goal_is_boxed_in(ckpts, collision):
     np.testing.assert_array_equal(rr.q_goal, rr.trajectory[-1])
 
 
+def test_other_goals_sample_the_first_alternative_alone_and_the_rest_only_if_it_fails(
+    ckpts, collision
+):
+    """``planner.goal_alternatives_first: 1``: the other_goals step checks the next IK
+    solution's line, then samples its batch alone (one scene in the network call); the
+    other alternatives are sampled together only where it does not plan; 0 samples every
+    alternative in one call. Either way the plan ends on the first alternative, by rank,
+    that plans."""
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    from tests.planner.test_refinement import _blocked_line
+
+    scene, _, _ = _blocked_line(collision)
+    ik = planner.solve_goal_result(scene, 1)
+    alts = [q for q in ik.solutions if not np.array_equal(q, ik.q)][:3]
+    assert len(alts) >= 2
+    calls: list[list[int]] = []
+    inner, ranked = planner._sample_stage, planner._alternatives
+    order = list(range(len(alts)))
+
+    def record(jobs, size, call, gen, clock):
+        calls.append([next((k for k in range(len(alts)) if np.array_equal(j.q_goal,
+                      alts[order[k]])), -1) for j in jobs])  # fmt: skip
+        inner(jobs, size, call, gen, clock)
+
+    planner._sample_stage = record
+    planner._alternatives = lambda job, call: [alts[k] for k in order]
+    kw = dict(n_candidates=1, seed=1, refine=False, fallback="none", deadline_ms=0)
+    base = dataclasses.replace(planner.planner_cfg, goal_alternatives=3, order=("other_goals",))
+    cfg = {f: dataclasses.replace(base, goal_alternatives_first=f) for f in (0, 1)}
+    try:
+        calls.clear()
+        r = planner.plan(scene, anytime_cfg=cfg[0], **kw)
+        assert r.success_strict and calls == [[-1], order]  # the best goal's, then all
+        calls.clear()
+        r = planner.plan(scene, anytime_cfg=cfg[1], **kw)
+        assert r.success_strict
+        planned = next(k for k in order if np.array_equal(r.q_goal, alts[k]))
+        assert calls[0] == [-1] and calls[1:] in ([[0], [1, 2][: len(alts) - 1]], [[0]], [])
+        assert (planned == 0) == (len(calls) <= 2)  # the rest sampled only where 0 fails
+        if planned != 0:  # that one first: it plans alone, nothing else sampled
+            order = [planned] + [k for k in order if k != planned]
+            calls.clear()
+            r = planner.plan(scene, anytime_cfg=cfg[1], **kw)
+            assert r.success_strict and np.array_equal(r.q_goal, alts[order[0]])
+            assert calls in ([[-1], [0]], [[-1]])
+    finally:
+        planner._sample_stage, planner._alternatives = inner, ranked
+    np.testing.assert_array_equal(r.trajectory[-1], r.q_goal)
+
+
 def test_more_candidates_are_sampled_in_rounds_that_the_deadline_can_stop(ckpts, collision):
     """``more_candidates`` samples the rest ``planner.round_size`` at a time, checking each
     round before the next (a scene stops at its first pass); a deadline reached after a

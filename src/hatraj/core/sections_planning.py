@@ -264,6 +264,7 @@ class PlannerConfig:
     escape_steps: tuple[float, ...]  # rad: straight moves tried out of a start in the margin
     escape_directions: int  # random directions tried at each step (after the cost gradient)
     goal_alternatives: int  # further IK solutions aimed at (other_goals, the fallback's set)
+    goal_alternatives_first: int  # of them sampled in other_goals' first network call (0: all)
 
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
@@ -271,6 +272,11 @@ class PlannerConfig:
             self.goal_alternatives >= 0,
             f"{name}.goal_alternatives",
             "must be >= 0 (0: the max-manipulability IK goal only)",
+        )
+        _require(
+            self.goal_alternatives_first >= 0,
+            f"{name}.goal_alternatives_first",
+            "must be >= 0 (0: every alternative's batch in one network call)",
         )
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
         _require(

@@ -1,13 +1,13 @@
 """The stages of a planner call, top to bottom (a mixin of
 :class:`hatraj.planner.planner.Planner`): the IK goal, the warm start, sampling, the strict
-checks with the time law inside them, refinement, the RRTConnect fallback, and the result.
+checks with the time law inside them, refinement and the RRTConnect fallback (the result:
+:mod:`hatraj.planner.result`).
 Each stage reads and writes one scene's ``_Job`` under the call's ``Clock`` (the deadline
 and the stage timers in one place, :mod:`hatraj.planner.clock`)."""
 
 from __future__ import annotations
 
 import dataclasses
-import math
 import time
 import zlib
 
@@ -20,21 +20,19 @@ from hatraj.learning.condition import Condition
 from hatraj.planner.clock import Clock
 from hatraj.planner.correction import correct_candidates, least_colliding
 from hatraj.planner.refinement import refine_trajectories
+from hatraj.planner.result import ResultStage
 from hatraj.planner.selection import (
     Selection,
     check_and_select,
-    path_clearance,
-    selection_order,
 )
-from hatraj.planner.state import PlanResult, WarmStart, _Call, _Job
-from hatraj.robot.collision import REASONS
+from hatraj.planner.state import WarmStart, _Call, _Job
 from hatraj.robot.escape import margin_escape
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
 __all__ = ["Stages"]
 
 
-class Stages:
+class Stages(ResultStage):
     """The stage methods of :class:`~hatraj.planner.planner.Planner` (they read its models,
     collision model and params)."""
 
@@ -228,28 +226,54 @@ class Stages:
         """Stage ``other_goals``: the same goal pose reached by another IK solution. For each
         job, its next ``planner.goal_alternatives`` distinct valid solutions (by
         manipulability: :attr:`IKResult.solutions`) each get a first batch (the line and
-        ``size`` candidates, one batched sampler call for all), checked like the first; a
-        job with a pass adopts that goal and its candidates (the best goal's candidates are
-        dropped), else it keeps its own for the later steps. Where the best goal is boxed in
-        (every candidate and RRTConnect fail toward it), another branch of the arm is
-        usually free: ``reports/levers/goal_alternatives.md``."""
-        subs: list[tuple[_Job, _Job]] = []
+        ``size`` candidates), checked like the first; a job with a pass adopts that goal and
+        its candidates (the best goal's candidates are dropped), else it keeps its own for
+        the later steps. The first ``planner.goal_alternatives_first`` alternatives are
+        sampled in one batched network call, the others in a second only for the jobs none
+        of those plans (0: all in one call); with ``planner.line_first`` and one
+        alternative first, its line is checked before its batch is sampled (where it
+        passes, it would be chosen). Either way a job adopts the first alternative, by
+        rank, with a pass.
+        Where the best goal is boxed in (every candidate and RRTConnect fail toward it),
+        another branch of the arm is usually free: ``reports/levers/goal_alternatives.md``."""
+        subs: list[tuple[int, _Job, _Job]] = []
         for j in jobs:
-            for g in self._alternatives(j, call):
+            for rank, g in enumerate(self._alternatives(j, call)):
                 sub = _Job(scene=j.scene, sampler=j.sampler, warnings=j.warnings, ik=j.ik)
                 sub.q_goal, sub.timing = g.copy(), j.timing  # one clock for the job
-                subs.append((j, sub))
-        if not subs:
-            return
-        self._sample_stage([sub for _, sub in subs], size, call, gen, clock)
-        for j, sub in subs:
-            if j.found or clock.expired(reserve_ms):
-                continue
-            self._check_stage(sub, call, clock, reserve_ms)
-            if sub.found:
-                for f in ("q_goal", "q", "cands", "invalid", "corrected", "selection", "motion"):
-                    setattr(j, f, getattr(sub, f))
-                j.time_rejected += sub.time_rejected
+                subs.append((rank, j, sub))
+        first = call.cfg.goal_alternatives_first
+        groups = [subs] if first <= 0 else [
+            [x for x in subs if x[0] < first], [x for x in subs if x[0] >= first]
+        ]  # fmt: skip
+        line = call.anytime and call.cfg.line_candidate and call.cfg.line_first and first == 1
+        for k, group in enumerate(groups):
+            todo = [(j, sub) for _, j, sub in group if not j.found]
+            if not todo or clock.expired(reserve_ms):
+                return
+            if line and k == 0:  # one alternative a job: its line, then its batch
+                for j, sub in todo:
+                    if not j.found and not clock.expired(reserve_ms):
+                        self._line_stage(sub, call, clock, reserve_ms)
+                        self._adopt(j, sub)
+                todo = [(j, sub) for j, sub in todo if not j.found]
+                if not todo or clock.expired(reserve_ms):
+                    return
+            self._sample_stage([sub for _, sub in todo], size, call, gen, clock)
+            for j, sub in todo:
+                if j.found or clock.expired(reserve_ms):
+                    continue
+                self._check_stage(sub, call, clock, reserve_ms)
+                self._adopt(j, sub)
+
+    @staticmethod
+    def _adopt(job: _Job, sub: _Job) -> None:
+        """``job`` takes the goal and the candidates of ``sub`` (an alternative goal's job)
+        when one of them passed."""
+        if sub.found:
+            for f in ("q_goal", "q", "cands", "invalid", "corrected", "selection", "motion"):
+                setattr(job, f, getattr(sub, f))
+            job.time_rejected += sub.time_rejected
 
     @staticmethod
     def _alternatives(job: _Job, call: _Call) -> list[np.ndarray]:
@@ -414,158 +438,6 @@ class Stages:
         if chk.best_strict >= 0:
             job.use_fallback(fb, chk, motion)
             job.q_goal = qg
-
-    def _result(self, job: _Job, call: _Call, clock: Clock, full_check: bool) -> PlanResult:
-        """Selection: the chosen candidate, its clearance on the meshes, the failure."""
-        scene = job.scene
-        if job.q_goal is None:
-            why = f"IK found no valid goal: {job.ik.detail}"
-            r = self._failed(scene, call.sampler, job.warnings + [why])
-            r.failure = why
-            r.timing_ms = dict(job.timing)
-            return r
-        if job.selection is None:  # the deadline came before any candidate was sampled
-            job.cands = np.zeros((0, self.diffusion.horizon, 6))
-            job.selection = self._check(scene, job.cands, False)
-        chk, cands = job.selection, job.cands
-        best = chk.best_strict
-        cut = bool(clock.cut) and best < 0
-        t_full = 0.0
-        before = None
-        if full_check:  # every candidate, for pass rates (not part of the call's time)
-            t = time.perf_counter()
-            full = self._check(scene, cands, True)
-            if job.time_rejected:  # strictly valid, but their motions were rejected
-                strict = full.strict & ~(chk.checked & ~chk.strict)
-                order = selection_order(full.manip, full.jerk)
-                first = next((int(i) for i in order if strict[i]), -1)
-                full = dataclasses.replace(full, strict=strict, best_strict=first)
-            if not cut and (full.best_strict != best or full.best_paper != chk.best_paper):
-                raise AssertionError("early-exit selection differs from the exhaustive one")
-            chk = full
-            if call.refine and not job.fallback_used:
-                before = self._check(scene, job.unrefined, True) if job.refined else full
-            t_full = time.perf_counter() - t
-        sel = best if best >= 0 else chk.best_paper
-        traj = cands[best] if best >= 0 else None
-        rejected = cands[sel] if best < 0 and sel >= 0 else None
-        failure = ""
-        warnings = list(job.warnings)
-        clearance = float("nan")
-        with clock.stage("checks", [job.timing]):
-            if traj is not None:  # reported with the plan: part of the call's checks
-                dense = self.collision.densify(traj[None])[0]
-                clearance = path_clearance(self.collision, dense, scene.capsules)
-            else:
-                failure = self._failure(scene, chk, rejected)
-                if cut and chk.n == 0:
-                    failure = (
-                        f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
-                        "before any candidate was sampled"
-                    )
-                elif cut:
-                    failure = (
-                        f"deadline of {call.deadline_ms:.0f} ms reached in stage {clock.cut} "
-                        f"with no strictly valid candidate yet; {failure}"
-                    )
-                if job.time_rejected:
-                    failure += (
-                        f"; {len(job.time_rejected)} strictly valid candidate(s) rejected by "
-                        f"the time law ({job.time_rejected[0]})"
-                    )
-                if job.fallback_failure:
-                    failure += f"; fallback: {job.fallback_failure}"
-        if cut:
-            warnings.append(f"deadline of {call.deadline_ms:.0f} ms reached in {clock.cut}")
-        if job.time_rejected and traj is not None:
-            warnings.append(
-                f"{len(job.time_rejected)} strictly valid candidate(s) before this one were "
-                f"rejected by the time law ({job.time_rejected[0]})"
-            )
-        timing = dict(job.timing)
-        timing["checks_full"] = 1e3 * t_full
-        return PlanResult(
-            scene_id=scene.scene_id,
-            trajectory=traj,
-            dt=self.dt,
-            success=bool(chk.best_paper >= 0),
-            success_strict=bool(best >= 0),
-            position_error_m=float(chk.pos_err[sel]) if sel >= 0 else float("nan"),
-            orientation_error_deg=math.degrees(float(chk.ang_err[sel]))
-            if sel >= 0
-            else float("nan"),
-            min_clearance_m=clearance,
-            manipulability=float(chk.manip[sel]) if sel >= 0 else float("nan"),
-            n_valid_candidates=int(chk.strict.sum()),
-            timing_ms=timing,
-            fallback_used=job.fallback_used,
-            sampler="rrtconnect" if job.fallback_used else call.sampler,
-            q_goal=job.q_goal,
-            selection=chk,
-            selection_unrefined=before,
-            warnings=warnings,
-            rejected_trajectory=rejected,
-            failure=failure,
-            motion=job.motion if traj is not None else None,
-            candidates=cands if full_check else None,
-        )
-
-    def _failed(self, scene: Scene, sampler: str, warnings: list[str]) -> PlanResult:
-        nan = float("nan")
-        return PlanResult(
-            scene.scene_id,
-            None,
-            self.dt,
-            False,
-            False,
-            nan,
-            nan,
-            nan,
-            nan,
-            0,
-            {"total": 0.0},
-            False,
-            sampler,
-            None,
-            None,
-            None,
-            warnings,
-        )
-
-    def _failure(self, scene: Scene, chk: Selection, rejected: np.ndarray | None) -> str:
-        """Why no candidate passes: the check that fails the best paper-criterion one (on
-        the meshes, with the pair), or the closest miss of the goal."""
-        if rejected is None:
-            k = int(np.argmin(chk.pos_err)) if chk.n else -1
-            miss = (
-                f" (closest {1e2 * chk.pos_err[k]:.1f} cm / "
-                f"{math.degrees(float(chk.ang_err[k])):.1f} deg)"
-                if k >= 0
-                else ""
-            )
-            return (
-                f"no candidate ends within {1e2 * self.eval_cfg.position_tol:.0f} cm / "
-                f"{self.eval_cfg.orientation_tol_deg:.0f} deg of the goal{miss}"
-            )
-        r = int(self.collision.trajectories_verdict(rejected[None], scene.capsules)[0])
-        what = REASONS[r] if r >= 0 else "the start or limits"
-        dense = self.collision.densify(rejected[None])[0]
-        v = self.collision.exact.check(dense, scene.capsules)
-        bad = np.nonzero(v.reason >= 0)[0]
-        where = ""
-        if len(bad):
-            m = int(bad[0])
-            pair = v.closest[m].partition("|")[2]  # name the check of the pair it names
-            if pair:
-                what = "floor" if pair == "table" else REASONS[1 if pair[:4] == "obst" else 2]
-            where = (
-                f": {v.closest[m]} at {1e3 * v.distance[m]:.1f} mm, "
-                f"{100.0 * m / max(len(dense) - 1, 1):.0f} % along the path"
-            )
-        return (
-            f"no candidate passes the strict check (of {chk.n}); the best by the paper "
-            f"criterion fails on {what}{where}"
-        )
 
     def _fix_ends(self, cands: np.ndarray, scene: Scene, q_goal: np.ndarray) -> np.ndarray:
         """Bit-exact start (and inpainted goal) on candidates ``[n, T, 6]``, in place (the
