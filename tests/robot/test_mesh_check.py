@@ -320,3 +320,22 @@ def test_the_capsule_bounds_per_link_pair_are_the_smallest_capsule_distance_of_t
             want[:, g] = np.minimum(want[:, g], values[:, k])
         np.testing.assert_array_equal(lb, want)
     assert (floor == _BIG).any()  # the base and shoulder: never measured against the table
+
+
+def test_the_smallest_distance_of_a_path_is_the_exhaustive_minimum_of_its_mesh_distances(
+    collision, rng
+):
+    """``min_distance`` (branch and bound over configuration and pair, hulls before meshes)
+    is the smallest of every configuration's every pair's mesh distance wherever that is
+    below the bound asked for, and at least the bound elsewhere."""
+    mesh = collision.exact
+    obs, q = _beside_the_wrist(collision, rng)
+    full = np.stack(list(mesh.pair_distances(q, obs).values()))  # [pairs, M]
+    for rows in (np.arange(len(q)), np.arange(len(q))[::7], np.arange(3)):
+        want = float(full[:, rows].min())
+        for below in (0.005, collision.cfg.clearance, 0.05, 0.3):
+            got = mesh.min_distance(q[rows], obs, below)
+            if want < below:
+                assert got == pytest.approx(want, abs=1e-12)
+            else:
+                assert got >= below

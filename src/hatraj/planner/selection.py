@@ -32,8 +32,6 @@ __all__ = [
     "selection_order",
 ]
 
-_CLEARANCE_CHUNK = 16  # configurations of a path measured on the meshes at a time
-
 
 @dataclasses.dataclass
 class Selection:
@@ -158,16 +156,7 @@ def path_clearance(
     has_obs = obs is not None and len(obs) > 0
     # compiled capsule lower bound of each configuration [M]
     _, lower = collision.fast.lower_bounds(q, obs if has_obs else None, fine_below=below)
-    best = math.inf  # smallest mesh distance found below ``below``
-    order = np.argsort(lower, kind="stable")
-    for c in range(0, len(order), _CLEARANCE_CHUNK):
-        tol = min(best, below)
-        idx = order[c : c + _CLEARANCE_CHUNK]
-        idx = idx[lower[idx] < tol]
-        if not len(idx):
-            break  # sorted: no later configuration can undercut ``tol`` either
-        dist = collision.exact.check(q[idx], obs, clearance=tol).distance
-        best = min(best, float(dist.min()))
+    best = collision.exact.min_distance(q, obs, below)  # exact where below ``below``
     if best < below:
         return best
     return max(float(lower.min()), below)

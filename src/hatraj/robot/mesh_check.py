@@ -233,6 +233,50 @@ class MeshChecker:
             out[i] = self._dist(self.geoms[link], tf[link], *obs[k])
         return out
 
+    def min_distance(
+        self, q: np.ndarray, obstacles: np.ndarray | None = None, below: float = 0.05
+    ) -> float:
+        """The smallest mesh distance (m) over the configurations ``q [M, 6]`` (within the
+        joint limits) and their checked pairs, where it is below ``below``; else a value of
+        at least ``below``: the smallest of :meth:`check`'s distances at that clearance,
+        without measuring every configuration. Branch and bound over (configuration, pair):
+        visited in increasing capsule bound, each first bounded on the convex hulls (GJK),
+        measured on the meshes only while it can still undercut the smallest distance found."""
+        q = np.atleast_2d(np.asarray(q, float))
+        obs = np.zeros((0, 7)) if obstacles is None else np.asarray(obstacles, float)
+        env_lb, self_lb, floor_lb = self._lower_bounds(q, obs)
+        lim = ~np.all((q >= self.collision.lower) & (q <= self.collision.upper), axis=-1)
+        env_lb[lim], self_lb[lim], floor_lb[lim] = _BIG, _BIG, _BIG
+        me, ie, ke = np.nonzero(env_lb < below)
+        ms, ps = np.nonzero(self_lb < below)
+        mf, lf = np.nonzero(floor_lb < below)
+        bound = np.concatenate([env_lb[me, ie, ke], self_lb[ms, ps], floor_lb[mf, lf]])
+        if not len(bound):
+            return _BIG
+        kind = np.repeat([1, 2, 3], [len(me), len(ms), len(mf)])
+        m_all = np.concatenate([me, ms, mf])
+        a_all = np.concatenate([ie, [self.self_pairs[p][0] for p in ps], lf]).astype(int)
+        b_all = np.concatenate([ke, [self.self_pairs[p][1] for p in ps], lf]).astype(int)
+        obs_geoms = self._obstacles(obs)
+        frames: dict[int, _Frames] = {}
+        best = _BIG
+        for e in np.argsort(bound, kind="stable"):
+            tol = min(best, below)
+            if bound[e] >= tol:
+                break  # sorted: no later pair can undercut it either
+            m, a, b = int(m_all[e]), int(a_all[e]), int(b_all[e])
+            if m not in frames:
+                frames[m] = self._transforms(q[m : m + 1])[0]
+            tf = frames[m]
+            if kind[e] == 3:
+                d = self._bounded_distance(a, -1, self._table, None, tf, tol)
+            elif kind[e] == 2:
+                d = self._bounded_distance(a, b, None, None, tf, tol)
+            else:
+                d = self._bounded_distance(a, -1, *obs_geoms[b], tf, tol)
+            best = min(best, d)
+        return best
+
     def capsule_links(self) -> np.ndarray:
         """``[C]``: the mesh link index of each robot capsule."""
         return self._cap_link.copy()
