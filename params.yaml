@@ -294,7 +294,8 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
                                 #   deadline tested between calls); 0 = all in one call
   order: [other_goals, correct, fallback, more_candidates, refine]  # then, while none
                                 #   passes, in turn (other_goals first: the same successes,
-                                #   p95 -20 to -70 ms, reports/levers/goal_alternatives.md)
+                                #   p95 -20 to -70 ms, reports/levers/goal_alternatives.md;
+                                #   escape: reports/levers/escape_step.md)
   fallback: rrtconnect          # none | rrtconnect: OMPL within the deadline when nothing passes
   fallback_reserve_ms: 250.0    # of the deadline kept for the fallback: earlier stages stop
   fallback_modes: [4, 8, 16]    # the fallback path low-passed to these sine modes, then as is

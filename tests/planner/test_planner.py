@@ -450,6 +450,42 @@ def test_a_start_3_mm_from_the_table_is_planned_out_of(ckpts, collision):
     assert only.success_strict and only.fallback_used, only.failure
 
 
+def test_the_escape_step_samples_from_the_way_out_of_a_start_in_the_margin(ckpts, collision):
+    """``escape``: a start 3 mm from the table (the first batch left out here): the learned
+    candidates are sampled from the end of the straight way out the fallback would take,
+    and the plan is that way out, then a learned path (``T`` waypoints, the start exact,
+    strictly valid); no RRTConnect. A strictly valid start: the step does nothing."""
+    import zlib
+
+    from hatraj.robot.boundary import config_near
+    from hatraj.robot.escape import margin_escape
+
+    d, p = ckpts
+    params = _with_planner(p, order=["escape"], fallback="none")
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
+    q = config_near(collision, None, "table", 0.003, np.random.default_rng(3))
+    goal = forward_kinematics(collision.chain, UP + np.array([0.4, 0.3, -0.5, 0.2, 0.3, 0.1]))
+    far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
+    scene = Scene("near-table", q, goal.ee_pos, goal.ee_rot, far, ["far"])
+    planner._sample_and_check = lambda *a, **k: None  # no first batch
+    planner._line_stage = lambda *a, **k: None
+    r = planner.plan(scene, n_candidates=4, seed=0, deadline_ms=0.0)
+    assert r.success_strict and not r.fallback_used and r.motion is not None, r.failure
+    cfg = planner.planner_cfg
+    way = margin_escape(collision, q, far, cfg.escape_steps, cfg.escape_directions,
+                        np.random.default_rng([0, zlib.crc32(b"near-table")]))  # fmt: skip
+    assert way is not None and len(way) == 2
+    assert r.trajectory.shape == (planner.diffusion.horizon, 6)
+    np.testing.assert_array_equal(r.trajectory[0], q)
+    np.testing.assert_array_equal(r.trajectory[1], way[1])
+    assert collision.trajectories_verdict(r.trajectory[None], far)[0] == -1
+    assert collision.trajectories_verdict(r.motion.positions[None], far)[0] == -1
+    clear = Scene("clear", UP.copy(), goal.ee_pos, goal.ee_rot, far, ["far"])
+    assert collision.is_valid(clear.q_start, far)
+    none = planner.plan(clear, n_candidates=4, seed=0, deadline_ms=0.0)
+    assert none.selection.n == 0 and not none.success_strict
+
+
 def test_a_motion_the_time_law_rejects_falls_through_to_the_next_candidate(
     ckpts, collision, request
 ):

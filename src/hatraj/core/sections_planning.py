@@ -231,7 +231,7 @@ class ExecutionConfig:
 def _check_order(order: tuple[str, ...], where: str) -> None:
     """An anytime call's steps after its first batch: each a known step, distinct but for
     ``correct`` (once per round: after the first batch, after ``more_candidates``)."""
-    steps = ("correct", "other_goals", "more_candidates", "refine", "fallback")
+    steps = ("escape", "correct", "other_goals", "more_candidates", "refine", "fallback")
     once = [st for st in order if st != "correct"]
     _require(
         all(st in steps for st in order)
@@ -251,8 +251,8 @@ class PlannerConfig:
     deadline_ms: float  # a call returns within this (+ one bounded step); 0 = no deadline
     first_candidates: int  # sampled and checked first; the rest of n only when none passes
     round_size: int  # the rest sampled at most this many a scene per network call (0: at once)
-    order: tuple[str, ...]  # steps after the first batch while none passes: correct,
-    #   more_candidates, refine, fallback (each once; correct at most twice)
+    order: tuple[str, ...]  # steps after the first batch while none passes: escape, correct,
+    #   other_goals, more_candidates, refine, fallback (each once; correct at most twice)
     fallback: str  # none | rrtconnect: OMPL inside the deadline when no candidate passes
     fallback_reserve_ms: float  # of the deadline kept for the fallback (earlier stages stop)
     fallback_modes: tuple[int, ...]  # sine modes of the fallback path's smoothed copies

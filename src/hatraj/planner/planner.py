@@ -352,6 +352,8 @@ class Planner(Stages):
                 self._correct_stage(todo, call, clock, reserve)
             elif step == "other_goals":
                 self._other_goals_stage(todo, first, call, gen, clock, reserve)
+            elif step == "escape":
+                self._escape_stage(todo, first, call, gen, clock, reserve)
             elif step == "refine":
                 self._refine_stage(todo, call, clock, reserve)
             elif step == "fallback":

@@ -214,6 +214,72 @@ class Stages(ResultStage):
                 j.add(q, fixed, corrected=True)
             self._check_stage(j, call, clock, reserve_ms)
 
+    def _escape_prefix(self, job: _Job, call: _Call) -> np.ndarray | None:
+        """The job's way out of a start inside the clearance margin, found once a call
+        (:func:`hatraj.robot.escape.margin_escape`, seeded by the call and the scene):
+        ``[2, 6]`` (the start, then a strictly valid configuration), ``[1, 6]`` (the start,
+        strictly valid already) or None (no straight move that never closes in)."""
+        if job.escape is None and not job.escape_failure:
+            q0, caps = np.asarray(job.scene.q_start, float), job.scene.capsules
+            if self.collision.is_valid(q0, caps):
+                job.escape = q0[None]
+            else:
+                rng = np.random.default_rng([call.seed, zlib.crc32(job.scene.scene_id.encode())])
+                job.escape = margin_escape(
+                    self.collision, q0, caps, self.planner_cfg.escape_steps,
+                    self.planner_cfg.escape_directions, rng,
+                )  # fmt: skip
+                if job.escape is None:
+                    job.escape_failure = (
+                        "no straight move out of the start's clearance margin that never "
+                        "closes in (planner.escape_steps, planner.escape_directions)"
+                    )
+        return job.escape
+
+    def _escape_stage(
+        self,
+        jobs: list[_Job],
+        size: int,
+        call: _Call,
+        gen: torch.Generator,
+        clock: Clock,
+        reserve_ms: float = 0.0,
+    ) -> None:
+        """Stage ``escape``: for each job whose start is inside the clearance margin (a
+        start near the table, the robot itself or a person: its candidates must leave it
+        without closing in), the straight way out the fallback would take
+        (:meth:`_escape_prefix`), then a first batch sampled from its end (its line and
+        ``size`` candidates, one network call for all): each candidate is the way out
+        followed by the batch's path, its first interior waypoint dropped (``T`` waypoints,
+        the start exact), checked like the others. Where the start is strictly valid, or
+        no way out exists, the step does nothing."""
+        subs: list[tuple[_Job, _Job]] = []
+        for j in jobs:
+            if j.found or clock.expired(reserve_ms):
+                continue
+            with clock.stage("checks", [j.timing]):
+                prefix = self._escape_prefix(j, call)
+            if prefix is None or len(prefix) < 2:
+                continue
+            scene = dataclasses.replace(j.scene, q_start=prefix[-1].copy())
+            sub = _Job(scene=scene, sampler=j.sampler, warnings=j.warnings, ik=j.ik)
+            sub.q_goal, sub.timing = j.q_goal, j.timing
+            subs.append((j, sub))
+        if not subs:
+            return
+        self._sample_stage([sub for _, sub in subs], size, call, gen, clock)
+        for j, sub in subs:
+            if clock.expired(reserve_ms):
+                return
+            q0 = np.asarray(j.scene.q_start, float)
+            cands = np.concatenate(
+                [np.broadcast_to(q0, (len(sub.cands), 1, 6)), sub.cands[:, :1], sub.cands[:, 2:]],
+                axis=1,
+            )
+            q = torch.as_tensor(cands, dtype=sub.q.dtype, device=sub.q.device)
+            j.add(q, self._fix_ends(cands, j.scene, j.q_goal))
+            self._check_stage(j, call, clock, reserve_ms)
+
     def _other_goals_stage(
         self,
         jobs: list[_Job],
@@ -388,19 +454,10 @@ class Stages(ResultStage):
                 self._ompl_seeded = True
             q0, qg = np.asarray(job.scene.q_start, float), job.q_goal
             caps = job.scene.capsules
-            prefix = q0[None]
-            if not self.collision.is_valid(q0, caps):
-                rng = np.random.default_rng([call.seed, zlib.crc32(job.scene.scene_id.encode())])
-                prefix = margin_escape(
-                    self.collision, q0, caps, self.planner_cfg.escape_steps,
-                    self.planner_cfg.escape_directions, rng,
-                )  # fmt: skip
-                if prefix is None:
-                    job.fallback_failure = (
-                        "no straight move out of the start's clearance margin that never "
-                        "closes in (planner.escape_steps, planner.escape_directions)"
-                    )
-                    return
+            prefix = self._escape_prefix(job, call)
+            if prefix is None:
+                job.fallback_failure = job.escape_failure
+                return
             q_from = prefix[-1]
             goals = np.stack([qg, *self._alternatives(job, call)])  # the goal set
             a, b = (goals, q_from) if gen.plan_reversed else (q_from, goals)

@@ -137,6 +137,9 @@ class _Job:
     refined: bool = False
     fallback_used: bool = False
     fallback_failure: str = ""
+    escape: np.ndarray | None = None  # [k, 6] the way out of a start in the margin (k = 2),
+    #   or the start alone [1, 6]; None until asked for (_Stages._escape_prefix)
+    escape_failure: str = ""  # why there is none
     motion: Motion | None = None  # the selected candidate timed (timed calls)
     time_rejected: list[str] = dataclasses.field(default_factory=list)  # why, per rejection
     timing: dict[str, float] = dataclasses.field(
