@@ -205,6 +205,10 @@ def test_early_exit_path_verdict_equals_the_verdict_of_every_configuration(colli
     away[1] += 0.3
     swing[0] += 0.6
     paths = [np.linspace(up, away, 16), np.linspace(up, swing, 16), np.repeat(up[None], 16, 0)]
+    for k in (1, 2, 3, 5, 9, 12):  # k small steps out of the margin, then a swing back into
+        # it: the closing-in found in the first few or a later run of the margin's checks
+        out = np.linspace(up, up + np.array([0.0, 0.002 * k, 0, 0, 0, 0]), k + 1)
+        paths.append(np.concatenate([out, np.linspace(out[-1], swing, 16 - k)[1:]]))
     for _ in range(12):  # random paths, many longer than one chunk when densified
         a, b = rng.uniform(-np.pi, np.pi, (2, 6))
         mid = 0.5 * (a + b) + rng.normal(0, 0.5, 6)

@@ -26,6 +26,7 @@ from hatraj.robot.ur5 import DOF
 __all__ = ["Verdicts"]
 
 _PATH_CHUNK = 8  # near misses along a path re-decided on the meshes this many at a time
+_PATH_FIRST = 2  # of a path's margin run, this many first (most paths that close in, at once)
 _VERDICT_CHUNK = 48  # configurations of a dense path checked on the meshes at a time
 _MESH_BIG = 1e3  # the mesh checker's distance of a configuration with no pair measured
 _CLOSEST_CHUNK = 8  # configurations measured at a time, closest first (validity only)
@@ -287,29 +288,33 @@ class Verdicts:
                 continue
             # the leading margin run: measured on the meshes (distances) a few at a time
             # until its first clear configuration; after it only the verdicts matter
+            # (the first few first: a path that closes in usually does so at once)
             end = int(np.argmax(cr < 0)) if (cr < 0).any() else len(cr)
             distance = np.full(len(cr), _MESH_BIG)
-            for i in range(0, end, _PATH_CHUNK):
-                j = min(i + _PATH_CHUNK, end)
+            i, size = 0, _PATH_FIRST
+            while i < end:
+                j = min(i + size, end)
                 rows = i + np.nonzero(cr[i:j] > 0)[0]
                 if len(rows):
                     v = self.exact.margin_check(chunk[rows], obs)
                     reason[rows], distance[rows] = v.reason, v.distance
                 clear = np.nonzero(reason[i:j] < 0)[0]
+                stop = i + int(clear[0]) if len(clear) else j
+                if c == 0 and i == 0 and stop > 0:
+                    first_reason = int(reason[0])
+                # the margin run: collision-free, not a joint-limit failure, not closing in
+                run = distance[i:stop]
+                before = np.concatenate([[prev], run[:-1]])
+                ok = (reason[i:stop] > 0) & (run > 0.0) & (run >= before - slack)
+                lead_bad = np.nonzero(~ok)[0]
+                if len(lead_bad):
+                    return int(reason[i + lead_bad[0]])
+                if stop > i:
+                    prev = float(run[-1])
                 if len(clear):
-                    end = i + int(clear[0])
+                    end = stop
                     break
-            if c == 0 and end > 0:
-                first_reason = int(reason[0])
-            # leading margin run: collision-free, not a joint-limit failure, not closing in
-            run = distance[:end]
-            before = np.concatenate([[prev], run[:-1]])
-            ok = (reason[:end] > 0) & (run > 0.0) & (run >= before - slack)
-            lead_bad = np.nonzero(~ok)[0]
-            if len(lead_bad):
-                return int(reason[lead_bad[0]])
-            if end:
-                prev = float(run[-1])
+                i, size = j, _PATH_CHUNK
             if end == len(cr):
                 continue
             left = True
