@@ -63,6 +63,20 @@ def _row(run: dict, scene, ex) -> dict:
         moving = v > 1e-6
         out["min_margin_moving_m"] = float(gap[moving].min()) if moving.any() else np.inf
         out["ticks_below_at_rest"] = int(((gap < 0) & ~moving).sum())
+        # the ticks below while moving, by cause: the human's own share of S_p (its speed
+        # over T_r + T_s, C, Z) beyond the separation (a robot at rest there would be inside
+        # too), and whether the monitor was braking (override falling, or a stop commanded)
+        if "v_human" in m:
+            own = np.asarray(m["v_human"]) * (ex.reaction_time + ex.stopping_time)
+            own += ex.intrusion + ex.uncertainty
+            below = (gap < 0) & moving
+            braking = (np.asarray(m["override_rate"]) < 0) | np.asarray(m["stop"], bool)
+            out["ticks_below_moving"] = int(below.sum())
+            out["ticks_below_human_share"] = int((below & (sep < own)).sum())
+            out["ticks_below_not_braking"] = int((below & ~braking).sum())
+            out["ticks_below_robot_share_not_braking"] = int(
+                (below & (sep >= own) & ~braking).sum()
+            )
         out["min_override"] = float(min(m["override"]))
     return out
 
@@ -128,6 +142,10 @@ def main() -> None:
                 "peaks": peaks.tolist(),
                 "min_margin_moving_m": float(min(margin)) if margin else None,
             }
+            for k in ("ticks_below_moving", "ticks_below_human_share", "ticks_below_not_braking",
+                      "ticks_below_robot_share_not_braking"):  # fmt: skip
+                if any(k in r for r in rs):
+                    s[k] = int(sum(r.get(k, 0) for r in rs))
             summary[f"{kind} / {way}"] = s
             table.append([
                 kind, way, len(rs), f"{s['success']:.0f}", s["contacts"],
@@ -158,6 +176,18 @@ def main() -> None:
             table, right=2,
         ),
     ]  # fmt: skip
+    causes = [
+        f"- {key}: {v['ticks_below_moving']} ticks below the protective distance while moving; "
+        f"at {v['ticks_below_human_share']} the human's own share (its speed over T_r + T_s, "
+        f"C and Z) exceeds the separation (a robot at rest there would be inside too); "
+        f"{v['ticks_below_not_braking']} without the monitor braking, "
+        f"{v['ticks_below_robot_share_not_braking']} of them where the robot's share decides"
+        for key, v in summary.items()
+        if "ticks_below_moving" in v
+    ]
+    if causes:
+        lines += ["", "Ticks below the protective distance, by cause (monitored runs):", ""]
+        lines += causes
     write_report(args.out, lines, {"command": cmd, "summary": summary, "rows": rows})
     print("\n".join(lines))
 

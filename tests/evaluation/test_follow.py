@@ -120,6 +120,12 @@ def test_a_monitored_cell_hands_over_sooner_within_the_limits(planner, collision
     sep = np.array([np.inf if d is None else d for d in m["separation"]])
     moving = np.abs(np.asarray(mon["executed"]["velocities"])).max(1) > 1e-6
     assert np.all((sep - np.asarray(m["protective"]))[moving] >= -1e-3)
+    # the record names each tick's speeds toward each other, override rate and stop
+    for key in ("v_human", "v_robot", "override_rate", "stop"):
+        assert len(m[key]) == len(q)
+    assert max(m["v_human"]) <= 1e-9 + 0.05  # a forearm held still: no approach measured
+    np.testing.assert_allclose(np.diff(m["override"]) * rate, np.asarray(m["override_rate"])[1:],
+                               atol=1e-6)  # fmt: skip
 
 
 @pytest.mark.slow
