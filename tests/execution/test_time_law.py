@@ -159,3 +159,21 @@ def test_acceleration_scaling_leaves_the_online_layer_its_headroom(ex):
     assert mf.duration < mh.duration
     with pytest.raises(ValueError, match="acceleration_scaling"):
         dataclasses.replace(ex, acceleration_scaling=0.0).check("execution")
+
+
+def test_timing_many_motions_keeps_one_toppra_log_handler_and_the_same_motion(ex):
+    """TOPP-RA's logging is set up once a process (its setup adds a console handler per
+    call: a warning was printed once per motion timed before it), and the limits' constraint
+    objects are made once: the hundredth motion is the first one's, bit for bit."""
+    import logging
+
+    path = np.linspace(np.zeros(6), np.array([1.0, -0.5, 0.8, 0.2, -0.3, 0.6]), 12)
+    first = time_law(path, ex)
+    handlers = len(logging.getLogger("toppra").handlers)
+    for _ in range(100):
+        last = time_law(path, ex)
+    assert len(logging.getLogger("toppra").handlers) == handlers
+    np.testing.assert_array_equal(last.positions, first.positions)
+    np.testing.assert_array_equal(last.time_from_start, first.time_from_start)
+    slower = time_law(path, dataclasses.replace(ex, acceleration_limits=[5.0] * 6))
+    assert slower.duration > first.duration  # a cached constraint per limits, not one for all

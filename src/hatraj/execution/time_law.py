@@ -23,6 +23,7 @@ strict verdict.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import logging
 import math
 from typing import Any
@@ -125,6 +126,30 @@ def _limits(cfg: ExecutionConfig) -> dict[str, list[float]]:
     }
 
 
+@functools.cache
+def _quiet_toppra() -> None:
+    """TOPP-RA's log at warnings and above, set once a process (its ``setup_logging`` adds a
+    console handler at every call: called per motion, each warning was printed once per
+    motion timed so far)."""
+    import toppra as ta
+
+    ta.setup_logging("WARNING")
+
+
+@functools.cache
+def _joint_constraint(kind: str, limits: tuple[float, ...]):
+    """TOPP-RA's constant joint ``velocity`` or ``acceleration`` constraint at the symmetric
+    ``limits`` (rad/s, rad/s^2), made once per limits (stateless; making one formats its
+    limits into a description, ~1 ms)."""
+    import toppra.constraint as constraint
+
+    lim = np.asarray(limits, float)
+    bounds = np.stack([-lim, lim], 1)
+    if kind == "velocity":
+        return constraint.JointVelocityConstraint(bounds)
+    return constraint.JointAccelerationConstraint(bounds)
+
+
 def time_law(
     path: np.ndarray,
     cfg: ExecutionConfig,
@@ -157,9 +182,9 @@ def time_law(
     # the online layer's headroom (blends, brakes, the monitor's override) kept free
     alim = cfg.acceleration_scaling * np.asarray(cfg.acceleration_limits, float)
     jlim = cfg.acceleration_scaling * np.asarray(cfg.jerk_limits, float)
-    ta.setup_logging("WARNING")
+    _quiet_toppra()
     spline = ta.SplineInterpolator(s, wp)
-    acc = constraint.JointAccelerationConstraint(np.stack([-alim, alim], 1))
+    acc = _joint_constraint("acceleration", tuple(alim))
     if use_sep:
         sep_s, cap_s = separation.s, separation.max_path_speed(cfg)  # ds/dt bound on arc s
 
@@ -179,7 +204,7 @@ def time_law(
 
             return constraint.JointVelocityConstraintVarying(vfun)
     else:
-        fixed = constraint.JointVelocityConstraint(np.stack([-vlim, vlim], 1))
+        fixed = _joint_constraint("velocity", tuple(vlim))
 
         def vel_constraint(grid: np.ndarray):
             return fixed
@@ -198,7 +223,7 @@ def time_law(
             return np.linspace(0.0, s[-1], cfg.gridpoints), None
         inst = algo.TOPPRA(
             [vel_constraint(grid), acc], _Prefix(spline, end), gridpoints=grid,
-            parametrizer="ParametrizeConstAccel",
+            solver_wrapper="seidel", parametrizer="ParametrizeConstAccel",
         )  # fmt: skip
         if v0 == 0.0:
             return grid, inst.compute_parameterization(0.0, 0.0)[1]
