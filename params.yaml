@@ -320,10 +320,6 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
                                 #   line checked first); the others in a second only where it
                                 #   fails (0: all in one call; 1: the calls reaching it 15-24 ms
                                 #   faster, reports/levers/goal_alternatives_first.md)
-  escape_first_batch: false     # a start inside the clearance margin: the first batch sampled
-                                #   from the end of the straight way out (the escape step's
-                                #   candidates) instead of from the start itself
-                                #   (reports/levers/escape_first_batch.md)
 
 monitor:                        # online speed and separation monitoring (ISO/TS 15066) of an
                                 #   executing motion: a speed override in [0, 1] per controller

@@ -486,38 +486,6 @@ def test_the_escape_step_samples_from_the_way_out_of_a_start_in_the_margin(ckpts
     assert none.selection.n == 0 and not none.success_strict
 
 
-def test_escape_first_batch_samples_a_start_in_the_margin_from_the_way_out_only(ckpts, collision):
-    """``planner.escape_first_batch``: a start 3 mm from the table gets its first batch from
-    the way out's end (the plan is the way out, then a learned path), and no batch from the
-    start itself; a strictly valid start gets the ordinary first batch."""
-    from hatraj.robot.boundary import config_near
-
-    d, p = ckpts
-    params = _with_planner(p, order=["more_candidates"], fallback="none", escape_first_batch=True)
-    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
-    q = config_near(collision, None, "table", 0.003, np.random.default_rng(3))
-    goal = forward_kinematics(collision.chain, UP + np.array([0.4, 0.3, -0.5, 0.2, 0.3, 0.1]))
-    far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
-    planner._line_stage = lambda *a, **k: None
-    ordinary, original = [], planner._sample_and_check
-
-    def recorded(jobs, *a, **k):
-        ordinary.extend(j.scene.scene_id for j in jobs)
-        return original(jobs, *a, **k)
-
-    planner._sample_and_check = recorded
-    scene = Scene("near-table", q, goal.ee_pos, goal.ee_rot, far, ["far"])
-    r = planner.plan(scene, n_candidates=4, seed=0, deadline_ms=0.0)
-    assert r.success_strict and r.motion is not None, r.failure
-    assert ordinary == []
-    np.testing.assert_array_equal(r.trajectory[0], q)
-    assert np.abs(r.trajectory[1] - q).max() > 0.04  # the way out's first move (>= 0.05 rad)
-    assert collision.trajectories_verdict(r.trajectory[None], far)[0] == -1
-    clear = Scene("clear", UP.copy(), goal.ee_pos, goal.ee_rot, far, ["far"])
-    planner.plan(clear, n_candidates=4, seed=0, deadline_ms=0.0)
-    assert ordinary == ["clear"]
-
-
 def test_a_motion_the_time_law_rejects_falls_through_to_the_next_candidate(
     ckpts, collision, request
 ):

@@ -265,7 +265,6 @@ class PlannerConfig:
     escape_directions: int  # random directions tried at each step (after the cost gradient)
     goal_alternatives: int  # further IK solutions aimed at (other_goals, the fallback's set)
     goal_alternatives_first: int  # of them sampled in other_goals' first network call (0: all)
-    escape_first_batch: bool  # a start in the margin: the first batch sampled from the way out
 
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")

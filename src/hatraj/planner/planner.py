@@ -334,10 +334,6 @@ class Planner(Stages):
                 if j.q is None and not clock.expired():
                     self._line_stage(j, call, clock, reserve0)
             todo = [j for j in live if not j.found]
-        if call.sampler != "rrtconnect" and todo and call.cfg.escape_first_batch:
-            # a start inside the margin: the first batch from the way out's end instead
-            served = self._escape_stage(todo, first, call, gen, clock, reserve0)
-            todo = [j for j in todo if not j.found and all(j is not s for s in served)]
         if call.sampler != "rrtconnect" and todo and not clock.expired():
             self._sample_and_check(todo, first, call, gen, clock, reserve0)
         for k, step in enumerate(call.order):

@@ -244,7 +244,7 @@ class Stages(ResultStage):
         gen: torch.Generator,
         clock: Clock,
         reserve_ms: float = 0.0,
-    ) -> list[_Job]:
+    ) -> None:
         """Stage ``escape``: for each job whose start is inside the clearance margin (a
         start near the table, the robot itself or a person: its candidates must leave it
         without closing in), the straight way out the fallback would take
@@ -252,7 +252,7 @@ class Stages(ResultStage):
         ``size`` candidates, one network call for all): each candidate is the way out
         followed by the batch's path, its first interior waypoint dropped (``T`` waypoints,
         the start exact), checked like the others. Where the start is strictly valid, or
-        no way out exists, the step does nothing. Returns the jobs it sampled for."""
+        no way out exists, the step does nothing."""
         subs: list[tuple[_Job, _Job]] = []
         for j in jobs:
             if j.found or clock.expired(reserve_ms):
@@ -266,11 +266,11 @@ class Stages(ResultStage):
             sub.q_goal, sub.timing = j.q_goal, j.timing
             subs.append((j, sub))
         if not subs:
-            return []
+            return
         self._sample_stage([sub for _, sub in subs], size, call, gen, clock)
         for j, sub in subs:
             if clock.expired(reserve_ms):
-                break
+                return
             q0 = np.asarray(j.scene.q_start, float)
             cands = np.concatenate(
                 [np.broadcast_to(q0, (len(sub.cands), 1, 6)), sub.cands[:, :1], sub.cands[:, 2:]],
@@ -279,7 +279,6 @@ class Stages(ResultStage):
             q = torch.as_tensor(cands, dtype=sub.q.dtype, device=sub.q.device)
             j.add(q, self._fix_ends(cands, j.scene, j.q_goal))
             self._check_stage(j, call, clock, reserve_ms)
-        return [j for j, _ in subs]
 
     def _other_goals_stage(
         self,
