@@ -49,6 +49,10 @@ scene:
   extra_distance: [0.35, 0.90]
   extra_height: [0.10, 0.80]       # centre height above the table
   max_start_tries: 1000
+  near_start_fraction: 0.0         # share of starts drawn close to something (data lever,
+                                    #   reports/levers/near_starts.md); 0 = uniform (paper)
+  near_start_distance: [0.011, 0.03]  # m on the meshes (above collision.clearance: valid)
+  near_start_kinds: [table, self, human, tool]  # one drawn per such start
 
 families:                       # shifted scene families of the new-scene benchmark, beyond the
                                 #   scene: ranges the data is drawn from (hatraj scenes --family;

@@ -51,3 +51,20 @@ def test_a_section_or_key_added_after_a_checkpoint_comes_from_the_defaults(param
     assert p.planner.line_first == d["planner"]["line_first"]
     assert p.planner.deadline_ms == 77.0
     assert p.monitor.plan_margin == d["monitor"]["plan_margin"]
+
+
+def test_a_key_removed_since_a_checkpoint_was_stored_is_dropped(params):
+    """A checkpoint's stored params with a key hatraj no longer has (registered in
+    ``hatraj.learning.ddpm._REMOVED_KEYS``) load; an unregistered unknown key is refused."""
+    import copy
+
+    from hatraj.learning.ddpm import stored_params
+
+    old = copy.deepcopy(params)
+    old["planner"]["escape_first_batch"] = False  # tried and removed on 2026-12-22
+    old["collision"]["exact_band"] = 0.005  # removed on 2026-12-17
+    p = resolve_params(stored_params({"params": old}))
+    assert p.planner.deadline_ms == params["planner"]["deadline_ms"]
+    old["planner"]["no_such_key"] = 1
+    with pytest.raises(ConfigError, match=r"planner\.no_such_key"):
+        resolve_params(stored_params({"params": old}))

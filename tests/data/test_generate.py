@@ -154,3 +154,28 @@ def test_independent_judge_dataset_rows_are_mesh_collision_free(generated, colli
             assert self_min > 0 and env_min >= collision.cfg.clearance - 1e-3, row["scene_id"]
             checked += 1
     assert checked > 0
+
+
+def test_near_start_fraction_draws_valid_starts_that_close_to_something(params, collision):
+    """``scene.near_start_fraction``: 1 draws every start ``scene.near_start_distance`` from
+    something on the meshes (and strictly valid); 0 draws no random number for it (the
+    uniform starts of before, whatever the distance range says)."""
+    from hatraj.core.config import SceneConfig, from_params
+    from hatraj.data.generate import draw_scene
+
+    cfg = from_params(SceneConfig, params["scene"], "scene")
+    near = dataclasses.replace(cfg, near_start_fraction=1.0, near_start_distance=(0.012, 0.02))
+    lo, hi = near.near_start_distance
+    for seed in range(3):
+        scene, q = draw_scene(collision, near, np.random.default_rng(seed))
+        assert q is not None and collision.is_valid(q, scene["capsules"])
+        d = collision.exact.min_distance(q[None], scene["capsules"], below=0.05)
+        assert lo - 1e-4 <= d <= hi + 1e-4, d
+    off = dataclasses.replace(cfg, near_start_fraction=0.0, near_start_distance=(0.02, 0.05))
+    for seed in range(3):
+        _, a = draw_scene(collision, cfg, np.random.default_rng(seed))
+        _, b = draw_scene(collision, off, np.random.default_rng(seed))
+        np.testing.assert_array_equal(a, b)
+    bad = dict(params["scene"], near_start_fraction=1.5)
+    with pytest.raises(ValueError, match=r"scene\.near_start_fraction"):
+        from_params(SceneConfig, bad, "scene")

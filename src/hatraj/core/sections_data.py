@@ -103,6 +103,9 @@ class SceneConfig:
     extra_distance: tuple[float, float]  # horizontal distance of extra capsule centres
     extra_height: tuple[float, float]  # height of extra capsule centres above the table
     max_start_tries: int  # rejection-sampling budget for a valid start configuration
+    near_start_fraction: float  # share of starts drawn close to something (0: all uniform)
+    near_start_distance: tuple[float, float]  # m, on the meshes: how close (strictly valid)
+    near_start_kinds: tuple[str, ...]  # what the start is close to, one drawn per scene
 
     def check(self, name: str) -> None:
         _require(self.torso_radius > 0, f"{name}.torso_radius", "must be > 0")
@@ -129,6 +132,23 @@ class SceneConfig:
         _require(self.extra_obstacles >= 0, f"{name}.extra_obstacles", "must be >= 0")
         _require(self.extra_radius[0] > 0, f"{name}.extra_radius", "must be > 0")
         _require(self.max_start_tries >= 1, f"{name}.max_start_tries", "must be >= 1")
+        _require(
+            0.0 <= self.near_start_fraction <= 1.0,
+            f"{name}.near_start_fraction",
+            "must be in [0, 1] (0: every start uniform in the joint limits)",
+        )
+        _range(self.near_start_distance, f"{name}.near_start_distance")
+        _require(
+            self.near_start_distance[0] > 0,
+            f"{name}.near_start_distance",
+            "must be > 0 m (and above collision.clearance for the start to be valid)",
+        )
+        _require(
+            len(self.near_start_kinds) >= 1
+            and all(k in BOUNDARIES for k in self.near_start_kinds),
+            f"{name}.near_start_kinds",
+            f"must list some of {', '.join(BOUNDARIES)}",
+        )
 
 
 BOUNDARIES = ("table", "self", "human", "tool")  # what a configuration can be near

@@ -35,6 +35,7 @@ from hatraj.data.dataset import rows_to_table, write_table_atomic
 from hatraj.data.ompl_planning import plan_path, reseed_ompl
 from hatraj.data.scene import Scene, goal_pose9, sample_human
 from hatraj.data.trajectory import path_length, resample_path
+from hatraj.robot.boundary import config_near
 from hatraj.robot.collision import REASONS, CollisionModel, RobotCapsules
 from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import solve_ik
@@ -81,10 +82,20 @@ def draw_scene(
 ) -> tuple[dict[str, Any], np.ndarray | None]:
     """A human (``sample``: :func:`hatraj.data.scene.sample_human`'s dict) and a uniformly
     drawn valid start ``q_start [6]`` rad (rejection sampling, ``scene.max_start_tries``;
-    None if none), or ``start(capsules, rng)``'s."""
+    None if none), or ``start(capsules, rng)``'s. With ``scene.near_start_fraction`` > 0,
+    that share of the starts is drawn ``scene.near_start_distance`` (m, on the meshes) from
+    one of ``scene.near_start_kinds`` (:func:`hatraj.robot.boundary.config_near`; uniform
+    where none is found); at 0 no random number is drawn for it."""
     scene = sample(scene_cfg, rng)
     if start is not None:
         return scene, start(scene["capsules"], rng)
+    if scene_cfg.near_start_fraction > 0 and rng.random() < scene_cfg.near_start_fraction:
+        kinds = scene_cfg.near_start_kinds
+        kind = kinds[int(rng.integers(len(kinds)))]
+        d = float(rng.uniform(*scene_cfg.near_start_distance))
+        q = config_near(collision, scene["capsules"], kind, d, rng)
+        if q is not None and collision.is_valid(q, scene["capsules"]):
+            return scene, q
     for _ in range(scene_cfg.max_start_tries):
         q = rng.uniform(collision.lower, collision.upper)
         if collision.is_valid(q, scene["capsules"]):
