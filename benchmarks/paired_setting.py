@@ -54,6 +54,12 @@ def main() -> None:
     ap.add_argument("--a", action="append", default=[], help="section.key=value of setting A")
     ap.add_argument("--b", action="append", default=[], help="section.key=value of setting B")
     ap.add_argument("--fallback", default="rrtconnect", choices=["rrtconnect", "none"])
+    ap.add_argument(
+        "--sampler",
+        default="consistency",
+        choices=["consistency", "rrtconnect"],
+        help="rrtconnect: the classical planner alone (the same IK, checks and time law)",
+    )
     ap.add_argument("--stage", default="other_goals", help="also report the calls reaching it")
     ap.add_argument("--threads", type=int, default=1, help="torch threads (0: torch's default)")
     ap.add_argument("--out", required=True, help="report stem (.md and .json)")
@@ -82,7 +88,7 @@ def main() -> None:
     warm = scenes[families[0]][:3]
     for pl in arms.values():
         for s in warm:
-            pl.plan(s, seed=0, fallback=args.fallback)
+            pl.plan(s, seed=0, fallback=args.fallback, sampler=args.sampler)
     rows: dict[str, list[dict]] = {f: [] for f in families}
     k = 0
     for fam in families:
@@ -90,7 +96,7 @@ def main() -> None:
             row: dict = {"scene_id": s.scene_id}
             for arm in ("A", "B") if k % 2 == 0 else ("B", "A"):
                 reached.clear()
-                r = arms[arm].plan(s, seed=i, fallback=args.fallback)
+                r = arms[arm].plan(s, seed=i, fallback=args.fallback, sampler=args.sampler)
                 row[arm] = {
                     "ms": r.timing_ms["total"],
                     "strict": bool(r.success_strict),
