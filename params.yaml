@@ -316,11 +316,6 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   escape_steps: [0.05, 0.1, 0.2, 0.4]  # rad (largest joint move): straight moves tried out of
                                 #   a start inside the clearance margin before the fallback
   escape_directions: 16         #   plans (the cost's descent first, then this many random)
-  exit_steps: [0.1, 0.2, 0.4]   # rad: a valid start closer than exit_below to something also
-  exit_below: 0.02              #   roots the fallback's RRTConnect at the ends of straight moves
-                                #   this long along the cost's descent (a folded tool: RRTConnect
-                                #   from the start 0.3-10 s, from the 0.4 rad end ~45 ms;
-                                #   reports/levers/fallback_exits.md); [] or 0 = none
   goal_alternatives: 3          # the IK's next distinct solutions (by manipulability) the call
                                 #   may aim at when the best one's candidates fail: the
                                 #   other_goals step samples a first batch toward each, the

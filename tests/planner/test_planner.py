@@ -7,7 +7,6 @@ import pytest
 from hatraj.cli import main
 from hatraj.data.scene import Scene, SceneError, scene_to_dict
 from hatraj.planner.planner import Planner
-from hatraj.robot.boundary import config_near
 from hatraj.robot.kinematics import forward_kinematics
 
 UP = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
@@ -485,38 +484,6 @@ def test_the_escape_step_samples_from_the_way_out_of_a_start_in_the_margin(ckpts
     assert collision.is_valid(clear.q_start, far)
     none = planner.plan(clear, n_candidates=4, seed=0, deadline_ms=0.0)
     assert none.selection.n == 0 and not none.success_strict
-
-
-def test_the_fallback_roots_a_start_close_to_something_at_its_exits_too(
-    ckpts, collision, monkeypatch
-):
-    """A valid start 12 mm from the table: RRTConnect's goal set (it plans from the goal)
-    is the exits along the cost's descent, then the start itself; the plan starts exactly
-    at the start (a path that leaves by an exit begins with that straight move) and is
-    strictly valid; a start far from everything has the start alone."""
-    import hatraj.data.ompl_planning as op
-
-    d, p = ckpts
-    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
-    seen = []
-    plan_path = op.plan_path
-    monkeypatch.setattr(
-        op, "plan_path", lambda col, obs, a, b, *r, **k: seen.append(np.array(b)) or
-        plan_path(col, obs, a, b, *r, **k),
-    )  # fmt: skip
-    q = config_near(collision, None, "table", 0.012, np.random.default_rng(5))
-    goal = forward_kinematics(collision.chain, UP + np.array([0.4, 0.3, -0.5, 0.2, 0.3, 0.1]))
-    far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
-    r = planner.plan(Scene("near", q, goal.ee_pos, goal.ee_rot, far, ["far"]),
-                     sampler="rrtconnect", seed=0, deadline_ms=0.0)  # fmt: skip
-    assert r.success_strict and r.motion is not None, r.failure
-    assert seen[-1].ndim == 2 and len(seen[-1]) >= 2
-    np.testing.assert_array_equal(seen[-1][-1], q)
-    np.testing.assert_array_equal(r.trajectory[0], q)
-    assert collision.trajectories_verdict(r.trajectory[None], far)[0] == -1
-    clear = planner.plan(Scene("clear", UP.copy(), goal.ee_pos, goal.ee_rot, far, ["far"]),
-                         sampler="rrtconnect", seed=0, deadline_ms=0.0)  # fmt: skip
-    assert clear.success_strict and seen[-1].shape == (6,)
 
 
 def test_a_motion_the_time_law_rejects_falls_through_to_the_next_candidate(

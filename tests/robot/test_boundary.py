@@ -7,7 +7,7 @@ from hatraj.data.ompl_planning import plan_path, reseed_ompl
 from hatraj.data.scene import sample_human
 from hatraj.execution.time_law import Motion, executed_valid
 from hatraj.robot.boundary import BOUNDARIES, boundary_of, config_near
-from hatraj.robot.escape import descent_exits, margin_escape
+from hatraj.robot.escape import margin_escape
 
 
 def _at_rest(q):
@@ -66,22 +66,3 @@ def test_a_start_inside_the_margin_is_left_without_closing_in(collision, rng):
     inside[1] = 0.6  # shoulder lift down through the table top
     assert collision.exact.check(inside[None], None, clearance=0.0).reason[0] >= 0
     assert margin_escape(collision, inside, None, (0.05,), 4, rng) is None
-
-
-def test_a_valid_start_close_to_something_has_straight_exits_that_open_up(collision, rng):
-    """``descent_exits``: from a valid start 12 mm (on the meshes) from the table, straight
-    moves along the cost's descent, the longest first, each accepted by the strict path
-    verdict and ending farther from the table; none where the meshes clear the start by
-    ``below``, and none for ``below`` = 0."""
-    q = config_near(collision, None, "table", 0.012, rng)
-    assert q is not None and collision.is_valid(q)
-    d0 = collision.exact.check(q[None], None, clearance=0.05).distance[0]
-    ends = descent_exits(collision, q, None, (0.1, 0.2, 0.4), 0.02)
-    assert ends.shape[0] >= 1 and ends.shape[1] == 6
-    moves = np.abs(ends - q).max(axis=1)
-    assert np.all(np.diff(moves) < 0)  # the longest first
-    for e in ends:
-        assert collision.trajectories_verdict(np.stack([q, e])[None], None)[0] == -1
-        assert collision.exact.check(e[None], None, clearance=0.05).distance[0] > d0
-    assert descent_exits(collision, q, None, (0.1, 0.2, 0.4), 0.011).shape == (0, 6)
-    assert descent_exits(collision, q, None, (0.1,), 0.0).shape == (0, 6)

@@ -263,9 +263,6 @@ class PlannerConfig:
     line_first: bool  # the line checked before sampling: where it passes, no network call
     escape_steps: tuple[float, ...]  # rad: straight moves tried out of a start in the margin
     escape_directions: int  # random directions tried at each step (after the cost gradient)
-    exit_steps: tuple[float, ...]  # rad: the fallback's extra roots out of a valid start near
-    #   something, straight moves along the cost's descent ([] = none)
-    exit_below: float  # m: only for a start whose capsule clearance is below this
     goal_alternatives: int  # further IK solutions aimed at (other_goals, the fallback's set)
     goal_alternatives_first: int  # of them sampled in other_goals' first network call (0: all)
 
@@ -305,12 +302,6 @@ class PlannerConfig:
             "must list joint moves in (0, pi] rad",
         )
         _require(self.escape_directions >= 0, f"{name}.escape_directions", "must be >= 0")
-        _require(
-            all(0 < x <= math.pi for x in self.exit_steps),
-            f"{name}.exit_steps",
-            "must list joint moves in (0, pi] rad ([] = no exits)",
-        )
-        _require(self.exit_below >= 0, f"{name}.exit_below", "must be >= 0 m (0 = no exits)")
         _require(self.refine_patience >= 1, f"{name}.refine_patience", "must be >= 1")
         _require(
             0 <= self.refine_min_improvement < 1,

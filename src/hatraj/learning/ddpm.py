@@ -143,9 +143,10 @@ _REMOVED_KEYS: dict[str, tuple[str, ...]] = {
     # the near-miss band of the capsule verdict, 2026-12-17: every capsule failure is now
     # re-decided on the meshes (one verdict for every stage)
     "collision": ("exact_band",),
-    # a planner setting tried and removed the same day, 2026-12-22 (first batch from the way
-    # out of a margin start: the same scenes planned); checkpoints of that day carry it
-    "planner": ("escape_first_batch",),
+    # planner settings tried and removed the same day, 2026-12-22 (first batch from the way
+    # out of a margin start; the fallback's straight exits: the same scenes planned);
+    # checkpoints of that day may carry them
+    "planner": ("escape_first_batch", "exit_steps", "exit_below"),
 }
 
 

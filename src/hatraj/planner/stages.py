@@ -26,7 +26,7 @@ from hatraj.planner.selection import (
     check_and_select,
 )
 from hatraj.planner.state import WarmStart, _Call, _Job
-from hatraj.robot.escape import descent_exits, margin_escape
+from hatraj.robot.escape import margin_escape
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
 __all__ = ["Stages"]
@@ -443,10 +443,7 @@ class Stages(ResultStage):
         ``planner.fallback_modes`` sine modes and the path itself are the new candidates
         (checked like the sampled ones: the smoothest valid one is kept). A start inside
         the clearance margin is first left along a short straight move that never closes in
-        (:func:`hatraj.robot.escape.margin_escape`); OMPL plans from its end. A valid start
-        closer than ``planner.exit_below`` to something also roots OMPL's tree at the ends of
-        straight moves along the cost's descent (:func:`hatraj.robot.escape.descent_exits`,
-        ``planner.exit_steps``): a path that leaves by one begins with that move."""
+        (:func:`hatraj.robot.escape.margin_escape`); OMPL plans from its end."""
         from hatraj.data.ompl_planning import plan_path, seed_ompl
         from hatraj.data.trajectory import resample_path
 
@@ -461,14 +458,9 @@ class Stages(ResultStage):
             if prefix is None:
                 job.fallback_failure = job.escape_failure
                 return
-            q_from, pc = prefix[-1], self.planner_cfg
-            exits = np.zeros((0, len(q0)))
-            if len(prefix) == 1:  # a valid start folded close to something: extra roots
-                exits = descent_exits(self.collision, q_from, caps, pc.exit_steps, pc.exit_below)
-            # the exits first (OMPL's goal states join the tree one at a time, in order)
-            froms = np.concatenate([exits, q_from[None]]) if len(exits) else q_from
+            q_from = prefix[-1]
             goals = np.stack([qg, *self._alternatives(job, call)])  # the goal set
-            a, b = (goals, froms) if gen.plan_reversed else (froms, goals)
+            a, b = (goals, q_from) if gen.plan_reversed else (q_from, goals)
             res = plan_path(
                 self.collision,
                 caps,
@@ -487,9 +479,6 @@ class Stages(ResultStage):
                 job.fallback_failure = f"RRTConnect found no path ({res.reason})"
                 return
             path = res.path[::-1] if gen.plan_reversed else res.path
-            root = [k for k, e in enumerate(exits) if np.array_equal(path[0], e)]
-            if root:  # it left by an exit: the straight move first
-                prefix = np.stack([q_from, exits[root[0]]])
             path = np.concatenate([prefix[:-1], path])
             qg = path[-1].copy()  # the member of the goal set it reached, bit-exact
             raw = resample_path(path, gen.horizon, gen.resample)

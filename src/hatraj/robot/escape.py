@@ -21,7 +21,7 @@ import torch
 from hatraj.robot.collision import CollisionModel
 from hatraj.robot.ur5 import DOF
 
-__all__ = ["descent_exits", "margin_escape"]
+__all__ = ["margin_escape"]
 
 
 def _descent(collision: CollisionModel, q: np.ndarray, obstacles: np.ndarray | None) -> np.ndarray:
@@ -61,43 +61,10 @@ def margin_escape(
     dirs += list(rand / np.abs(rand).max(axis=1, keepdims=True))
     dirs = [d for d in dirs if np.abs(d).max() > 0]
     lo, hi = collision.lower, collision.upper
-    for step in sorted((float(s) for s in steps), reverse=True):
+    for step in sorted(float(s) for s in steps):
         for d in dirs:
             end = np.clip(q + step * d, lo, hi)
             path = np.stack([q, end])
             if collision.trajectories_verdict(path[None], obstacles)[0] < 0:
                 return path
     return None
-
-
-def descent_exits(
-    collision: CollisionModel,
-    q: np.ndarray,
-    obstacles: np.ndarray | None,
-    steps: Sequence[float],
-    below: float,
-) -> np.ndarray:
-    """Ends ``[k, 6]`` (rad) of straight moves out of a strictly valid ``q [6]`` along the
-    descent of ``C(q)`` (away from every pair within ``collision.cost_margin`` at once), one
-    per step length in ``steps`` (rad, largest joint move) whose move passes the strict path
-    verdict, the longest first; ``[0, 6]`` where nothing is within ``below`` (m) of ``q`` on
-    the meshes (the capsules first: a lower bound) or the cost is flat. Extra roots for a
-    planner out of a start that is valid but folded close to something (a narrow way out:
-    most directions close in)."""
-    q = np.asarray(q, float)
-    none = np.zeros((0, DOF))
-    if below <= 0 or not len(steps) or float(collision.clearance(q, obstacles)) >= below:
-        return none
-    if collision.cfg.exact_check:
-        obs = None if obstacles is None else np.asarray(obstacles, float)
-        if int(collision.exact.check(q[None], obs, clearance=below).reason[0]) < 0:
-            return none  # the meshes clear it by ``below``
-    d = _descent(collision, q, obstacles)
-    if not np.abs(d).max() > 0:
-        return none
-    ends = []
-    for step in sorted((float(s) for s in steps), reverse=True):
-        end = np.clip(q + step * d, collision.lower, collision.upper)
-        if collision.trajectories_verdict(np.stack([q, end])[None], obstacles)[0] < 0:
-            ends.append(end)
-    return np.array(ends).reshape(-1, DOF)
