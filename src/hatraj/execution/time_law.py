@@ -32,6 +32,7 @@ import numpy as np
 
 from hatraj.core.config import ExecutionConfig
 from hatraj.execution.separation import SeparationProfile
+from hatraj.robot.capsules import REASONS
 from hatraj.robot.ur5 import DOF
 
 __all__ = [
@@ -398,8 +399,9 @@ def timed_motion(
     """The motion a robot runs for the checked ``path [T, 6]``: :func:`time_law` with the
     speed-and-separation bound (when ``execution.separation``), its executed positions
     checked by the strict verdict of ``collision`` among ``obstacles [N, 7]``. A motion
-    whose spline leaves the checked path's clearance (at a corner of a polyline) is timed
-    again on the path densified at ``collision.resolution`` (a spline that hugs it).
+    whose spline leaves the checked path's clearance (at a corner of a polyline) or the joint
+    limits is timed again on the path densified at ``collision.resolution`` (a spline that
+    hugs it); the reason names which.
     ``start_velocity``: as :func:`time_law`'s. Returns ``(motion, "")`` or ``(None, reason)``."""
     from hatraj.execution.separation import separation_profile
 
@@ -413,8 +415,16 @@ def timed_motion(
             continue
         if executed_valid(collision, m, obstacles):
             return m, ""
-        why = "the timed motion leaves the checked path's clearance"
+        why = _executed_failure(collision, m, obstacles)
     return None, why
+
+
+def _executed_failure(collision, m: Motion, obstacles: np.ndarray | None) -> str:
+    """Why ``m``'s executed positions fail the strict verdict, in words."""
+    r = int(collision.trajectories_verdict(m.positions[None], obstacles)[0])
+    if r >= 0 and REASONS[r] == "joint_limits":  # the spline overshoots a waypoint on a limit
+        return "the timed motion leaves the joint limits"
+    return "the timed motion leaves the checked path's clearance"
 
 
 def executed_valid(collision, m: Motion, obstacles: np.ndarray | None) -> bool:
