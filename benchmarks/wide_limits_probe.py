@@ -1,0 +1,111 @@
+"""What-if probe: RRTConnect out of given starts with the model's joint limits (``[-pi, pi]``)
+and with the UR5's own (+-2 pi), the same scenes, goals and checks.
+
+Not the product: the wider limits exist only inside this script (``hatraj.robot.ur5``'s
+``JOINT_LIMITS`` replaced before a second robot model is built). Each start plans to its IK
+goal set (the best ``1 + planner.goal_alternatives`` solutions; with the wide limits also each
+solution with one joint shifted by +-2 pi where that stays inside them), reversed as the
+fallback plans, ``--seeds`` OMPL seeds, ``--budget`` s each::
+
+    python benchmarks/wide_limits_probe.py --family nominal --seed 221238 --n 100 \\
+        --ids 00024,00048,00049,00084
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import hatraj.robot.ur5 as ur5
+from harness import family_scenes, machine_specs, md_table, params_with, write_report
+from hatraj.data.ompl_planning import plan_path, seed_ompl
+from hatraj.robot.collision import CollisionModel
+from hatraj.robot.factory import make_collision_model
+from hatraj.robot.ik import solve_ik
+
+
+def _shifted(goals: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """``goals [S, 6]`` and each with one joint moved by +-2 pi where it stays in limits."""
+    out = [goals]
+    for j in range(goals.shape[1]):
+        for k in (-2 * np.pi, 2 * np.pi):
+            g = goals.copy()
+            g[:, j] += k
+            out.append(g[(g[:, j] >= lo[j]) & (g[:, j] <= hi[j])])
+    return np.concatenate(out)
+
+
+def _times(col, scene, goals, seeds: int, budget: float, goal_bias: float) -> list:
+    q0 = np.asarray(scene.q_start, float)
+    out = []
+    for k in range(seeds):
+        seed_ompl(k, strict=False)
+        t = time.perf_counter()
+        res = plan_path(col, scene.capsules, goals, q0, "rrtconnect", 10**7, 0.0, goal_bias,
+                        True, False, True, time_limit_s=budget)  # fmt: skip
+        out.append(round(time.perf_counter() - t, 3) if res.path is not None else None)
+    return out
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--family", required=True)
+    ap.add_argument("--seed", type=int, required=True)
+    ap.add_argument("--n", type=int, default=100, help="the family's draw (as the report's)")
+    ap.add_argument("--ids", required=True, help="scene indices, comma-separated (00024,...)")
+    ap.add_argument("--seeds", type=int, default=4, help="OMPL seeds per start")
+    ap.add_argument("--budget", type=float, default=3.0, help="s per RRTConnect run")
+    ap.add_argument("--params", default="params.yaml")
+    ap.add_argument("--out", default="reports/wide_limits_probe")
+    args = ap.parse_args()
+    p = params_with(args.params)
+    narrow = make_collision_model(p.robot, p.collision)
+    ur5.JOINT_LIMITS = (np.full(ur5.DOF, -2 * np.pi), np.full(ur5.DOF, 2 * np.pi))
+    wide = CollisionModel(ur5.UR5(p.robot), p.collision)
+    ids = set(args.ids.split(","))
+    scenes = [s for s in family_scenes(narrow, p, args.family, args.n, args.seed)
+              if s.scene_id.rsplit("-", 1)[1] in ids]  # fmt: skip
+    rows, record = [], {"scenes": {}}
+    m = 1 + p.planner.goal_alternatives
+    for s in scenes:
+        q0 = np.asarray(s.q_start, float)
+        rng = np.random.default_rng(0)
+        g = solve_ik(narrow, s.goal_position, s.goal_rotation, p.ik, rng, s.capsules)
+        goals = g.solutions[:m]
+        bias = p.generate.goal_bias
+        wide_goals = _shifted(goals, wide.lower, wide.upper)
+        rec = {
+            "q_start": q0.tolist(),
+            "pi": _times(narrow, s, goals, args.seeds, args.budget, bias),
+            "2pi": _times(wide, s, wide_goals, args.seeds, args.budget, bias),
+        }
+        record["scenes"][s.scene_id] = rec
+        gap = float(np.min(np.pi - np.abs(q0)))
+
+        def cell(ts: list) -> str:
+            ok = [t for t in ts if t is not None]
+            return f"{len(ok)} / {len(ts)}" + (f", median {np.median(ok):.3f} s" if ok else "")
+
+        rows.append([s.scene_id, f"{gap:.3f}", cell(rec["pi"]), cell(rec["2pi"])])
+        print(rows[-1], flush=True)
+    cmd = (
+        f"python benchmarks/wide_limits_probe.py --family {args.family} --seed {args.seed} "
+        f"--n {args.n} --ids {args.ids} --seeds {args.seeds} --budget {args.budget}"
+    )
+    record["command"] = cmd
+    lines = [
+        "# RRTConnect out of given starts with the joint limits at +-pi and at +-2 pi",
+        "",
+        f"`{cmd}` on {machine_specs()}. Planned (of the OMPL seeds) within {args.budget} s, "
+        "reversed to the IK goal set (+-2 pi: with each goal's one-joint 2 pi shifts); the "
+        "wider limits exist only in this probe.",
+        "",
+        *md_table(["scene", "start to a limit (rad)", "+-pi", "+-2 pi"], rows),
+    ]
+    write_report(args.out, lines, record)
+
+
+if __name__ == "__main__":
+    main()
