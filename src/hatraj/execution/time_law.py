@@ -413,22 +413,24 @@ def timed_motion(
         except TimeLawError as exc:
             why = str(exc)
             continue
-        if executed_valid(collision, m, obstacles):
+        r = _executed_reason(collision, m, obstacles)
+        if r < 0:
             return m, ""
-        why = _executed_failure(collision, m, obstacles)
+        if REASONS[r] == "joint_limits":  # the spline overshoots a waypoint on a limit
+            why = "the timed motion leaves the joint limits"
+        else:
+            why = "the timed motion leaves the checked path's clearance"
     return None, why
 
 
-def _executed_failure(collision, m: Motion, obstacles: np.ndarray | None) -> str:
-    """Why ``m``'s executed positions fail the strict verdict, in words."""
-    r = int(collision.trajectories_verdict(m.positions[None], obstacles)[0])
-    if r >= 0 and REASONS[r] == "joint_limits":  # the spline overshoots a waypoint on a limit
-        return "the timed motion leaves the joint limits"
-    return "the timed motion leaves the checked path's clearance"
+def _executed_reason(collision, m: Motion, obstacles: np.ndarray | None) -> int:
+    """The strict verdict on ``m``'s executed positions: -1 (valid) or an index into
+    :data:`hatraj.robot.capsules.REASONS` (see :func:`executed_valid`)."""
+    q = m.positions
+    return int(collision.trajectories_verdict(q[None], obstacles, first=False)[0])
 
 
 def executed_valid(collision, m: Motion, obstacles: np.ndarray | None) -> bool:
     """The strict verdict on every executed position (the samples at the controller rate,
     and the segments between them densified at ``collision.resolution``)."""
-    q = m.positions
-    return bool(collision.trajectories_verdict(q[None], obstacles, first=False)[0] < 0)
+    return _executed_reason(collision, m, obstacles) < 0
