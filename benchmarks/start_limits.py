@@ -3,8 +3,9 @@
 Reads benchmark reports (``shifted_scenes.py``, ``learned_alone.py``, ``paired_setting.py``
 JSON), draws (or loads, ``harness.SCENE_CACHE``) the same scenes from the seed and scene
 count in each report's command, and reports per planner / checkpoint / arm the share of its
-failed scenes whose start has a joint within ``--near`` rad of a limit (``robot.ur5``'s
-``[-pi, pi]``), beside the share of all the report's scenes::
+failed scenes whose start has a joint within ``--near`` rad of a limit (the URDF's; with
+``--box-deg 180`` the box ``[-pi, pi]``, the limits before 2026-12-22 and the range the
+starts are drawn in), beside the share of all the report's scenes::
 
     python benchmarks/start_limits.py --report reports/shifted_scenes_221232.json \\
         --report reports/levers/extra_obstacles_221237.json
@@ -52,12 +53,19 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--report", action="append", required=True, help="a benchmark JSON")
     ap.add_argument("--near", type=float, default=0.2, help="rad from a joint limit")
+    ap.add_argument(
+        "--box-deg", type=float, default=None, help="limits +-this (deg) instead of the URDF's"
+    )
     ap.add_argument("--params", default="params.yaml")
     ap.add_argument("--out", default="reports/start_limits")
     args = ap.parse_args()
     params = params_with(args.params)
     col = make_collision_model(params.robot, params.collision)
-    rows, record = [], {"near_rad": args.near, "reports": {}}
+    lower, upper = (
+        (col.lower, col.upper) if args.box_deg is None else col.box(np.radians(args.box_deg))
+    )
+    named = "the URDF's limits" if args.box_deg is None else f"+-{args.box_deg:g} deg"
+    rows, record = [], {"near_rad": args.near, "limits": named, "reports": {}}
     for path in args.report:
         rep = json.loads(Path(path).read_text())
         cmd = rep["command"]
@@ -67,7 +75,7 @@ def main() -> None:
         for fam in fams:
             for s in family_scenes(col, params, fam, n, seed):
                 q = np.asarray(s.q_start, float)
-                gap[s.scene_id] = float(np.min(np.minimum(q - col.lower, col.upper - q)))
+                gap[s.scene_id] = float(np.min(np.minimum(q - lower, upper - q)))
         near_all = float(np.mean([g < args.near for g in gap.values()]))
         rec = {"seed": seed, "scenes": len(gap), "near_share_all": near_all, "arms": {}}
         for arm, failed in sorted(_failures(rep).items()):
@@ -82,8 +90,10 @@ def main() -> None:
         "# The failed scenes' starts and the joint limits",
         "",
         f"`python benchmarks/start_limits.py {' '.join('--report ' + r for r in args.report)}"
-        f" --near {args.near}` on {machine_specs()}. A start is *near* a limit when one of its "
-        f"joints is within {args.near} rad of the model's joint limits (`[-pi, pi]`).",
+        f" --near {args.near}"
+        + ("" if args.box_deg is None else f" --box-deg {args.box_deg:g}")
+        + f"` on {machine_specs()}. A start is *near* a limit when one of its joints is within "
+        f"{args.near} rad of {named}.",
         "",
         *md_table(
             [

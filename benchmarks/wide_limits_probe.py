@@ -1,8 +1,9 @@
-"""What-if probe: RRTConnect out of given starts with the model's joint limits (``[-pi, pi]``)
-and with the UR5's own (+-2 pi), the same scenes, goals and checks.
+"""Probe: RRTConnect out of given starts with the joint limits of
+``ur5_joint_limited_robot.urdf`` (+-pi on every joint) and with those of ``robot.urdf``
+(``ur5_robot.urdf``: +-2 pi, the elbow +-pi), the same scenes, goals and checks.
 
-Not the product: the wider limits exist only inside this script (``hatraj.robot.ur5``'s
-``JOINT_LIMITS`` replaced before a second robot model is built). Each start plans to its IK
+Since 2026-12-22 the limits are the URDF's in every stage; this script's report of that day
+was made before, with +-2 pi on every joint set inside it. Each start plans to its IK
 goal set (the best ``1 + planner.goal_alternatives`` solutions; with the wide limits also each
 solution with one joint shifted by +-2 pi where that stays inside them), reversed as the
 fallback plans, ``--seeds`` OMPL seeds, ``--budget`` s each::
@@ -14,27 +15,22 @@ fallback plans, ``--seeds`` OMPL seeds, ``--budget`` s each::
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
 
-import hatraj.robot.ur5 as ur5
 from harness import family_scenes, machine_specs, md_table, params_with, write_report
 from hatraj.data.ompl_planning import plan_path, seed_ompl
-from hatraj.robot.collision import CollisionModel
 from hatraj.robot.factory import make_collision_model
 from hatraj.robot.ik import solve_ik
+from hatraj.robot.kinematics import joint_turns
 
 
 def _shifted(goals: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """``goals [S, 6]`` and each with one joint moved by +-2 pi where it stays in limits."""
-    out = [goals]
-    for j in range(goals.shape[1]):
-        for k in (-2 * np.pi, 2 * np.pi):
-            g = goals.copy()
-            g[:, j] += k
-            out.append(g[(g[:, j] >= lo[j]) & (g[:, j] <= hi[j])])
-    return np.concatenate(out)
+    """``goals [S, 6]`` and each with one joint turned by +-2 pi where it stays in limits
+    (the fallback's ``planner.goal_turns``)."""
+    return np.concatenate([goals, *(joint_turns(g, lo, hi) for g in goals)])
 
 
 def _times(col, scene, goals, seeds: int, budget: float, goal_bias: float) -> list:
@@ -61,9 +57,9 @@ def main() -> None:
     ap.add_argument("--out", default="reports/wide_limits_probe")
     args = ap.parse_args()
     p = params_with(args.params)
-    narrow = make_collision_model(p.robot, p.collision)
-    ur5.JOINT_LIMITS = (np.full(ur5.DOF, -2 * np.pi), np.full(ur5.DOF, 2 * np.pi))
-    wide = CollisionModel(ur5.UR5(p.robot), p.collision)
+    limited = dataclasses.replace(p.robot, urdf="ur5_joint_limited_robot.urdf")
+    narrow = make_collision_model(limited, p.collision)
+    wide = make_collision_model(p.robot, p.collision)
     ids = set(args.ids.split(","))
     scenes = [s for s in family_scenes(narrow, p, args.family, args.n, args.seed)
               if s.scene_id.rsplit("-", 1)[1] in ids]  # fmt: skip

@@ -49,6 +49,8 @@ scene:
   extra_distance: [0.35, 0.90]
   extra_height: [0.10, 0.80]       # centre height above the table
   max_start_tries: 1000
+  start_range_deg: 180.0           # starts drawn uniform in +-this per joint (cut to the
+                                    #   URDF's joint limits: ur5_robot.urdf +-360, elbow +-180)
   near_start_fraction: 0.0         # share of starts drawn close to something (data lever,
                                     #   reports/levers/near_starts.md); 0 = uniform (paper)
   near_start_distance: [0.011, 0.03]  # m on the meshes (above collision.clearance: valid)
@@ -101,6 +103,8 @@ generate:
   rrt_range: 3.0                # rad (Euclidean joint space); 0 = OMPL default (0.2 x extent)
   rrtstar_range: 6.0
   goal_bias: 0.3
+  search_range_deg: 180.0       # the data planner's joint box (+-deg, cut to the joint limits):
+                                #   the paths stay in it; the verdict's limits are the URDF's
   rrt_max_iterations: 3000      # RRT gives up after this many iterations
   rrtstar_iterations: 300       # RRT* deterministic budget (iterations, not wall time)
   shortcut: false               # OMPL PathSimplifier.reduceVertices on the raw path
@@ -294,6 +298,10 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
   fallback: rrtconnect          # none | rrtconnect: OMPL within the deadline when nothing passes
   fallback_reserve_ms: 250.0    # of the deadline kept for the fallback: earlier stages stop
   fallback_modes: [4, 8, 16]    # the fallback path low-passed to these sine modes, then as is
+  fallback_range: 3.0           # rad, RRTConnect's extension length (~ OMPL's default in the
+                                #   +-pi box, 3.08); 0 = OMPL's default, 0.2 x the box's
+                                #   diagonal: 5.8 rad in ur5_robot.urdf's limits, where
+                                #   RRTConnect took 30-60 % longer (reports/levers/urdf_limits.md)
   refine_patience: 3            # refinement stops after this many iterations without a better
   refine_min_improvement: 0.01  #   cost (this relative decrease), as cuRobo's L-BFGS does
   threads: 0                    # torch CPU threads of the network; 0 = torch's default
@@ -313,6 +321,12 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
                                 #   line checked first); the others in a second only where it
                                 #   fails (0: all in one call; 1: the calls reaching it 15-24 ms
                                 #   faster, reports/levers/goal_alternatives_first.md)
+  goal_turns: true              # the fallback's goal set also holds each goal with one joint
+                                #   turned a full circle within the URDF's limits (the same
+                                #   pose from the other side: a start at 3.1 rad turns on past
+                                #   pi; reports/levers/urdf_limits.md); false: the goals alone
+  turned_goal: first            # off | first | last: other_goals also aims at the goal turned
+                                #   nearest the start (each joint the shorter way round)
 
 monitor:                        # online speed and separation monitoring (ISO/TS 15066) of an
                                 #   executing motion: a speed override in [0, 1] per controller

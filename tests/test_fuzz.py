@@ -18,7 +18,7 @@ from hatraj.core.config import (
     from_params,
     load_params,
 )
-from hatraj.data.scene import JOINT_LIMITS, Scene, SceneError, load_scenes, scene_from_dict
+from hatraj.data.scene import Scene, SceneError, load_scenes, scene_from_dict
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD = {
@@ -49,8 +49,6 @@ capsule_keys = st.sampled_from(["name", "p1", "p2", "radius"])
 
 def _check_scene(s: Scene) -> None:
     assert s.q_start.shape == (6,) and np.isfinite(s.q_start).all()
-    lo, hi = JOINT_LIMITS
-    assert (s.q_start >= lo).all() and (s.q_start <= hi).all()
     assert s.goal_rotation.shape == (3, 3) and np.isfinite(s.goal_rotation).all()
     assert s.capsules.ndim == 2 and s.capsules.shape[1] == 7 and np.isfinite(s.capsules).all()
     assert (s.capsules[:, 6] > 0).all() and len(s.capsule_names) == len(s.capsules)

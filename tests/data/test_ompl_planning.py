@@ -29,8 +29,12 @@ def test_planners_find_valid_paths_around_an_obstacle(collision, planner):
     a, b = UP.copy(), UP.copy()
     a[0], b[0] = -1.0, 1.0
     assert not collision.is_segment_valid(a, b, obs)
-    out = plan_path(collision, obs, a, b, planner, 3000, 0.0, 0.2, True, False, True)
+    # RRT and RRT* search the dataset's box (+-pi, as generate does), RRTConnect the limits
+    box = None if planner == "rrtconnect" else collision.box(np.pi)
+    out = plan_path(collision, obs, a, b, planner, 3000, 0.0, 0.2, True, False, True, box=box)
     assert out.reason == "ok" and out.iterations > 0
+    lo, hi = box if box is not None else (collision.lower, collision.upper)
+    assert np.all((out.path >= lo) & (out.path <= hi))
     assert np.array_equal(out.path[0], a) and np.array_equal(out.path[-1], b)
     for q1, q2 in zip(out.path[:-1], out.path[1:]):
         assert collision.is_segment_valid(q1, q2, obs)
@@ -60,7 +64,10 @@ def test_reseed_ompl_repeats_the_plans_of_a_fresh_seed(collision):
     a[0], b[0] = -1.0, 1.0
 
     def plan():
-        return plan_path(collision, obs, a, b, "rrt", 3000, 0.0, 0.2, False, False, True).path
+        box = collision.box(np.pi)
+        return plan_path(
+            collision, obs, a, b, "rrt", 3000, 0.0, 0.2, False, False, True, box=box
+        ).path
 
     planning.reseed_ompl(5)
     first, second = plan(), plan()

@@ -72,7 +72,7 @@ def test_scene_json_round_trip_and_pose9():
     ("patch", "msg"),
     [
         ({"q_start": [0.0] * 5}, "'q_start' must have shape \\[6\\]"),
-        ({"q_start": [4.0, 0, 0, 0, 0, 0]}, "within \\[-pi, pi\\]"),
+        ({"q_start": [float("inf"), 0, 0, 0, 0, 0]}, "'q_start'"),
         ({"goal_position": [0, float("nan"), 0]}, "NaN"),
         ({"goal_rotation": [[1, 0, 0], [0, 1, 0], [0, 0, -1]]}, "proper rotation"),
         ({"goal_rotation": [[2, 0, 0], [0, 1, 0], [0, 0, 1]]}, "proper rotation"),
@@ -94,7 +94,7 @@ def test_scene_validation_errors_name_the_field(patch, msg):
 
 def test_load_scenes_json_jsonl_and_errors(tmp_path):
     good = _scene_dict()
-    bad = dict(good, scene_id="b", q_start=[9.0] * 6)
+    bad = dict(good, scene_id="b", q_start=[9.0] * 5)
     (tmp_path / "one.json").write_text(json.dumps(good))
     assert [s.scene_id for s in load_scenes(tmp_path / "one.json")] == ["a"]
     (tmp_path / "many.jsonl").write_text(json.dumps(good) + "\n" + json.dumps(bad) + "\n{oops\n")

@@ -180,18 +180,19 @@ def test_timing_many_motions_keeps_one_toppra_log_handler_and_the_same_motion(ex
 
 
 def test_a_rejected_motion_names_the_joint_limits_its_spline_overshoots(collision, ex):
-    """A path whose middle waypoint sits on a joint limit (the base at pi between pi - 0.5
-    and pi - 0.1): the spline through it overshoots the limit, on the densified path too,
-    and the rejection says so (it said clearance)."""
+    """A path whose middle waypoint sits on a joint limit (the base at its URDF limit
+    between it - 0.5 and it - 0.1): the spline through it overshoots the limit, on the
+    densified path too, and the rejection says so (it said clearance)."""
     from hatraj.execution.time_law import timed_motion
 
+    top = collision.upper[0]
     path = np.stack([UP.copy() for _ in range(3)])
-    path[:, 0] = [np.pi - 0.5, np.pi, np.pi - 0.1]
+    path[:, 0] = [top - 0.5, top, top - 0.1]
     path[:, 5] = [0.0, 0.3, 0.6]
     cfg = dataclasses.replace(ex, separation=False)
     motion, why = timed_motion(collision, path, None, cfg)
     assert motion is None and why == "the timed motion leaves the joint limits"
     inside = path.copy()
-    inside[1, 0] = np.pi - 0.2
+    inside[1, 0] = top - 0.2
     motion, why = timed_motion(collision, inside, None, cfg)
     assert motion is not None and why == ""

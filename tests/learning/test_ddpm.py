@@ -84,7 +84,10 @@ def test_guided_sampling_lowers_constraint_cost(tiny_train_params, dm, robot, co
     c_guided = cost(guided.trajectories.reshape(12, 16, 6)).mean()
     assert c_guided < c_free
     torch.testing.assert_close(guided.trajectories[:, :, 0], cond.q_start[:, None].expand(2, 6, 6))
-    assert guided.trajectories.abs().max() <= torch.pi + 1e-5
+    lo, hi = (
+        torch.as_tensor(b, dtype=torch.float32) for b in (robot.chain.lower, robot.chain.upper)
+    )
+    assert bool(((guided.trajectories >= lo - 1e-5) & (guided.trajectories <= hi + 1e-5)).all())
     assert guided.x0_chain.shape == (20, 2, 6, 16, 6) and guided.timesteps[0] == 19
 
 

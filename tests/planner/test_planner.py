@@ -202,6 +202,16 @@ def test_start_inside_the_margin_is_planned_from_and_a_colliding_start_is_named(
     with pytest.raises(SceneError, match=r"in collision \(self: \w+\|\w+, ") as e:
         planner.check_scene(folded)
     assert "'folded'" in str(e.value)
+    # the URDF's limits (ur5_robot.urdf: +-2 pi, the elbow +-pi): a base turned on past pi
+    # is a valid start, an elbow past pi is refused naming the joint and its limits
+    past_pi = dataclasses.replace(scene, scene_id="past-pi", q_start=scene.q_start.copy())
+    past_pi.q_start[0] += 2 * np.pi if past_pi.q_start[0] < 0 else -2 * np.pi
+    planner.check_scene(past_pi)
+    elbow = dataclasses.replace(scene, scene_id="elbow", q_start=scene.q_start.copy())
+    elbow.q_start[2] = collision.upper[2] + 0.05
+    with pytest.raises(SceneError, match=r"outside the joint limits .*elbow_joint = ") as e:
+        planner.check_scene(elbow)
+    assert "'elbow'" in str(e.value)
 
 
 def test_evaluation_python_api_and_cli_give_the_same_plan(ckpts, collision, tmp_path):
@@ -463,7 +473,8 @@ def test_the_escape_step_samples_from_the_way_out_of_a_start_in_the_margin(ckpts
     d, p = ckpts
     params = _with_planner(p, order=["escape"], fallback="none")
     planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=params)
-    q = config_near(collision, None, "table", 0.003, np.random.default_rng(3))
+    box = collision.box(np.pi)  # drawn as the data's starts are
+    q = config_near(collision, None, "table", 0.003, np.random.default_rng(3), box=box)
     goal = forward_kinematics(collision.chain, UP + np.array([0.4, 0.3, -0.5, 0.2, 0.3, 0.1]))
     far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
     scene = Scene("near-table", q, goal.ee_pos, goal.ee_rot, far, ["far"])
@@ -656,3 +667,45 @@ def test_no_refinement_is_started_that_could_not_finish_an_iteration(ckpts, coll
     planner._refine_rates = (1e-9, 1e-9)
     r = planner.plan(scene, **kw)
     assert r.timing_ms["refinement"] > 0.0
+
+
+# nominal-221238-00048 of `benchmarks/shifted_scenes.py --seed 221238`: the shoulder lift at
+# 3.107 rad with the upper arm 11-16 mm above the table; every way up turns it past +pi
+_BOXED = {
+    "q_start": [1.5072680499405395, 3.106584961862974, 2.0768065161679434,
+                0.9037904672947548, -1.1048251034872014, -2.5453241402008624],
+    "goal_position": [0.2992425029986191, 0.02868177072188962, 0.29375909440369163],
+    "goal_rotation": [[-0.07984476657662143, 0.05223032734686579, 0.9954379971427474],
+                      [0.8330360085994915, -0.5449291830432579, 0.09541065896657416],
+                      [0.5474265445034184, 0.836853737742174, 0.0]],
+    "capsules": [[0.7345402812828254, 0.38956727344849895, -0.07151352241353837,
+                  0.7345402812828254, 0.38956727344849895, 0.4942740557983061, 0.15],
+                 [0.8188772323193797, 0.23054753036652234, 0.4442740557983061,
+                  0.6638478188322116, 0.06362843093201861, 0.2490718652424649, 0.05],
+                 [0.6638478188322116, 0.06362843093201861, 0.2490718652424649,
+                  0.39878630271289384, 0.038222836618547036, 0.29375909440369163, 0.045]],
+}  # fmt: skip
+
+
+def test_a_start_boxed_in_at_pi_is_planned_past_it(ckpts, collision):
+    """ur5_robot.urdf's limits are +-2 pi: from a start whose way out turns the shoulder past
+    +pi, the fallback plans to the goal turned a full circle (``planner.goal_turns``), the
+    same pose, and the motion is strictly valid within the URDF's limits."""
+    d, p = ckpts
+    scene = Scene(
+        "boxed",
+        np.array(_BOXED["q_start"]),
+        np.array(_BOXED["goal_position"]),
+        np.array(_BOXED["goal_rotation"]),
+        np.array(_BOXED["capsules"]),
+        ["torso", "upper_arm", "forearm"],
+    )
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    assert planner.check_scene(scene) == []  # a valid start, outside the margin
+    r = planner.plan(scene, n_candidates=4, sampler="rrtconnect", seed=0, deadline_ms=0.0)
+    assert r.success_strict and r.motion is not None, r.failure
+    assert r.trajectory[:, 1].max() > np.pi  # the shoulder turned on past pi
+    lo, hi = collision.lower, collision.upper
+    assert np.all((r.motion.positions >= lo) & (r.motion.positions <= hi))
+    fk = forward_kinematics(collision.chain, r.trajectory[-1])
+    assert np.linalg.norm(fk.ee_pos - scene.goal_position) < 0.05

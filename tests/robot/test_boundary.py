@@ -28,7 +28,7 @@ def test_every_stage_gives_one_verdict_near_every_boundary(collision, scene_cfg,
     seen = set()
     for kind in BOUNDARIES:
         for d in (0.004, 0.0095, 0.0105, 0.02):
-            q = config_near(collision, human, kind, d, rng)
+            q = config_near(collision, human, kind, d, rng, box=collision.box(np.pi))
             assert q is not None, (kind, d)
             v = collision.exact.check(q[None], human, clearance=0.05)
             assert boundary_of(v.closest[0]) == kind and d <= v.distance[0] < d + 1e-4

@@ -124,8 +124,11 @@ def test_validity_reasons(collision):
     up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])  # arm straight up
     assert collision.is_valid(up)
     bad_lim = up.copy()
-    bad_lim[0] = 3.3
+    bad_lim[0] = collision.upper[0] + 0.1  # the URDF's limits (ur5_robot.urdf: 2 pi)
     assert REASONS[collision.invalid_reason(bad_lim)] == "joint_limits"
+    past_pi = up.copy()
+    past_pi[0] = 3.3  # inside the UR5's +-2 pi: the base turned on past pi is valid
+    assert collision.is_valid(past_pi)
     # forearm folded onto the upper arm: self-collision
     folded = np.array([0.0, -np.pi / 2, np.pi, 0.0, 0.0, 0.0])
     assert REASONS[collision.invalid_reason(folded)] == "self"
@@ -256,3 +259,22 @@ def test_broad_phase_cost_and_gradient_equal_the_dense_reference(collision):
         rtol=1e-10,
         atol=1e-12,
     )
+
+
+def test_the_table_distance_turns_with_the_shoulder_past_pi(collision, rng):
+    """ur5_robot.urdf lets the shoulder lift turn to +-2 pi: its tabulated upper-arm height is
+    2 pi-periodic, so a configuration and the same one with q2 turned a full circle get the
+    same table distances (numpy, torch and the compiled check) and the same verdict."""
+    q = rng.uniform(-np.pi, np.pi, (64, 6))
+    turned = q.copy()
+    turned[:, 1] += np.where(q[:, 1] < 0, 2 * np.pi, -2 * np.pi)
+    assert np.all((turned >= collision.lower) & (turned <= collision.upper))
+    a, b = collision.distances(q).floor, collision.distances(turned).floor
+    np.testing.assert_allclose(a, b, atol=1e-9)
+    tq = torch.as_tensor(turned, dtype=torch.float64)
+    np.testing.assert_allclose(collision.distances(tq).floor.numpy(), a, atol=1e-9)
+    for i in range(len(q)):
+        fa = collision.fast.distances(q[i], None, 0.05)[2]
+        fb = collision.fast.distances(turned[i], None, 0.05)[2]
+        np.testing.assert_allclose(fa, fb, atol=1e-9)
+    np.testing.assert_array_equal(collision.invalid_reason(q), collision.invalid_reason(turned))

@@ -85,7 +85,7 @@ def test_compiled_dls_iterations_equal_the_batched_numpy_ones(collision, ik_cfg,
         goal_rot = fk.ee_rot[i]
         if i % 4 == 0:  # a goal rotated by ~pi from where most attempts start
             goal_rot = goal_rot @ np.diag([1.0, -1.0, -1.0])
-        xi0 = rng.uniform(collision.lower, collision.upper, (16, 6))
+        xi0 = rng.uniform(-np.pi, np.pi, (16, 6))  # the restarts' range (solve_ik's)
         a, ea = dls_iterations(collision, fk.ee_pos[i], goal_rot, xi0, ik_cfg)
         b, eb = dls_iterations_reference(collision, fk.ee_pos[i], goal_rot, xi0, ik_cfg)
 

@@ -6,6 +6,7 @@ import torch
 from hatraj.robot.kinematics import (
     ee_jacobian,
     forward_kinematics,
+    joint_turns,
     log3,
     manipulability,
     pose_error,
@@ -99,3 +100,21 @@ def test_pose_error_zero_at_goal_and_wrap(robot):
     w = wrap_to_pi(np.array([3.5, -3.5, 7.0, np.pi]))
     assert np.all(w >= -np.pi) and np.all(w < np.pi)
     np.testing.assert_allclose(np.cos(w), np.cos([3.5, -3.5, 7.0, np.pi]), atol=1e-12)
+
+
+def test_joint_turns_reach_the_same_pose_within_the_limits(robot):
+    """Each turn changes one joint by +-2 pi, stays within the URDF's limits (ur5_robot.urdf:
+    +-2 pi, the elbow +-pi: never turned) and puts the EE where ``q`` does; with +-pi
+    limits there is none."""
+    q = np.array([3.1, -0.4, 1.2, -3.0, 0.0, 1.5])
+    lo, hi = robot.chain.lower, robot.chain.upper
+    turns = joint_turns(q, lo, hi)
+    changed = np.abs(turns - q) > 1e-12
+    assert np.all(changed.sum(1) == 1) and not changed[:, 2].any()
+    np.testing.assert_allclose(np.abs((turns - q)[changed]), 2 * np.pi)
+    assert np.all((turns >= lo) & (turns <= hi))
+    assert len(turns) == 6  # joints 0, 1, 3, 5 one side each, joint 4 (at 0) both sides
+    a, b = forward_kinematics(robot.chain, q), forward_kinematics(robot.chain, turns)
+    np.testing.assert_allclose(b.ee_pos, np.broadcast_to(a.ee_pos, b.ee_pos.shape), atol=1e-9)
+    np.testing.assert_allclose(b.ee_rot, np.broadcast_to(a.ee_rot, b.ee_rot.shape), atol=1e-9)
+    assert joint_turns(q, np.full(6, -np.pi), np.full(6, np.pi)).shape == (0, 6)

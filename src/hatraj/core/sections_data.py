@@ -103,6 +103,7 @@ class SceneConfig:
     extra_distance: tuple[float, float]  # horizontal distance of extra capsule centres
     extra_height: tuple[float, float]  # height of extra capsule centres above the table
     max_start_tries: int  # rejection-sampling budget for a valid start configuration
+    start_range_deg: float  # starts drawn uniform in +-this per joint (within the limits)
     near_start_fraction: float  # share of starts drawn close to something (0: all uniform)
     near_start_distance: tuple[float, float]  # m, on the meshes: how close (strictly valid)
     near_start_kinds: tuple[str, ...]  # what the start is close to, one drawn per scene
@@ -132,6 +133,11 @@ class SceneConfig:
         _require(self.extra_obstacles >= 0, f"{name}.extra_obstacles", "must be >= 0")
         _require(self.extra_radius[0] > 0, f"{name}.extra_radius", "must be > 0")
         _require(self.max_start_tries >= 1, f"{name}.max_start_tries", "must be >= 1")
+        _require(
+            0 < self.start_range_deg <= 360,
+            f"{name}.start_range_deg",
+            "must be in (0, 360] (deg; starts are cut to the URDF's joint limits)",
+        )
         _require(
             0.0 <= self.near_start_fraction <= 1.0,
             f"{name}.near_start_fraction",
@@ -237,6 +243,7 @@ class GenerateConfig:
     rrt_range: float  # RRT extension length (rad, Euclidean in joint space); 0 = OMPL default
     rrtstar_range: float  # RRT* extension length (rad); 0 = OMPL default
     goal_bias: float
+    search_range_deg: float  # the data planner's joint box +-this (deg, within the limits)
     rrt_max_iterations: int  # RRT gives up after this many iterations
     rrtstar_iterations: int  # RRT* deterministic budget (iterations)
     shortcut: bool  # OMPL PathSimplifier.reduceVertices (random shortcuts) on the raw path
@@ -261,6 +268,11 @@ class GenerateConfig:
         _require(self.rrt_range >= 0, f"{name}.rrt_range", "must be >= 0")
         _require(self.rrtstar_range >= 0, f"{name}.rrtstar_range", "must be >= 0")
         _require(0 <= self.goal_bias <= 1, f"{name}.goal_bias", "must be in [0, 1]")
+        _require(
+            0 < self.search_range_deg <= 360,
+            f"{name}.search_range_deg",
+            "must be in (0, 360] (deg; the box is cut to the URDF's joint limits)",
+        )
         _require(self.rrt_max_iterations >= 1, f"{name}.rrt_max_iterations", "must be >= 1")
         _require(self.rrtstar_iterations >= 1, f"{name}.rrtstar_iterations", "must be >= 1")
 

@@ -256,6 +256,7 @@ class PlannerConfig:
     fallback: str  # none | rrtconnect: OMPL inside the deadline when no candidate passes
     fallback_reserve_ms: float  # of the deadline kept for the fallback (earlier stages stop)
     fallback_modes: tuple[int, ...]  # sine modes of the fallback path's smoothed copies
+    fallback_range: float  # rad, RRTConnect's extension length; 0 = OMPL's (0.2 x box diagonal)
     refine_patience: int  # refinement stops after this many iterations without a better cost
     refine_min_improvement: float  # relative decrease of the cost that counts as better
     threads: int  # torch CPU threads for the network; 0 = torch's default
@@ -265,9 +266,16 @@ class PlannerConfig:
     escape_directions: int  # random directions tried at each step (after the cost gradient)
     goal_alternatives: int  # further IK solutions aimed at (other_goals, the fallback's set)
     goal_alternatives_first: int  # of them sampled in other_goals' first network call (0: all)
+    goal_turns: bool  # the fallback's goal set also holds each goal with one joint turned 2 pi
+    turned_goal: str  # off | first | last: other_goals aims at the goal turned nearest the start
 
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
+        _require(
+            self.fallback_range >= 0,
+            f"{name}.fallback_range",
+            "must be >= 0 (rad; 0: OMPL's default, 0.2 x the joint box's diagonal)",
+        )
         _require(
             self.goal_alternatives >= 0,
             f"{name}.goal_alternatives",
@@ -277,6 +285,11 @@ class PlannerConfig:
             self.goal_alternatives_first >= 0,
             f"{name}.goal_alternatives_first",
             "must be >= 0 (0: every alternative's batch in one network call)",
+        )
+        _require(
+            self.turned_goal in ("off", "first", "last"),
+            f"{name}.turned_goal",
+            "must be 'off', 'first' or 'last' (where other_goals puts the turned goal)",
         )
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
         _require(

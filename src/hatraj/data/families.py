@@ -120,12 +120,14 @@ def draw_family(
     if family not in FAMILIES:
         raise ValueError(f"family must be one of {', '.join(FAMILIES)}, got {family!r}")
     start = None
+    start_box = collision.box(math.radians(params.scene.start_range_deg))
     if family == "near_start":
         f = params.families
 
         def start(caps: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
             kind = f.near_kinds[int(rng.integers(len(f.near_kinds)))]
-            return config_near(collision, caps, kind, float(rng.uniform(*f.near_distance)), rng)
+            d = float(rng.uniform(*f.near_distance))
+            return config_near(collision, caps, kind, d, rng, box=start_box)
 
     return draw_scenes(
         collision,

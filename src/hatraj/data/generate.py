@@ -1,8 +1,9 @@
 """The RRT/RRT* trajectory dataset (paper section II-A), sharded, parallel and resumable.
 
-Per scene: sample the human and goal, a valid start (uniform in [-pi, pi]^6, resampled), the
-max-manipulability valid IK goal, plan with OMPL RRT or RRT* (chosen per scene by
-``generate.rrt_fraction``), optionally post-process, resample to ``T`` waypoints at uniform
+Per scene: sample the human and goal, a valid start (uniform in +-``scene.start_range_deg`` per
+joint, resampled), the max-manipulability valid IK goal, plan with OMPL RRT or RRT* (chosen
+per scene by ``generate.rrt_fraction``) in the joint box +-``generate.search_range_deg``
+(deg), optionally post-process, resample to ``T`` waypoints at uniform
 joint-space arc length, re-validate densely, and store. Every rejection is counted by reason.
 
 Determinism: scene ``i`` of shard ``s`` draws its numpy stream from
@@ -81,23 +82,25 @@ def draw_scene(
     start: Callable[[np.ndarray, np.random.Generator], np.ndarray | None] | None = None,
 ) -> tuple[dict[str, Any], np.ndarray | None]:
     """A human (``sample``: :func:`hatraj.data.scene.sample_human`'s dict) and a uniformly
-    drawn valid start ``q_start [6]`` rad (rejection sampling, ``scene.max_start_tries``;
+    drawn valid start ``q_start [6]`` rad (uniform in ``+-scene.start_range_deg`` within the
+    joint limits, rejection sampling, ``scene.max_start_tries``;
     None if none), or ``start(capsules, rng)``'s. With ``scene.near_start_fraction`` > 0,
     that share of the starts is drawn ``scene.near_start_distance`` (m, on the meshes) from
     one of ``scene.near_start_kinds`` (:func:`hatraj.robot.boundary.config_near`; uniform
     where none is found); at 0 no random number is drawn for it."""
     scene = sample(scene_cfg, rng)
+    box = collision.box(math.radians(scene_cfg.start_range_deg))
     if start is not None:
         return scene, start(scene["capsules"], rng)
     if scene_cfg.near_start_fraction > 0 and rng.random() < scene_cfg.near_start_fraction:
         kinds = scene_cfg.near_start_kinds
         kind = kinds[int(rng.integers(len(kinds)))]
         d = float(rng.uniform(*scene_cfg.near_start_distance))
-        q = config_near(collision, scene["capsules"], kind, d, rng)
+        q = config_near(collision, scene["capsules"], kind, d, rng, box=box)
         if q is not None and collision.is_valid(q, scene["capsules"]):
             return scene, q
     for _ in range(scene_cfg.max_start_tries):
-        q = rng.uniform(collision.lower, collision.upper)
+        q = rng.uniform(*box)
         if collision.is_valid(q, scene["capsules"]):
             return scene, q
     return scene, None
@@ -191,6 +194,7 @@ def generate_scene(
         shortcut=gen.shortcut,
         smooth_bspline=gen.smooth_bspline,
         stop_at_first=planner == "rrt",
+        box=collision.box(math.radians(gen.search_range_deg)),
     )
     if out.path is None:
         return None, f"plan_{out.reason}"

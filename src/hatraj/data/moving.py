@@ -140,7 +140,7 @@ def draw_moving_scene(
         union = caps.reshape(-1, 7)  # valid against every keyframe
         q = None
         for _ in range(cfg.max_start_tries):
-            cand = rng.uniform(collision.lower, collision.upper)
+            cand = rng.uniform(*collision.box(math.radians(cfg.start_range_deg)))
             if collision.is_valid(cand, union):
                 q = cand
                 break

@@ -117,6 +117,7 @@ def plan_path(
     smooth_bspline: bool,
     stop_at_first: bool,
     time_limit_s: float | None = None,
+    box: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> PlanOutcome:
     """Plan from ``q_start [6]`` to ``q_goal [6]`` among ``obstacles [N, 7]``; either may be
     a set ``[S, 6]`` (several starts in the start tree, an ``ob.GoalStates`` goal: the path
@@ -126,7 +127,9 @@ def plan_path(
     ``range_``: extension length (rad, Euclidean), 0 = OMPL's default; ``stop_at_first``:
     return at the first exact solution (RRT* otherwise spends its whole budget improving it);
     ``time_limit_s``: the planner loop also stops after this many seconds of the call (a
-    deadline; not reproducible, unlike the iteration budget).
+    deadline; not reproducible, unlike the iteration budget); ``box``: ``(lower [6], upper
+    [6])`` rad, the joint box searched (the joint limits by default; a smaller one keeps the
+    path inside it, as the dataset's planner does).
     Optional OMPL post-processing: ``shortcut`` (PathSimplifier.reduceVertices) and
     ``smooth_bspline``; both only accept changes their motion checks validate.
     """
@@ -144,9 +147,10 @@ def plan_path(
 
     space = ob.RealVectorStateSpace(DOF)
     bounds = ob.RealVectorBounds(DOF)
+    lo, hi = (collision.lower, collision.upper) if box is None else box
     for i in range(DOF):
-        bounds.setLow(i, float(collision.lower[i]))
-        bounds.setHigh(i, float(collision.upper[i]))
+        bounds.setLow(i, float(lo[i]))
+        bounds.setHigh(i, float(hi[i]))
     space.setBounds(bounds)
     si = ob.SpaceInformation(space)
     si.setStateValidityChecker(lambda s: bool(collision.is_valid(_to_np(s), obstacles)))

@@ -30,7 +30,7 @@ import numpy as np
 from hatraj.core.config import SceneConfig
 from hatraj.data.human_motion import GoalMotion, HumanMotion
 from hatraj.data.keypoints import KeypointError, parse_keypoints
-from hatraj.robot.ur5 import DOF, JOINT_LIMITS
+from hatraj.robot.ur5 import DOF
 
 __all__ = [
     "HumanTorso",
@@ -272,12 +272,7 @@ def scene_from_dict(d: Mapping[str, Any], where: str = "scene") -> Scene:
     if not isinstance(sid, str) or not sid:
         raise SceneError(f"{where}: 'scene_id' must be a non-empty string")
     where = f"{where} '{sid}'"
-    q = _array(d, "q_start", (DOF,), where)
-    lo, hi = JOINT_LIMITS
-    if np.any(q < lo) or np.any(q > hi):
-        raise SceneError(
-            f"{where}: 'q_start' must lie within [-pi, pi] rad per joint, got {q.tolist()}"
-        )
+    q = _array(d, "q_start", (DOF,), where)  # the joint limits: the planner's start check
     human = _human_motion(d["human_motion"], where) if "human_motion" in d else None
     goal = _goal_motion(d["goal_motion"], where) if "goal_motion" in d else None
     if "human_keypoints" in d:  # the human as a body tracker sees it (data/keypoints.py)

@@ -3,9 +3,9 @@
 For every test scene each method produces candidates ``[n, T, 6]``:
 
 - paper success: final EE within ``evaluate.position_tol`` / ``orientation_tol_deg``;
-- strict validity: paper success AND waypoint 0 == q_start AND joints within [-pi, pi] AND
-  every densely interpolated segment valid (:mod:`hatraj.robot.collision`, the project's one
-  check);
+- strict validity: paper success AND waypoint 0 == q_start AND joints within the robot's
+  limits AND every densely interpolated segment valid (:mod:`hatraj.robot.collision`, the
+  project's one check);
 - selection: the passing candidate with the highest final manipulability, for each criterion.
 
 Per-scene time covers sampling (guidance included), the checks and the selection, after

@@ -135,6 +135,11 @@ _ADDED_KEYS: dict[str, dict[str, Any]] = {
     "collision": {"fit_cuts": [0.2, 0.35, 0.5, 0.65, 0.8], "margin_slack": 0.0005},
     # linear alpha_bar weighting before 2026-12-15, the raw estimate's jerk before 2026-12-16
     "jerk": {"alpha_bar_power": 1.0, "modes": 0},
+    # the draw and search boxes were the joint limits [-pi, pi] before 2026-12-22, when the
+    # verdict's limits became the URDF's
+    "scene": {"start_range_deg": 180.0},
+    "generate": {"search_range_deg": 180.0},
+    "planner": {"goal_turns": False, "fallback_range": 0.0, "turned_goal": "off"},
 }
 
 

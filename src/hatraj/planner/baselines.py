@@ -64,7 +64,12 @@ def baseline_planner(
             line = straight_line(qs, qg, T)
             if name == "ik_line_refined":
                 cond = Condition.from_scenes([scene], ik.q[None])
-                line = refine_trajectories(line, constraint_cost(collision, cond), refine_cfg)
+                line = refine_trajectories(
+                    line,
+                    constraint_cost(collision, cond),
+                    refine_cfg,
+                    limits=(collision.lower, collision.upper),
+                )
             traj = line[0].double().numpy()
         else:
             a, b = (ik.q, scene.q_start) if gen.plan_reversed else (scene.q_start, ik.q)

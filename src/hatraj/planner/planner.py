@@ -179,7 +179,13 @@ class Planner(Stages):
         cost = constraint_cost(self.collision, cond).subset(torch.zeros(n, dtype=torch.long))
         evals: list[float] = []
         refine_trajectories(
-            q, cost, self.refine_cfg, iterations=1, stop=lambda: False, eval_s=evals
+            q,
+            cost,
+            self.refine_cfg,
+            iterations=1,
+            stop=lambda: False,
+            eval_s=evals,
+            limits=(self.collision.lower, self.collision.upper),
         )
         self._measured_refine(rank_s, len(lines), evals, n)
 
@@ -196,8 +202,15 @@ class Planner(Stages):
             r = int(self.collision.invalid_reason(q, scene.capsules)[0])
             d, pair = (-1.0 if r > 0 else 1.0), REASONS[max(r, 0)]
         if r == 0:
+            lo, hi = self.collision.lower, self.collision.upper
+            out = [
+                f"{name} = {v:.4f} rad not in [{a:.4f}, {b:.4f}]"
+                for name, v, a, b in zip(self.collision.chain.joint_names, q[0], lo, hi)
+                if not a <= v <= b
+            ]
             raise SceneError(
-                f"scene '{scene.scene_id}': 'q_start' is outside the joint limits [-pi, pi]"
+                f"scene '{scene.scene_id}': 'q_start' is outside the joint limits of "
+                f"robot.urdf ({'; '.join(out)}); give a start within them"
             )
         if r > 0 and d <= 0.0:
             raise SceneError(

@@ -6,7 +6,7 @@ collision model's cost ``C`` (:func:`hatraj.sampling.constraint_cost`, summed ov
 horizon) plus ``refine.smooth_weight`` times the sum of squared second differences and
 ``refine.jerk_weight`` times the sum of squared third differences; the start
 (and, for goal-inpainted trajectories, the goal) waypoint stays fixed and the joints stay
-within [-pi, pi]. With ``refine.modes`` K > 0 the variables are not the waypoints but the
+within the robot's limits. With ``refine.modes`` K > 0 the variables are not the waypoints but the
 coefficients of a correction made of the lowest K sine modes (zero at both ends; plus a
 linear ramp carrying the last waypoint's correction when the goal is free), so a collision
 gradient acting on a few waypoints moves a smooth stretch of the path instead of raising a
@@ -19,6 +19,7 @@ import math
 import time
 from collections.abc import Callable
 
+import numpy as np
 import torch
 
 from hatraj.core.config import RefineConfig
@@ -67,12 +68,14 @@ def refine_trajectories(
     patience: int = 0,
     min_improvement: float = 0.0,
     eval_s: list[float] | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> torch.Tensor:
     """Refined copies of ``q [B, T, 6]`` (rad): at most ``cfg.iterations`` L-BFGS iterations
     (initial step ``cfg.lr``, strong-Wolfe line search) on
     ``C(upsample(q, cfg.upsample)) + smooth_weight * second_difference_cost(q)
     + jerk_weight * third_difference_cost(q)``; waypoint 0
-    (and the last one with ``fixed_goal``) fixed, joints clamped to [-pi, pi]. The free
+    (and the last one with ``fixed_goal``) fixed, joints clamped to ``limits`` (``(lower [6],
+    upper [6])`` rad, the robot's joint limits; no clamp when None). The free
     variables are the interior waypoints (``cfg.modes`` 0, or ``>= T - 2``) or the
     coefficients of a correction in the lowest ``cfg.modes`` sine modes.
 
@@ -91,6 +94,13 @@ def refine_trajectories(
         return q.clone()
     T = q.shape[1]
     base = q.detach()
+    bounds = None
+    if limits is not None:
+        bounds = [torch.as_tensor(np.asarray(b), dtype=q.dtype, device=q.device) for b in limits]
+
+    def clamp(x: torch.Tensor) -> torch.Tensor:
+        return x if bounds is None else torch.clamp(x, *bounds)
+
     if 0 < cfg.modes < T - 2:
         basis = sine_basis(T, cfg.modes, q.device, q.dtype)  # [T-2, K]
         ramp = torch.linspace(0.0, 1.0, T, device=q.device, dtype=q.dtype)[:, None]
@@ -106,7 +116,7 @@ def refine_trajectories(
             if not fixed_goal:
                 corr = corr + ramp * end
             full = base + corr
-            return torch.cat([base[:, :1], full[:, 1:].clamp(-math.pi, math.pi)], dim=1)
+            return torch.cat([base[:, :1], clamp(full[:, 1:])], dim=1)
 
     else:
         last = T - 1 if fixed_goal else T
@@ -115,7 +125,7 @@ def refine_trajectories(
         variables = [inner_wp]
 
         def compose() -> torch.Tensor:
-            return torch.cat([head, inner_wp.clamp(-math.pi, math.pi), tail], dim=1)
+            return torch.cat([head, clamp(inner_wp), tail], dim=1)
 
     # L-BFGS with a strong-Wolfe line search: the objective never goes up, whatever the
     # scale of C's gradient (Adam's per-coordinate normalisation turns tiny gradients into

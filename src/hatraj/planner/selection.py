@@ -1,9 +1,10 @@
 """Candidate checks and the paper's max-manipulability selection, for one scene.
 
 - paper success: final EE within ``evaluate.position_tol`` / ``orientation_tol_deg``;
-- strict validity: paper success AND waypoint 0 == q_start AND joints within [-pi, pi] AND
-  the dense strict verdict (:meth:`hatraj.robot.collision.CollisionModel.trajectories_verdict`:
-  the real meshes when ``collision.exact_check``);
+- strict validity: paper success AND waypoint 0 == q_start AND joints within the robot's
+  limits AND the dense strict verdict
+  (:meth:`hatraj.robot.collision.CollisionModel.trajectories_verdict`: the real meshes when
+  ``collision.exact_check``);
 - selection: the passing candidate with the highest final manipulability; among equal
   manipulability (goal-inpainted candidates all end at the same IK goal) the smoothest
   (lowest mean squared joint jerk).
@@ -88,7 +89,7 @@ def check_and_select(
     pe, ae = final_pose_errors(chain, cands, goal_position, goal_rotation)
     paper = (pe < cfg.position_tol) & (ae < math.radians(cfg.orientation_tol_deg))
     pre = paper & np.all(cands[:, 0] == q_start, axis=-1)
-    pre &= np.all(np.abs(cands) <= math.pi, axis=(1, 2))
+    pre &= np.all((cands >= collision.lower) & (cands <= collision.upper), axis=(1, 2))
     manip = final_manipulability(chain, cands)
     jerk = joint_jerk_ms(cands, dt)
     order = selection_order(manip, jerk)

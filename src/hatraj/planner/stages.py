@@ -27,6 +27,7 @@ from hatraj.planner.selection import (
 )
 from hatraj.planner.state import WarmStart, _Call, _Job
 from hatraj.robot.escape import margin_escape
+from hatraj.robot.kinematics import joint_turns, nearest_turn
 from hatraj.sampling import constraint_cost, sample, smoothing_projection
 
 __all__ = ["Stages"]
@@ -341,14 +342,21 @@ class Stages(ResultStage):
                 setattr(job, f, getattr(sub, f))
             job.time_rejected += sub.time_rejected
 
-    @staticmethod
-    def _alternatives(job: _Job, call: _Call) -> list[np.ndarray]:
+    def _alternatives(self, job: _Job, call: _Call) -> list[np.ndarray]:
         """The IK's other distinct valid solutions of the job's goal pose, best first (at most
-        ``planner.goal_alternatives``; none without an IK result)."""
-        if job.ik is None or job.q_goal is None or call.cfg.goal_alternatives <= 0:
+        ``planner.goal_alternatives``; none without an IK result), and with
+        ``planner.turned_goal`` first or last the goal turned nearest the start (each joint
+        the shorter way round within the limits, :func:`nearest_turn`) where it differs."""
+        if job.ik is None or job.q_goal is None:
             return []
         sols = [q for q in job.ik.solutions if not np.array_equal(q, job.q_goal)]
-        return sols[: call.cfg.goal_alternatives]
+        sols = sols[: call.cfg.goal_alternatives]
+        if call.cfg.turned_goal != "off":
+            lo, hi = self.collision.lower, self.collision.upper
+            turned = nearest_turn(job.q_goal, np.asarray(job.scene.q_start, float), lo, hi)
+            if not np.array_equal(turned, job.q_goal):
+                sols = [turned, *sols] if call.cfg.turned_goal == "first" else [*sols, turned]
+        return sols
 
     def _refine_stage(
         self, jobs: list[_Job], call: _Call, clock: Clock, reserve_ms: float = 0.0
@@ -400,7 +408,7 @@ class Stages(ResultStage):
                 }
             better = refine_trajectories(
                 torch.cat(qs), cost, cfg, fixed_goal=bool(self.diffusion.inpaint_goal),
-                eval_s=evals, **anytime,
+                eval_s=evals, limits=(self.collision.lower, self.collision.upper), **anytime,
             )  # fmt: skip
             self._measured_refine(rank_s, n_all, evals, n_ref)
             start = 0
@@ -459,7 +467,11 @@ class Stages(ResultStage):
                 job.fallback_failure = job.escape_failure
                 return
             q_from = prefix[-1]
-            goals = np.stack([qg, *self._alternatives(job, call)])  # the goal set
+            goals = [qg, *self._alternatives(job, call)]  # the goal set
+            if call.cfg.goal_turns:  # and each with one joint turned a full circle
+                lo, hi = self.collision.lower, self.collision.upper
+                goals = [t for g in goals for t in (g, *joint_turns(g, lo, hi))]
+            goals = np.stack(goals)
             a, b = (goals, q_from) if gen.plan_reversed else (q_from, goals)
             res = plan_path(
                 self.collision,
@@ -468,7 +480,7 @@ class Stages(ResultStage):
                 b,
                 "rrtconnect",
                 max_iterations=self.eval_cfg.rrtconnect_iterations,
-                range_=0.0,
+                range_=call.cfg.fallback_range,
                 goal_bias=gen.goal_bias,
                 shortcut=True,
                 smooth_bspline=False,

@@ -41,16 +41,19 @@ def config_near(
     rng: np.random.Generator,
     tries: int = 200,
     iterations: int = 30,
+    box: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> np.ndarray | None:
     """A configuration ``[6]`` (rad) whose smallest mesh distance over every checked pair is
     ``distance`` (m; within the bisection's resolution, below 0.1 mm) and whose closest pair
     is of ``kind`` (:data:`BOUNDARIES`; ``tool``: the F/T sensor + plate against anything),
-    or None after ``tries`` draws."""
+    or None after ``tries`` draws. ``box``: ``(lower [6], upper [6])`` rad the draws are
+    made in (the joint limits by default)."""
     if kind not in BOUNDARIES:
         raise ValueError(f"kind must be one of {BOUNDARIES}, got {kind!r}")
     if kind == "human" and (obstacles is None or not len(obstacles)):
         raise ValueError("kind 'human' needs obstacles")
-    ex, lo_q, hi_q = collision.exact, collision.lower, collision.upper
+    ex = collision.exact
+    lo_q, hi_q = (collision.lower, collision.upper) if box is None else box
     for _ in range(tries):
         far = rng.uniform(lo_q, hi_q, (8, DOF))
         far = far[ex.verdict(far, obstacles, clearance=distance + 0.005) < 0]

@@ -84,13 +84,21 @@ class CollisionModel(Verdicts):
     def upper(self) -> np.ndarray:
         return self.chain.upper
 
+    def box(self, half_range: float) -> tuple[np.ndarray, np.ndarray]:
+        """The joint limits cut to ``[-half_range, half_range]`` (rad) per joint:
+        ``(lower [6], upper [6])``, the box a sampler draws in or searches."""
+        return np.maximum(self.lower, -half_range), np.minimum(self.upper, half_range)
+
     def _lift_floor(self, q: Array) -> Array:
         """Upper-arm mesh height above the table ``[..., 1]`` (m), interpolated from
-        :func:`lift_floor_table` (piecewise linear in q2, differentiable in torch)."""
+        :func:`lift_floor_table` (piecewise linear in q2, differentiable in torch; the height
+        is 2 pi-periodic in q2, so an angle past +-pi is wrapped onto the table's grid)."""
         m = xp(q)
         table = const(self.caps.lift_floor, q)
         G = self.caps.lift_floor.shape[0] - 1
-        u = (m.clip(q[..., _LIFT_JOINT - 1], -math.pi, math.pi) + math.pi) * (G / (2 * math.pi))
+        a = q[..., _LIFT_JOINT - 1] + math.pi
+        a = a - (2 * math.pi) * m.floor(a / (2 * math.pi))  # [0, 2 pi); exact inside it
+        u = a * (G / (2 * math.pi))
         i0 = m.clip(m.floor(u), 0, G - 1)
         w = u - i0
         i0 = i0.long() if m is not np else i0.astype(np.int64)

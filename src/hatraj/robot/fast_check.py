@@ -161,7 +161,9 @@ def _config_distances(
     for k in range(nF2):
         flr[nF1 + k] = w2[floor_p2[k], 2] - r_floor[nF1 + k]
     G = lift.shape[0] - 1
-    u = (min(max(q[1], -math.pi), math.pi) + math.pi) * (G / (2 * math.pi))
+    a = q[1] + math.pi  # the height is 2 pi-periodic in q2: wrapped onto the table's grid
+    a = a - (2 * math.pi) * math.floor(a / (2 * math.pi))
+    u = a * (G / (2 * math.pi))
     i0 = min(max(math.floor(u), 0.0), G - 1.0)
     w = u - i0
     i = int(i0)

@@ -235,7 +235,8 @@ def _converge(
     attempts: int,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """``attempts`` random restarts: ``(xi [A, 6], position error [A] m, rotation [A] rad)``."""
-    xi0 = rng.uniform(collision.lower, collision.upper, size=(attempts, DOF))
+    # the paper's restarts: drawn in [-pi, pi], where every update is normalized to
+    xi0 = rng.uniform(-math.pi, math.pi, size=(attempts, DOF))
     xi, e = dls_iterations(collision, goal_pos, goal_rot, xi0, cfg)
     return xi, np.linalg.norm(e[:, :3], axis=1), np.linalg.norm(e[:, 3:], axis=1)
 

@@ -19,8 +19,10 @@ __all__ = [
     "FK",
     "ee_jacobian",
     "forward_kinematics",
+    "joint_turns",
     "log3",
     "manipulability",
+    "nearest_turn",
     "pose_error",
     "rotation_angle",
     "translational_jacobian",
@@ -115,6 +117,36 @@ def manipulability(J: Array) -> Array:
 def wrap_to_pi(q: Array) -> Array:
     """Wrap angles to [-pi, pi)."""
     return (q + np.pi) % (2 * np.pi) - np.pi
+
+
+def joint_turns(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """The configurations ``[k, 6]`` (rad) that put the robot where ``q [6]`` does with one
+    joint turned a full circle (+-2 pi) and stay within ``lower`` / ``upper`` ``[6]``: the
+    same pose reached from the other side of that joint's range (none with limits +-pi)."""
+    q = np.asarray(q, dtype=float)
+    out = []
+    for j in range(q.shape[-1]):
+        for s in (2 * np.pi, -2 * np.pi):
+            t = q.copy()
+            t[j] += s
+            if lower[j] <= t[j] <= upper[j]:
+                out.append(t)
+    return np.stack(out) if out else np.zeros((0, q.shape[-1]))
+
+
+def nearest_turn(
+    q: np.ndarray, q_ref: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """``q [6]`` (rad) with each joint turned by a full circle (+-2 pi, or not) to the value
+    nearest ``q_ref [6]`` within ``lower`` / ``upper``: the same pose, each joint reached the
+    shorter way round from ``q_ref``."""
+    q = np.asarray(q, dtype=float)
+    out = q.copy()
+    for j in range(q.shape[-1]):
+        for t in (q[j] + 2 * np.pi, q[j] - 2 * np.pi):
+            if lower[j] <= t <= upper[j] and abs(t - q_ref[j]) < abs(out[j] - q_ref[j]):
+                out[j] = t
+    return out
 
 
 def _vee_antisym(R: Array) -> Array:

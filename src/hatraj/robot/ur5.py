@@ -1,8 +1,10 @@
 """The UR5 (with F/T sensor and contact plate) through Pinocchio: the project's one adapter.
 
 World frame = the URDF root (robot base on the table top, z = 0). The EE frame is ``tool0``
-translated by ``robot.tool_length`` along tool0's z axis. Joint limits are [-pi, pi] for all
-six joints. Pinocchio is the reference: the batched numpy/torch kinematics in
+translated by ``robot.tool_length`` along tool0's z axis. The joint limits are the URDF's
+own (``robot.urdf``: ``ur5_robot.urdf`` +-2 pi, the elbow +-pi;
+``ur5_joint_limited_robot.urdf`` +-pi on every joint), read here and asked by every stage
+through the chain. Pinocchio is the reference: the batched numpy/torch kinematics in
 :mod:`hatraj.robot.kinematics` are built from this model's joint placements and tested against it.
 """
 
@@ -19,10 +21,9 @@ import pinocchio as pin
 
 from hatraj.core.config import ConfigError, RobotConfig
 
-__all__ = ["DOF", "JOINT_LIMITS", "UR5", "KinematicChain", "ur_description_dir"]
+__all__ = ["DOF", "UR5", "KinematicChain", "ur_description_dir"]
 
 DOF = 6
-JOINT_LIMITS = (np.full(DOF, -np.pi), np.full(DOF, np.pi))
 _AXES = {"RX": 0, "RY": 1, "RZ": 2}
 
 
@@ -183,7 +184,7 @@ class UR5:
 
     @functools.cached_property
     def chain(self) -> KinematicChain:
-        """Constant arrays for :mod:`hatraj.robot.kinematics` (joint limits [-pi, pi])."""
+        """Constant arrays for :mod:`hatraj.robot.kinematics`, with the URDF's joint limits."""
         model = self.model
         A, B, C, p0, axes = [], [], [], [], []
         for i in range(1, model.njoints):
@@ -206,7 +207,13 @@ class UR5:
         ee = model.frames[self.ee_frame]
         if ee.parentJoint != model.njoints - 1:
             raise ValueError("EE frame must hang from the last joint")
-        lower, upper = JOINT_LIMITS
+        lower = np.asarray(model.lowerPositionLimit, dtype=float)
+        upper = np.asarray(model.upperPositionLimit, dtype=float)
+        if not (np.isfinite(lower).all() and np.isfinite(upper).all() and (lower < upper).all()):
+            raise ConfigError(
+                f"params.yaml: robot.urdf = {self.urdf_path.name!r} gives no finite joint limits "
+                f"(lower {lower.tolist()}, upper {upper.tolist()}): name a URDF with <limit> tags"
+            )
         return KinematicChain(
             A=np.stack(A),
             B=np.stack(B),

@@ -1,5 +1,5 @@
 """The one validity verdict of the project, as a mixin of
-:class:`hatraj.robot.collision.CollisionModel`: joints within [-pi, pi], and at least
+:class:`hatraj.robot.collision.CollisionModel`: joints within the URDF's limits, and at least
 ``collision.clearance`` metres to every obstacle capsule, between every non-adjacent robot
 link pair, and above the table top, decided on the UR5's meshes.
 

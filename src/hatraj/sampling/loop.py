@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 import torch
 
 from hatraj.core.config import GuidanceConfig
@@ -61,6 +62,7 @@ def sample_loop(
     inpaint_goal: bool = False,
     smooth_modes: int = 0,
     init: torch.Tensor | None = None,
+    limits: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> SampleResult:
     """``n`` candidates per scene of ``cond`` with ``step``: ``trajectories [S, n, T, 6]``.
 
@@ -68,13 +70,14 @@ def sample_loop(
     first timestep instead of from pure noise (SDEdit; a warm start from a previous plan).
 
     Hooks: the ends (waypoint 0 = q_start; the last = q_goal with ``inpaint_goal``) and,
-    inside the steps, the joint-limit clamp, the smoothing projection (``smooth_modes``
+    inside the steps, the clamp onto ``limits`` (``(lower [6], upper [6])`` rad; none when
+    None), the smoothing projection (``smooth_modes``
     sine modes; none when 0) and guidance by ``cost`` with ``guidance`` (none when either
     is None). ``stats["guidance_s"]`` accumulates the guidance time; ``return_chain``
     keeps each step's clean estimate ``x0_hat`` (rad)."""
     device = cond.q_start.device
     rep = cond.repeat(n)
-    space = TrajectorySpace(normalizer, rep, horizon, inpaint_goal, smooth_modes)
+    space = TrajectorySpace(normalizer, rep, horizon, inpaint_goal, smooth_modes, limits)
     z = torch.randn(rep.scenes, horizon, 6, generator=generator, device=device)
     if init is None:
         x = space.impose(z)
@@ -149,7 +152,8 @@ def sample(
     guided DDPM for a :class:`DiffusionModel`, Algorithm 2 with the student at
     ``timesteps`` (default ``distill.sample_timesteps``) for a :class:`ConsistencyModel`.
     ``precision="bf16-mixed"`` runs the network under bfloat16 autocast (its output, the
-    steps, guidance and projections stay float32). ``init``: as :func:`sample_loop`'s.
+    steps, guidance and projections stay float32). ``init``: as :func:`sample_loop`'s; the
+    clamp is onto the model's robot's joint limits.
     ``trajectories [S, n, T, 6]`` rad."""
     if isinstance(model, ConsistencyModel):
         step: SamplerStep = ConsistencyStep(
@@ -187,4 +191,5 @@ def sample(
             inpaint_goal=model.inpaint_goal,
             smooth_modes=smooth_modes,
             init=init,
+            limits=(model.chain.lower, model.chain.upper),
         )

@@ -7,8 +7,7 @@ Shapes: ``q [B, T, 6]`` rad; network space ``x [B, T, 6]``.
 
 from __future__ import annotations
 
-import math
-
+import numpy as np
 import torch
 
 from hatraj.learning.condition import Condition
@@ -21,7 +20,8 @@ __all__ = ["TrajectorySpace", "smoothing_projection"]
 class TrajectorySpace:
     """The network space of ``B = S * n`` candidates: conversion to rad, the imposed ends
     (waypoint 0 = q_start; the last = q_goal when ``inpaint_goal``) and the joint-limit
-    projection, for a repeated condition ``rep`` and horizon ``T``."""
+    projection (onto ``limits``: ``(lower [6], upper [6])`` rad, the robot's joint limits;
+    none when None), for a repeated condition ``rep`` and horizon ``T``."""
 
     def __init__(
         self,
@@ -30,8 +30,15 @@ class TrajectorySpace:
         horizon: int,
         inpaint_goal: bool,
         smooth_modes: int = 0,
+        limits: tuple[np.ndarray, np.ndarray] | None = None,
     ) -> None:
         self.normalizer, self.rep, self.inpaint_goal = normalizer, rep, inpaint_goal
+        dev, dt = rep.q_start.device, rep.q_start.dtype
+        self.limits = (
+            None
+            if limits is None
+            else tuple(torch.as_tensor(np.asarray(b), dtype=dt, device=dev) for b in limits)
+        )
         self.smooth_modes = smooth_modes
         line = straight_line(rep.q_start, rep.q_goal, horizon)
         self.ref = normalizer.encode(line, rep.q_start, rep.q_goal)  # [B, T, 6]
@@ -57,8 +64,10 @@ class TrajectorySpace:
         return self.encode(smoothing_projection(self.decode(x), self.smooth_modes))
 
     def clamp(self, x: torch.Tensor) -> torch.Tensor:
-        """Project onto the joint limits [-pi, pi] (in rad) and return network space."""
-        return self.encode(self.decode(x).clamp(-math.pi, math.pi))
+        """Project onto the joint limits (in rad) and return network space."""
+        if self.limits is None:
+            return x
+        return self.encode(torch.clamp(self.decode(x), *self.limits))
 
     def project(self, x: torch.Tensor) -> torch.Tensor:
         """Ends imposed, smoothed, then clamped to the joint limits (network space)."""
