@@ -322,10 +322,11 @@ planner:                        # the product's call (hatraj plan, Planner.plan)
                                 #   fails (0: all in one call; 1: the calls reaching it 15-24 ms
                                 #   faster, reports/levers/goal_alternatives_first.md)
   goal_turns: true              # the fallback's goal set also holds each goal with one joint
-                                #   turned a full circle within the URDF's limits (the same
-                                #   pose from the other side: a start at 3.1 rad turns on past
-                                #   pi; reports/levers/urdf_limits.md); false: the goals alone
-  turned_goal: first            # off | first | last: other_goals also aims at the goal turned
+                                #   turned a full circle within the URDF's limits, where that
+                                #   is the shorter way round from the start (the same pose: a
+                                #   start at 3.1 rad turns on past pi;
+                                #   reports/levers/urdf_limits.md); false: the goals alone
+  turned_goal: first            # none | first | last: other_goals also aims at the goal turned
                                 #   nearest the start (each joint the shorter way round)
 
 monitor:                        # online speed and separation monitoring (ISO/TS 15066) of an

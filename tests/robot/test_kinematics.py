@@ -118,3 +118,9 @@ def test_joint_turns_reach_the_same_pose_within_the_limits(robot):
     np.testing.assert_allclose(b.ee_pos, np.broadcast_to(a.ee_pos, b.ee_pos.shape), atol=1e-9)
     np.testing.assert_allclose(b.ee_rot, np.broadcast_to(a.ee_rot, b.ee_rot.shape), atol=1e-9)
     assert joint_turns(q, np.full(6, -np.pi), np.full(6, np.pi)).shape == (0, 6)
+    # toward a start: only the turns that bring their joint nearer to it
+    start = np.array([-3.0, 3.1, 0.0, 3.0, 0.5, -2.0])
+    near = joint_turns(q, lo, hi, toward=start)
+    j = np.argmax(np.abs(near - q) > 1e-12, axis=1)
+    assert sorted(j.tolist()) == [0, 1, 3, 5]  # joint 4 (0 -> +-2 pi) is farther from 0.5
+    assert np.all(np.abs(near - start)[np.arange(len(j)), j] < np.abs(q - start)[j])

@@ -266,8 +266,8 @@ class PlannerConfig:
     escape_directions: int  # random directions tried at each step (after the cost gradient)
     goal_alternatives: int  # further IK solutions aimed at (other_goals, the fallback's set)
     goal_alternatives_first: int  # of them sampled in other_goals' first network call (0: all)
-    goal_turns: bool  # the fallback's goal set also holds each goal with one joint turned 2 pi
-    turned_goal: str  # off | first | last: other_goals aims at the goal turned nearest the start
+    goal_turns: bool  # the fallback's goals also with one joint turned 2 pi, the shorter way
+    turned_goal: str  # none | first | last: other_goals aims at the goal turned nearest the start
 
     def check(self, name: str) -> None:
         _require(self.deadline_ms >= 0, f"{name}.deadline_ms", "must be >= 0 (0 = none)")
@@ -287,9 +287,9 @@ class PlannerConfig:
             "must be >= 0 (0: every alternative's batch in one network call)",
         )
         _require(
-            self.turned_goal in ("off", "first", "last"),
+            self.turned_goal in ("none", "first", "last"),
             f"{name}.turned_goal",
-            "must be 'off', 'first' or 'last' (where other_goals puts the turned goal)",
+            "must be 'none', 'first' or 'last' (where other_goals puts the turned goal)",
         )
         _require(self.first_candidates >= 1, f"{name}.first_candidates", "must be >= 1")
         _require(

@@ -476,7 +476,8 @@ class EvaluationRun:
 
 def params_baseline(name: str, collision: CollisionModel, params: Params) -> BaselinePlanner:
     """The baseline ``name`` configured as the evaluate stage runs it (``ik``, ``generate``,
-    ``evaluate.rrtconnect_iterations`` / ``seed``, ``refine`` for the control)."""
+    ``evaluate.rrtconnect_iterations`` / ``seed``, ``refine`` for the control, RRTConnect's
+    extension length ``planner.fallback_range`` as the planner's fallback has it)."""
     cfg = params.evaluate
     return baseline_planner(
         name,
@@ -486,6 +487,7 @@ def params_baseline(name: str, collision: CollisionModel, params: Params) -> Bas
         cfg.rrtconnect_iterations,
         cfg.seed,
         params.refine,
+        rrtconnect_range=params.planner.fallback_range,
     )
 
 

@@ -139,7 +139,7 @@ _ADDED_KEYS: dict[str, dict[str, Any]] = {
     # verdict's limits became the URDF's
     "scene": {"start_range_deg": 180.0},
     "generate": {"search_range_deg": 180.0},
-    "planner": {"goal_turns": False, "fallback_range": 0.0, "turned_goal": "off"},
+    "planner": {"goal_turns": False, "fallback_range": 0.0, "turned_goal": "none"},
 }
 
 

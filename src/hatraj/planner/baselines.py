@@ -4,8 +4,9 @@
 - ``ik_line_refined``: the same line through the planner's refinement
   (:func:`hatraj.planner.refinement.refine_trajectories`, same cost and budget): the control
   that no learned planner may skip;
-- ``rrtconnect``: IK + OMPL RRTConnect + shortcut (first solution);
-- ``rrtstar``: IK + OMPL RRT* with the dataset's iteration budget.
+- ``rrtconnect``: IK + OMPL RRTConnect + shortcut (first solution) in the joint limits;
+- ``rrtstar``: IK + OMPL RRT* with the dataset's iteration budget, in its joint box
+  (``generate.search_range_deg``): the dataset's planner.
 
 Each returns candidates ``[n, T, 6]`` (rad; ``n = 0`` when it finds nothing), resampled to
 T waypoints with ``generate.resample``; times include IK.
@@ -13,6 +14,7 @@ T waypoints with ``generate.resample``; times include IK.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import numpy as np
@@ -43,8 +45,10 @@ def baseline_planner(
     rrtconnect_iterations: int,
     seed: int,
     refine_cfg: RefineConfig | None = None,
+    rrtconnect_range: float = 0.0,
 ) -> BaselinePlanner:
-    """The baseline ``name`` (one of :data:`BASELINES`) as a scene -> candidates function."""
+    """The baseline ``name`` (one of :data:`BASELINES`) as a scene -> candidates function;
+    ``rrtconnect_range``: RRTConnect's extension length (rad, 0 = OMPL's default)."""
     if name not in BASELINES:
         raise ValueError(f"baseline must be one of {BASELINES}, got {name!r}")
     if name == "ik_line_refined" and refine_cfg is None:
@@ -81,11 +85,12 @@ def baseline_planner(
                 b,
                 name,
                 max_iterations=gen.rrtstar_iterations if star else rrtconnect_iterations,
-                range_=gen.rrtstar_range if star else 0.0,
+                range_=gen.rrtstar_range if star else rrtconnect_range,
                 goal_bias=gen.goal_bias,
                 shortcut=not star,
                 smooth_bspline=False,
                 stop_at_first=not star,
+                box=collision.box(math.radians(gen.search_range_deg)) if star else None,
             )
             if out.path is None:
                 return np.zeros((0, T, 6))

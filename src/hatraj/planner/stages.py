@@ -351,7 +351,7 @@ class Stages(ResultStage):
             return []
         sols = [q for q in job.ik.solutions if not np.array_equal(q, job.q_goal)]
         sols = sols[: call.cfg.goal_alternatives]
-        if call.cfg.turned_goal != "off":
+        if call.cfg.turned_goal != "none":
             lo, hi = self.collision.lower, self.collision.upper
             turned = nearest_turn(job.q_goal, np.asarray(job.scene.q_start, float), lo, hi)
             if not np.array_equal(turned, job.q_goal):
@@ -468,9 +468,9 @@ class Stages(ResultStage):
                 return
             q_from = prefix[-1]
             goals = [qg, *self._alternatives(job, call)]  # the goal set
-            if call.cfg.goal_turns:  # and each with one joint turned a full circle
+            if call.cfg.goal_turns:  # and each with one joint turned the shorter way round
                 lo, hi = self.collision.lower, self.collision.upper
-                goals = [t for g in goals for t in (g, *joint_turns(g, lo, hi))]
+                goals = [t for g in goals for t in (g, *joint_turns(g, lo, hi, q_from))]
             goals = np.stack(goals)
             a, b = (goals, q_from) if gen.plan_reversed else (q_from, goals)
             res = plan_path(

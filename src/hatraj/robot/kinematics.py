@@ -119,17 +119,26 @@ def wrap_to_pi(q: Array) -> Array:
     return (q + np.pi) % (2 * np.pi) - np.pi
 
 
-def joint_turns(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+def joint_turns(
+    q: np.ndarray,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    toward: np.ndarray | None = None,
+) -> np.ndarray:
     """The configurations ``[k, 6]`` (rad) that put the robot where ``q [6]`` does with one
     joint turned a full circle (+-2 pi) and stay within ``lower`` / ``upper`` ``[6]``: the
-    same pose reached from the other side of that joint's range (none with limits +-pi)."""
+    same pose reached from the other side of that joint's range (none with limits +-pi).
+    With ``toward [6]``: only the turns that bring that joint nearer to it (the shorter way
+    round from ``toward``)."""
     q = np.asarray(q, dtype=float)
     out = []
     for j in range(q.shape[-1]):
         for s in (2 * np.pi, -2 * np.pi):
             t = q.copy()
             t[j] += s
-            if lower[j] <= t[j] <= upper[j]:
+            if not lower[j] <= t[j] <= upper[j]:
+                continue
+            if toward is None or abs(t[j] - toward[j]) < abs(q[j] - toward[j]):
                 out.append(t)
     return np.stack(out) if out else np.zeros((0, q.shape[-1]))
 
