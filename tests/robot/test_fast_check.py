@@ -72,15 +72,20 @@ def test_compiled_distances_equal_the_numpy_distances(collision, scene_cfg, rng)
         np.testing.assert_array_equal(reason, collision.reference_reason(q, obs)[0])
 
 
-def test_compiled_hinge_sums_equal_the_hinges_of_the_distances(collision, scene_cfg, rng):
-    """``hinge_sums``: per configuration the squared hinges ``relu(m - d)^2`` of the obstacle,
-    self and table distances, summed without storing them (the correction's cost)."""
+def test_the_compiled_cost_is_the_hinges_of_the_distances(collision, scene_cfg, rng):
+    """:func:`hatraj.robot.fast_cost.cost_and_gradient` at a margin ``m``: per configuration
+    the squared hinges ``relu(m - d)^2`` of the obstacle, self and table distances of the
+    verdicts' kernel, weighted as the guidance cost (the correction's cost)."""
+    from hatraj.robot.fast_cost import cost_and_gradient
+
     q = _configurations(collision, rng)
+    w = (1.0, collision.cfg.self_weight, collision.cfg.floor_weight)
     for obs in (None, sample_human(scene_cfg, rng)["capsules"]):
         for m in (collision.cfg.clearance, 0.05):
-            env, slf, flr = collision.fast.distances(q, obs, m)
-            h = collision.fast.hinge_sums(q, obs, m)
-            for k, d in enumerate((env, slf, flr)):
-                ref = (np.clip(m - d, 0.0, None) ** 2).reshape(len(q), -1).sum(1)
-                np.testing.assert_allclose(h[:, k], ref, rtol=1e-12, atol=1e-15)
-            assert h.shape == (len(q), 3) and np.all(h >= 0)
+            ref = 0.0
+            for k, d in enumerate(collision.fast.distances(q, obs, m)):
+                ref = ref + w[k] * (np.clip(m - d, 0.0, None) ** 2).reshape(len(q), -1).sum(1)
+            c, g = cost_and_gradient(collision, q, obs, margin=m)
+            np.testing.assert_allclose(c, ref, rtol=1e-12, atol=1e-15)
+            assert g.shape == (len(q), 6) and (c > 0).any()
+            assert np.all(g[c == 0] == 0)

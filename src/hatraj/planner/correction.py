@@ -7,11 +7,11 @@ of the human, the table or the robot itself at a handful of waypoints:
 
     C(q) = sum over pairs relu(m - d)^2      (m = ``correction.margin``)
 
-of the compiled capsule distances (:meth:`hatraj.robot.fast_check.FastCheck.distances`,
-``self`` and ``floor`` terms weighted as ``collision.self_weight`` / ``floor_weight``), only
-at the waypoints whose capsule lower bound is below ``m``, the gradient by forward
-differences in joint space (7 compiled evaluations per active waypoint, no autograd), each
-step normalised per waypoint so that its largest joint move is ``correction.step_rad``, then
+of the compiled capsule distances (the guidance cost's kernel,
+:func:`hatraj.robot.fast_cost.cost_and_gradient`, at the margin ``m``: ``self`` and ``floor``
+terms weighted as ``collision.self_weight`` / ``floor_weight``), only at the waypoints whose
+capsule lower bound is below ``m``, with its analytic gradient (no autograd), each step
+normalised per waypoint so that its largest joint move is ``correction.step_rad``, then
 spread ``correction.spread`` times onto the neighbouring waypoints by a (1, 2, 1) / 4 filter
 (a waypoint pushed alone leaves a dent whose interpolated segments still graze). The first
 and last waypoints (the start and the IK goal) never move. The corrected copies join the
@@ -28,10 +28,9 @@ import numpy as np
 
 from hatraj.core.config import CorrectionConfig
 from hatraj.robot.collision import CollisionModel
+from hatraj.robot.fast_cost import cost_and_gradient
 
 __all__ = ["correct_candidates", "hinge_cost", "least_colliding"]
-
-_FD_STEP = 1e-4  # rad: the forward-difference step of the gradient
 
 
 def hinge_cost(
@@ -39,9 +38,7 @@ def hinge_cost(
 ) -> np.ndarray:
     """``C(q) [M]`` (m^2) of ``q [M, 6]``: the squared hinges ``relu(margin - d)^2`` of the
     compiled capsule distances to ``obstacles [N, 7]``, the robot itself and the table."""
-    h = collision.fast.hinge_sums(q, obstacles, margin)
-    cfg = collision.cfg
-    return h[:, 0] + cfg.self_weight * h[:, 1] + cfg.floor_weight * h[:, 2]
+    return cost_and_gradient(collision, q, obstacles, margin=margin)[0]
 
 
 def least_colliding(
@@ -71,7 +68,6 @@ def correct_candidates(
     if q.ndim != 3 or q.shape[-1] != 6:
         raise ValueError(f"q must be [batch, horizon, 6], got {list(q.shape)}")
     B, T, _ = q.shape
-    eye = _FD_STEP * np.eye(6)[:, None, :]
     for _ in range(cfg.steps):
         if stop is not None and stop():
             break
@@ -82,11 +78,8 @@ def correct_candidates(
         if not active.any():
             break
         rows = np.nonzero(active.reshape(-1))[0]
-        x = flat[rows]
-        probe = np.concatenate([x[None], x[None] + eye]).reshape(-1, 6)
-        c = hinge_cost(collision, probe, obstacles, cfg.margin).reshape(7, len(rows))
         grad = np.zeros((B * T, 6))
-        grad[rows] = (c[1:] - c[0]).T / _FD_STEP
+        grad[rows] = cost_and_gradient(collision, flat[rows], obstacles, margin=cfg.margin)[1]
         grad = grad.reshape(B, T, 6)
         peak = np.abs(grad).max(axis=2, keepdims=True)  # per waypoint
         step = np.divide(grad, peak, out=np.zeros_like(grad), where=peak > 0)

@@ -250,131 +250,25 @@ class CollisionModel(Verdicts):
         """Constraint cost ``C(q) [...]`` per configuration (m^2): squared hinge
         ``relu(margin - d)^2`` summed over environment pairs, plus ``self_weight`` times the
         self-collision sum and ``floor_weight`` times the table sum, ``margin`` =
-        ``collision.cost_margin``. Sum over the horizon for a trajectory cost."""
-        m = xp(q)
-        if m is not np and q.requires_grad and m.is_grad_enabled():
-            return self._cost_active(q, obstacles, mask)
-        d = self.distances(q, obstacles, mask)
-        mg = self.cfg.cost_margin
+        ``collision.cost_margin``. Sum over the horizon for a trajectory cost.
 
-        def hinge(x: Array) -> Array:
-            h = m.clip(mg - x, 0.0, None)
-            return (h * h).sum(-1)
+        One implementation, compiled (:mod:`hatraj.robot.fast_cost`, the distances of the
+        verdicts' kernels): a torch ``q`` gets its value in its dtype and device and, where
+        it needs one, the analytic gradient (:class:`~hatraj.robot.fast_cost.CompiledCost`)."""
+        from hatraj.robot.fast_cost import CompiledCost, cost_and_gradient
 
-        total = self.cfg.self_weight * hinge(d.self) + self.cfg.floor_weight * hinge(d.floor)
-        if d.env.shape[-1] > 0:
-            total = total + hinge(d.env.reshape(*d.env.shape[:-2], -1))
-        return total
+        if q.shape[-1] != DOF:
+            raise ValueError(f"q must be [..., {DOF}], got {tuple(q.shape)}")
+        if obstacles is not None and obstacles.shape[-1] != 7:
+            raise ValueError(f"obstacles must be [..., N, 7], got {tuple(obstacles.shape)}")
+        if xp(q) is np:
+            obs = None if obstacles is None else np.asarray(obstacles, float)
+            return cost_and_gradient(self, q, obs, mask)[0]
+        return CompiledCost.apply(q, self, obstacles, mask)
 
     @functools.cached_property
-    def _cost_blocks(self) -> tuple[list, list]:
-        """Per broad-phase link pair ``(k, i [P_k], j [P_k], r_i + r_j [P_k])`` of its
-        capsule pairs, and per link ``(l, capsules [C_l])`` (the cost's dense blocks)."""
-        c = self.caps
-        pairs = []
-        for k in range(len(c.coarse_pairs)):
-            sel = np.nonzero(c.self_pair_link_pair == k)[0]
-            if len(sel):
-                pairs.append((k, self._sp_i[sel], self._sp_j[sel], self._r_self[sel]))
-        links = [(lk, np.nonzero(c.link == lk)[0]) for lk in range(len(c.link_names))]
-        return pairs, links
+    def _cost_static(self) -> tuple:
+        """The compiled cost's fixed arguments (:func:`hatraj.robot.fast_cost.cost_static`)."""
+        from hatraj.robot.fast_cost import cost_static
 
-    def _cost_active(self, q, obstacles=None, mask=None):
-        """:meth:`cost` for a torch ``q`` that needs a gradient: the same value and gradient
-        (up to float rounding), measured in dense blocks where the broad phase is close.
-
-        A pair whose link capsules are at least ``collision.cost_margin`` apart adds
-        nothing to the cost nor to its gradient (its distance is at least that); for each
-        link pair (self) or link-obstacle pair (environment) the configurations where they
-        are closer are gathered once, and their capsule pairs measured as one block, each
-        the larger of its capsule and link distances (as :meth:`distances` reports)."""
-        import torch
-
-        c, mg = self.caps, self.cfg.cost_margin
-        pairs, links = self._cost_blocks
-        lead = tuple(q.shape[:-1])
-        qf = q.reshape(-1, DOF)
-        fk = forward_kinematics(self.chain, qf)
-        R, o = fk.joint_rot, fk.joint_pos  # [n, 7, 3, 3], [n, 7, 3]
-
-        def world(joints: np.ndarray, local: np.ndarray) -> Array:  # -> [n, K, 3]
-            j = torch.as_tensor(joints, device=q.device)
-            Rj, oj = R.index_select(1, j), o.index_select(1, j)
-            return torch.einsum("nkab,kb->nka", Rj, const(local, q)) + oj
-
-        p1, p2 = world(c.joint, c.p1), world(c.joint, c.p2)  # [n, C, 3]
-        cp1, cp2 = world(c.coarse_joint, c.coarse_p1), world(c.coarse_joint, c.coarse_p2)
-        r, cr = const(c.radius, q), const(c.coarse_radius, q)
-        total = q.new_zeros(qf.shape[0])
-
-        def hinge(d: Array) -> Array:
-            h = (mg - d).clamp_min(0.0)
-            return h * h
-
-        # self-collision: per link pair, the close configurations, all its capsule pairs
-        ci, cj = c.coarse_pairs[:, 0], c.coarse_pairs[:, 1]
-        with torch.no_grad():
-            d_cs = capsule_distance(
-                cp1[:, ci], cp2[:, ci], cr[ci], cp1[:, cj], cp2[:, cj], cr[cj]
-            )  # [n, Q]
-        for k, i, j, rij in pairs:
-            rows = torch.nonzero(d_cs[:, k] < mg)[:, 0]
-            if not len(rows):
-                continue
-            a, b = int(ci[k]), int(cj[k])
-            coarse = capsule_distance(
-                cp1[rows, a], cp2[rows, a], cr[a], cp1[rows, b], cp2[rows, b], cr[b]
-            )  # [m]
-            ti, tj = torch.as_tensor(i, device=q.device), torch.as_tensor(j, device=q.device)
-            P1, P2 = p1.index_select(0, rows), p2.index_select(0, rows)
-            fine = capsule_distance(
-                P1.index_select(1, ti),
-                P2.index_select(1, ti),
-                0.0,
-                P1.index_select(1, tj),
-                P2.index_select(1, tj),
-                const(rij, q),
-            )  # [m, P_k]
-            h = hinge(torch.maximum(fine, coarse[:, None])).sum(-1)
-            total = total.index_add(0, rows, self.cfg.self_weight * h)
-        # table top: every term (cheap)
-        z = torch.cat([p1[:, self._floor_p1, 2], p2[:, self._floor_p2, 2]], -1)
-        d_floor = torch.cat([z - const(self._r_floor, q), self._lift_floor(qf)], -1)
-        total = total + self.cfg.floor_weight * hinge(d_floor).sum(-1)
-        # environment: per (configuration, link, obstacle) close pair, the link's capsules
-        if obstacles is not None and obstacles.shape[-2] > 0:
-            N = obstacles.shape[-2]
-            ob = torch.broadcast_to(obstacles, (*lead, N, 7)).reshape(-1, N, 7)
-            with torch.no_grad():
-                d_ce = capsule_distance(
-                    cp1[:, :, None],
-                    cp2[:, :, None],
-                    cr[:, None],
-                    ob[:, None, :, 0:3],
-                    ob[:, None, :, 3:6],
-                    ob[:, None, :, 6],
-                )  # [n, L, N]
-                near = d_ce < mg
-                if mask is not None:
-                    mk = torch.broadcast_to(mask, (*lead, N)).reshape(-1, N)
-                    near = near & mk[:, None, :]
-            for lk, caps_l in links:
-                rows, obs_i = torch.nonzero(near[:, lk], as_tuple=True)
-                if not len(rows):
-                    continue
-                o_ = ob[rows, obs_i]  # [m, 7]
-                coarse = capsule_distance(
-                    cp1[rows, lk], cp2[rows, lk], cr[lk], o_[:, 0:3], o_[:, 3:6], o_[:, 6]
-                )  # [m]
-                tl = torch.as_tensor(caps_l, device=q.device)
-                fine = capsule_distance(
-                    p1[rows][:, tl],
-                    p2[rows][:, tl],
-                    r[tl],
-                    o_[:, None, 0:3],
-                    o_[:, None, 3:6],
-                    o_[:, None, 6],
-                )  # [m, C_l]
-                h = hinge(torch.maximum(fine, coarse[:, None])).sum(-1)
-                total = total.index_add(0, rows, h)
-        return total.reshape(lead)
+        return cost_static(self)

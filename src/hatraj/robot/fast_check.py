@@ -257,50 +257,14 @@ def _distances(
         )  # fmt: skip
 
 
-@njit(cache=True)
-def _hinge_sums(
-    qs, lower, upper, A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2,
-    cradius, cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor,
-    lift, obstacles, margin, n_floor, out,
-) -> None:  # fmt: skip
-    """Per configuration of ``qs [M, 6]`` the sums of ``relu(margin - d)^2`` over the
-    :func:`_config_distances` (threshold ``margin``) to the obstacles, the robot itself and
-    the table into ``out [M, 3]`` (the distances never stored: one row of scratch)."""
-    buf = _buffers(p1.shape[0], cp1.shape[0], obstacles.shape[0], cpairs.shape[0])
-    env = np.empty((p1.shape[0], obstacles.shape[0]))
-    slf = np.empty(sp_i.shape[0])
-    flr = np.empty(n_floor)
-    for m in range(qs.shape[0]):
-        _config_distances(
-            qs[m], A, B, C, p0, joint, p1, p2, radius, link, cjoint, cp1, cp2, cradius,
-            cpairs, sp_i, sp_j, sp_lp, r_self, floor_p1, floor_p2, r_floor, lift, obstacles,
-            margin, *buf, env, slf, flr,
-        )  # fmt: skip
-        e = 0.0
-        for i in range(env.shape[0]):
-            for j in range(env.shape[1]):
-                x = margin - env[i, j]
-                if x > 0.0:
-                    e += x * x
-        a = 0.0
-        for i in range(slf.shape[0]):
-            x = margin - slf[i]
-            if x > 0.0:
-                a += x * x
-        f = 0.0
-        for i in range(flr.shape[0]):
-            x = margin - flr[i]
-            if x > 0.0:
-                f += x * x
-        out[m, 0], out[m, 1], out[m, 2] = e, a, f
-
-
 def _f64(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=np.float64)
+    """``a`` as a writable C-contiguous float64 array, copied only where it is not (a
+    read-only view would compile the kernels again, seconds inside a user's call)."""
+    return np.require(a, dtype=np.float64, requirements=("C", "W"))
 
 
 def _i64(a) -> np.ndarray:
-    return np.ascontiguousarray(a, dtype=np.int64)
+    return np.require(a, dtype=np.int64, requirements=("C", "W"))
 
 
 class FastCheck:
@@ -368,16 +332,6 @@ class FastCheck:
         clearance)`` (the numpy :meth:`CollisionModel.distances` with that threshold)."""
         reason, _, low = self._run(q, obstacles, False, max(float(fine_below), self.clearance))
         return reason, low
-
-    def hinge_sums(self, q: np.ndarray, obstacles: np.ndarray | None, margin: float):
-        """``[M, 3]``: per configuration of ``q [M, 6]`` the sums of ``relu(margin - d)^2``
-        (m^2) over its :meth:`distances` (threshold ``margin``) to ``obstacles [N, 7]``, the
-        robot itself and the table, compiled without storing the distances."""
-        qs = _f64(q).reshape(-1, 6)
-        obs = self._no_obstacles if obstacles is None else _f64(obstacles).reshape(-1, 7)
-        out = np.empty((len(qs), 3))
-        _hinge_sums(qs, *self._static, obs, float(margin), self._n_floor, out)
-        return out
 
     def distances(self, q: np.ndarray, obstacles: np.ndarray | None, threshold: float):
         """``(env [M, C, N], self [M, P], floor [M, F])`` of ``q [M, 6]`` against one

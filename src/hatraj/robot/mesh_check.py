@@ -14,7 +14,7 @@ Where it is used: every verdict (:meth:`MeshChecker.verdict` re-decides each cap
 failure of :meth:`hatraj.robot.collision.CollisionModel.invalid_reason`: IK filtering,
 OMPL's states and motions, start sampling, the strict path checks), and the distances
 reported (:meth:`MeshChecker.check`: the start check, clearances, failure messages). The
-guidance cost uses the capsules alone (differentiable).
+guidance cost uses the capsules alone (:mod:`hatraj.robot.fast_cost`).
 """
 
 from __future__ import annotations
