@@ -157,7 +157,10 @@ class Planner(Stages):
         far = np.array([[3.0, 3.0, 0.0, 3.0, 3.0, 0.5, 0.1]])
         scene = Scene("warm-up", up, fk.ee_pos, fk.ee_rot, far, ["far"])
         sampler = "consistency" if self.consistency is not None else "diffusion"
-        self.plan(scene, n_candidates=2, sampler=sampler, deadline_ms=0.0, fallback="none")
+        # at the first batch's size: a first network call at a new batch shape pays for its
+        # kernels' set-up (tens of ms, seconds on a loaded CPU) inside the user's call
+        n_first = max(self.planner_cfg.first_candidates, 1)
+        self.plan(scene, n_candidates=n_first, sampler=sampler, deadline_ms=0.0, fallback="none")
         # the steps a free scene never reaches: the correction's compiled hinge and one
         # refinement iteration (their first use cost a call up to 2 s past its deadline)
         from hatraj.learning.condition import Condition
