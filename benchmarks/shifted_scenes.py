@@ -109,7 +109,9 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=0, help="torch threads (0: torch's default)")
     ap.add_argument("--busy", action="store_true", help="spin one core in a second process")
     ap.add_argument("-S", dest="set", action="append", default=[], help="section.key=value")
-    ap.add_argument("--out", default="reports/shifted_scenes")
+    ap.add_argument(
+        "--out", default=None, help="report path without suffix (reports/shifted_scenes_SEED)"
+    )
     args = ap.parse_args()
     if args.threads:
         torch.set_num_threads(args.threads)
@@ -167,7 +169,7 @@ def main() -> None:
         + (" --busy" if args.busy else "")
         + "".join(f" -S {x}" for x in args.set)
     )
-    out = Path(args.out)
+    out = Path(args.out or f"reports/shifted_scenes_{args.seed}{'_busy' if args.busy else ''}")
     write_json_atomic(
         {"command": cmd, "machine": machine, "families": results, "per_scene": per_scene},
         out.with_suffix(".json"),
