@@ -343,3 +343,26 @@ def test_the_smallest_distance_of_a_path_is_the_exhaustive_minimum_of_its_mesh_d
                 assert got == pytest.approx(want, abs=1e-12)
             else:
                 assert got >= below
+
+
+def test_a_start_s_remembered_verdict_is_its_own_obstacle_set_s(collision, rng):
+    """A start the capsules do not clear is asked on the meshes once per start and obstacle
+    set: paths out of it keep every-configuration verdicts as the obstacle set changes
+    under the same start (clear on the meshes, inside the margin, clear again)."""
+    up = np.array([0.0, -np.pi / 2, 0.0, -np.pi / 2, 0.0, 0.0])
+    tol = collision.cfg.clearance
+    near = _obstacle_at_distance(collision, up, 1.02 * tol)  # capsules fail, meshes clear
+    inside = _obstacle_at_distance(collision, up, 0.5 * tol)
+    assert collision.fast.reasons(up[None], near)[0][0] > 0
+    assert collision.exact.verdict(up[None], near)[0] < 0
+    back, swing = up.copy(), up.copy()
+    back[1] -= 0.3  # toward the obstacle first
+    swing[0] += 0.6
+    paths = np.stack([np.linspace(up, back, 16), np.linspace(up, swing, 16)])
+    for obs in (near, inside, near, inside):
+        for first in (True, False):
+            got = collision.trajectories_verdict(paths, obs, first=first)
+            want = [_verdict_all_at_once(collision, p, obs) for p in paths]
+            assert (got >= 0).tolist() == [w >= 0 for w in want]
+            if first:
+                assert got.tolist() == want

@@ -245,7 +245,7 @@ class Verdicts:
             # a start the capsules do not clear but the meshes do: no margin run to accept,
             # so the closest-first search decides (the start itself counts as clear)
             start_clear = capsule_reason[0] < 0 or (
-                capsule_reason[0] > 0 and self.exact.verdict(dense[:1], obs)[0] < 0
+                capsule_reason[0] > 0 and self._start_verdict(dense[0], obs) < 0
             )
             capsule_reason[0] = -1 if start_clear else capsule_reason[0]
             if capsule_reason[0] < 0:
@@ -274,15 +274,19 @@ class Verdicts:
         else:
             capsule_reason, _ = self.fast.reasons(dense, obs)
         slack = self.cfg.margin_slack
-        left = False  # has the path left the clearance margin yet?
+        # has the path left the clearance margin yet? A start the meshes clear has no margin
+        # run (it ends before its first configuration): asked as the cheap verdict, once
+        # per start and obstacle set, not measured as the run's distances
+        left = bool(capsule_reason[0] > 0) and self._start_verdict(dense[0], obs) < 0
         first_reason = -1  # reason of configuration 0 while the path has not left it
         prev = -math.inf  # mesh distance of the margin run's last configuration so far
         for c in range(0, len(dense), _VERDICT_CHUNK):
             chunk = dense[c : c + _VERDICT_CHUNK]
             cr = capsule_reason[c : c + _VERDICT_CHUNK]
             reason = np.where(cr == 0, 0, -1)
-            if left:  # only the verdicts matter now
-                bad = self._first_mesh_failure(chunk, cr, obs, ordered=False)
+            if left:  # only the verdicts matter now (the start's is known)
+                skip = 1 if c == 0 else 0
+                bad = self._first_mesh_failure(chunk[skip:], cr[skip:], obs, ordered=c == 0)
                 if bad >= 0:
                     return bad
                 continue
@@ -322,6 +326,17 @@ class Verdicts:
             if bad >= 0:
                 return bad
         return -1 if left else first_reason
+
+    def _start_verdict(self, q: np.ndarray, obs: np.ndarray | None) -> int:
+        """The mesh verdict of one configuration ``q [6]`` among ``obs [N, 7]`` (a path's
+        start), remembered for the last start and obstacle set asked: every candidate of a
+        call starts there."""
+        key = (q.tobytes(), None if obs is None else obs.tobytes(), self.cfg.clearance)
+        memo = getattr(self, "_start_memo", None)
+        if memo is None or memo[0] != key:
+            memo = (key, int(self.exact.verdict(q[None], obs)[0]))
+            self._start_memo = memo
+        return memo[1]
 
     def _first_mesh_failure(
         self,
