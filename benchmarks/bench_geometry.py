@@ -121,7 +121,7 @@ def tool_cover_report(cm: CollisionModel, params, n_humans: int, per_human: int)
 
 def mesh_obstacles(obs: np.ndarray):
     """coal capsules of obstacle features ``[N, 7]`` (the exact check's own)."""
-    from hatraj.robot.mesh_check import _obstacle_geoms
+    from hatraj.robot.mesh_geometry import _obstacle_geoms
 
     return _obstacle_geoms(obs)
 
