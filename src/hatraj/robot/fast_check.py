@@ -23,8 +23,9 @@ __all__ = ["FastCheck"]
 
 
 @njit(cache=True, inline="always")
-def _segment_distance(p1, q1, p2, q2) -> float:
-    """Scalar port of :func:`hatraj.robot.geometry.segment_distance` (same clamps)."""
+def _closest(p1, q1, p2, q2):
+    """The closest-point parameters ``(s, t)`` of the segments ``p1 q1`` and ``p2 q2`` (the
+    clamps of :func:`hatraj.robot.geometry.segment_distance`)."""
     d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
     d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
     rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
@@ -55,9 +56,16 @@ def _segment_distance(p1, q1, p2, q2) -> float:
         t = 0.0
     if a_ok and not e_ok:
         s = min(max(-c / a_s, 0.0), 1.0)
-    dx = (p1[0] + d1x * s) - (p2[0] + d2x * t)
-    dy = (p1[1] + d1y * s) - (p2[1] + d2y * t)
-    dz = (p1[2] + d1z * s) - (p2[2] + d2z * t)
+    return s, t
+
+
+@njit(cache=True, inline="always")
+def _segment_distance(p1, q1, p2, q2) -> float:
+    """Scalar port of :func:`hatraj.robot.geometry.segment_distance` (same clamps)."""
+    s, t = _closest(p1, q1, p2, q2)
+    dx = (p1[0] + (q1[0] - p1[0]) * s) - (p2[0] + (q2[0] - p2[0]) * t)
+    dy = (p1[1] + (q1[1] - p1[1]) * s) - (p2[1] + (q2[1] - p2[1]) * t)
+    dz = (p1[2] + (q1[2] - p1[2]) * s) - (p2[2] + (q2[2] - p2[2]) * t)
     return math.sqrt(max(dx * dx + dy * dy + dz * dz, 1e-18))
 
 

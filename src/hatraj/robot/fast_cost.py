@@ -22,46 +22,9 @@ import numpy as np
 import torch
 from numba import njit
 
-from hatraj.robot.fast_check import _f64, _frames, _place
+from hatraj.robot.fast_check import _closest, _f64, _frames, _place
 
 __all__ = ["CompiledCost", "cost_and_gradient", "cost_static"]
-
-
-@njit(cache=True, inline="always")
-def _closest(p1, q1, p2, q2):
-    """The segments' closest-point parameters ``(s, t)`` (the clamps of
-    :func:`hatraj.robot.fast_check._segment_distance`)."""
-    d1x, d1y, d1z = q1[0] - p1[0], q1[1] - p1[1], q1[2] - p1[2]
-    d2x, d2y, d2z = q2[0] - p2[0], q2[1] - p2[1], q2[2] - p2[2]
-    rx, ry, rz = p1[0] - p2[0], p1[1] - p2[1], p1[2] - p2[2]
-    a = d1x * d1x + d1y * d1y + d1z * d1z
-    e = d2x * d2x + d2y * d2y + d2z * d2z
-    b = d1x * d2x + d1y * d2y + d1z * d2z
-    c = d1x * rx + d1y * ry + d1z * rz
-    f = d2x * rx + d2y * ry + d2z * rz
-    eps = 1e-12
-    a_ok, e_ok = a > eps, e > eps
-    a_s = a if a_ok else 1.0
-    e_s = e if e_ok else 1.0
-    denom = a * e - b * b
-    den_ok = denom > 1e-9 * a_s * e_s
-    s = min(max((b * f - c * e) / denom, 0.0), 1.0) if den_ok else 0.0
-    t = (b * s + f) / e_s
-    if t < 0.0:
-        s = min(max(-c / a_s, 0.0), 1.0)
-    elif t > 1.0:
-        s = min(max((b - c) / a_s, 0.0), 1.0)
-    t = min(max(t, 0.0), 1.0)
-    if not a_ok:
-        s = 0.0
-    if e_ok:
-        if not a_ok:
-            t = min(max(f / e_s, 0.0), 1.0)
-    else:
-        t = 0.0
-    if a_ok and not e_ok:
-        s = min(max(-c / a_s, 0.0), 1.0)
-    return s, t
 
 
 @njit(cache=True, inline="always")
