@@ -265,14 +265,19 @@ def _distances(
         )  # fmt: skip
 
 
+def _owned(a, dtype) -> np.ndarray:
+    """``a`` as a writable C-contiguous array of ``dtype``, copied only where it is not: the
+    kernels are compiled once, for these types (a read-only or strided view would compile
+    another specialisation, seconds inside a user's call)."""
+    return np.require(a, dtype=dtype, requirements=("C", "W"))
+
+
 def _f64(a) -> np.ndarray:
-    """``a`` as a writable C-contiguous float64 array, copied only where it is not (a
-    read-only view would compile the kernels again, seconds inside a user's call)."""
-    return np.require(a, dtype=np.float64, requirements=("C", "W"))
+    return _owned(a, np.float64)
 
 
 def _i64(a) -> np.ndarray:
-    return np.require(a, dtype=np.int64, requirements=("C", "W"))
+    return _owned(a, np.int64)
 
 
 class FastCheck:

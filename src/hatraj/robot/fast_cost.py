@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from numba import njit
 
-from hatraj.robot.fast_check import _closest, _f64, _frames, _place
+from hatraj.robot.fast_check import _closest, _f64, _frames, _owned, _place
 
 __all__ = ["CompiledCost", "cost_and_gradient", "cost_static"]
 
@@ -86,7 +86,7 @@ def _cost_grad(
     F, Mo = np.empty((7, 3)), np.empty((7, 3))
     u, uc = np.empty(3), np.empty(3)
     cu_env = np.empty((nL, nO, 3))
-    cst_env = np.empty((nL, nO, 2))
+    s_env = np.empty((nL, nO))  # the link segment's closest-point parameter
     cu_self = np.empty((cpairs.shape[0], 3))
     cst_self = np.empty((cpairs.shape[0], 2))
     wgt = np.empty(2)
@@ -112,7 +112,7 @@ def _cost_grad(
                 d, s, t = _separation(c1[li], c2[li], ob[n, 0:3], ob[n, 3:6], uc)
                 coarse_env[li, n] = d - cradius[li] - ob[n, 6]
                 cu_env[li, n] = uc
-                cst_env[li, n, 0], cst_env[li, n, 1] = s, t
+                s_env[li, n] = s
         for ci in range(nC):
             li = link[ci]
             for n in range(nO):
@@ -130,7 +130,7 @@ def _cost_grad(
                     wgt[1] = s
                     _push_segment(F, Mo, joint[ci], w1[ci], w2[ci], wgt, u)
                 else:
-                    wgt[1] = cst_env[li, n, 0]
+                    wgt[1] = s_env[li, n]
                     _push_segment(F, Mo, cjoint[li], c1[li], c2[li], wgt, cu_env[li, n])
         # self: the coarse link pairs, then their capsule pairs where close
         for k in range(cpairs.shape[0]):
@@ -216,13 +216,6 @@ def cost_static(collision) -> tuple:
     return (*st[2:6], _f64(collision.chain.axis), *st[6:])
 
 
-def _owned(a: np.ndarray, dtype) -> np.ndarray:
-    """``a`` as a writable C-contiguous array of ``dtype`` (copied only where it is not):
-    the kernel is compiled once, for these types (a read-only or strided view would compile
-    another specialisation, seconds inside a user's call)."""
-    return np.require(a, dtype=dtype, requirements=("C", "W"))
-
-
 def cost_and_gradient(
     collision,
     q: np.ndarray,
@@ -236,7 +229,7 @@ def cost_and_gradient(
     ``collision.cost_margin``."""
     q = np.asarray(q, dtype=np.float64)
     lead = q.shape[:-1]
-    qs = _owned(q.reshape(-1, 6), np.float64)
+    qs = _f64(q.reshape(-1, 6))
     M = len(qs)
     if obstacles is None or np.shape(obstacles)[-2] == 0:
         obs = np.zeros((1, 0, 7))
@@ -254,7 +247,7 @@ def cost_and_gradient(
             K = max(obs.shape[0], mk.shape[0])
             obs = np.broadcast_to(obs, (K, N, 7))
             mk = np.broadcast_to(mk, (K, N))
-        obs, mk = _owned(obs, np.float64), _owned(mk, np.bool_)
+        obs, mk = _f64(obs), _owned(mk, np.bool_)
     cfg = collision.cfg
     cost = np.empty(M)
     grad = np.empty((M, 6))
