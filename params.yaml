@@ -364,6 +364,11 @@ monitor:                        # online speed and separation monitoring (ISO/TS
   human_acceleration: true      # the braking envelope predicts a tracked person speeding up
                                 #   toward the robot (up to execution.human_speed); false: at
                                 #   the tracked speed
+  stopping: limits              # T_s of S_p: limits: the time the override needs to fall to 0
+                                #   from its value now within the joint limits at the path
+                                #   state (ISO/TS 15066's robot stopping time, state-dependent:
+                                #   tens of ms while crawling), at most execution.stopping_time
+                                #   | fixed: execution.stopping_time at every speed
 
 moving:                         # moving humans (hatraj scenes --moving, the follow stage)
   rest_shoulder_flexion_deg: [0.0, 10.0]    # the arm's rest posture before the reach
@@ -410,6 +415,19 @@ follow:                         # closed-loop replanning (Planner.replan, hatraj
   brake_s: [0.2, 0.4, 0.8]      # s: stop along the executing path when nothing valid is found
   keep_tolerance_m: 0.01        # the previous plan is kept while it ends this close to the goal
   keep_tolerance_deg: 2.0
+  goal_choice: nearest          # a replan's IK goal where no previous plan sets its branch:
+                                #   nearest: the valid solution nearest the robot (max joint
+                                #   difference; the shortest motion) | manipulability: the most
+                                #   manipulable (the paper's choice, as Planner.plan makes)
+  anticipation: minimum_jerk    # none | minimum_jerk: while the hand reaches, aim at the end of
+                                #   the minimum-jerk reach fitted to the goal's history (Flash &
+                                #   Hogan 1985; hatraj.planner.anticipation), not the goal now
+  anticipation_window_s: 1.0    # s of the goal's history fitted
+  anticipation_rate_hz: 30.0    # read at this rate (a body tracker's frame rate)
+  anticipation_min_phase: 0.3   # trusted from this phase (t - t0) / D of the fitted reach on
+  anticipation_residual_m: 0.01 # and while the fit's RMS residual is at most this (m)
+  anticipation_min_speed: 0.05  # m/s: a goal slower than this over the window: the goal now
+  anticipation_duration_s: [0.2, 3.0]  # s: reach durations fitted
   settle_s: 20.0                # s simulated after the human's last keyframe (the time budget;
                                 #   motions toward a hand under the SSM bound last 5-16 s)
   n_scenes: 50                  # moving test scenes of the follow stage

@@ -67,7 +67,8 @@ def _row(run: dict, scene, ex) -> dict:
         # over T_r + T_s, C, Z) beyond the separation (a robot at rest there would be inside
         # too), and whether the monitor was braking (override falling, or a stop commanded)
         if "v_human" in m:
-            own = np.asarray(m["v_human"]) * (ex.reaction_time + ex.stopping_time)
+            ts = np.asarray(m.get("stopping_time", [ex.stopping_time] * len(gap)))
+            own = np.asarray(m["v_human"]) * (ex.reaction_time + ts)
             own += ex.intrusion + ex.uncertainty
             below = (gap < 0) & moving
             braking = (np.asarray(m["override_rate"]) < 0) | np.asarray(m["stop"], bool)

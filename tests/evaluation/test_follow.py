@@ -32,9 +32,15 @@ def _scene(collision, caps_t, caps, sid="into-path"):
 
 @pytest.mark.slow
 def test_the_hand_moving_into_the_path_hits_plan_once_not_replanning(planner, collision):
+    import dataclasses
+
+    # the scenario is built on the most manipulable goal's path (on the nearest goal's the
+    # forearm's approach sweeps over the wrist at the first switch: the start is refused and
+    # the robot brakes where the forearm comes to rest)
+    cfg = dataclasses.replace(planner.params.follow, goal_choice="manipulability")
     # where the blind plan's robot will be: its tool 85 % into the executed motion
     static = _scene(collision, [0.0], [[FAR]])
-    blind = follow_scene(planner, static, "plan_once")
+    blind = follow_scene(planner, static, "plan_once", cfg)
     q = np.asarray(blind["executed"]["positions"])
     t = np.asarray(blind["executed"]["time_from_start"])
     moving = np.nonzero(np.abs(np.diff(q, axis=0)).max(1) > 0)[0]
@@ -46,9 +52,9 @@ def test_the_hand_moving_into_the_path_hits_plan_once_not_replanning(planner, co
     away = here + np.concatenate([out, out, [0.0]])
     t_arrive = float(t[moving[0]] + 0.35 * (t[moving[-1]] - t[moving[0]]))
     scene = _scene(collision, [0.0, 0.1, t_arrive], [[away], [away], [here]])
-    once = follow_scene(planner, scene, "plan_once")
+    once = follow_scene(planner, scene, "plan_once", cfg)
     assert once["contacts"] > 0  # executed blindly, the old plan runs into the arm
-    closed = follow_scene(planner, scene, "replan")
+    closed = follow_scene(planner, scene, "replan", cfg)
     assert closed["contacts"] == 0 and closed["min_separation_m"] > 0.0
     assert len(closed["replans"]) > 5
     assert any(r["t"] >= t_arrive for r in closed["replans"])

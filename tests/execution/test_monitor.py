@@ -102,14 +102,49 @@ def test_a_hand_held_still_beyond_the_goal_lets_it_arrive_slowing(setup, collisi
     _within_limits(out, ex, m.rate_hz)
 
 
+def test_the_stopping_time_is_the_override_s_own_fall(setup, collision):
+    """``monitor.stopping: limits``: ``T_s`` is the time the override needs to fall to 0
+    within the joint limits (short while slow, never above the fall from full speed), so
+    the robot nears a still hand sooner than with the fixed ``execution.stopping_time``,
+    the protective distance held at every tick either way."""
+    import dataclasses
+
+    ex, cfg, _ = setup
+    q1 = Q0 + np.array([0.6, 0.35, -0.5, 0.1, 0.0, 0.0])
+    m = _motion(Q0, q1, 1.0)
+    fk = forward_kinematics(collision.chain, q1)
+    u = fk.ee_rot[:, 2]
+    hand = np.array([[*(fk.ee_pos + 0.1 * u), *(fk.ee_pos + 0.35 * u), 0.045]])
+    ends = {}
+    for stopping in ("fixed", "limits"):
+        mon = SeparationMonitor(collision, ex, dataclasses.replace(cfg, stopping=stopping))
+        out, ticks = play_monitored(m, lambda t: hand, mon, 20.0)
+        assert out["tau"][-1] == pytest.approx(m.duration)
+        assert all(t.separation >= t.protective - 1e-9 for t in ticks)
+        _within_limits(out, ex, m.rate_hz)
+        ends[stopping] = out["time_from_start"][-1]
+        ts = np.array([t.stopping_time for t in ticks])
+        if stopping == "fixed":
+            assert np.all(ts == ex.stopping_time)
+        else:
+            # the override's fall from the executed state: short where the robot crawls
+            speed = np.abs(out["velocities"]).max(1)
+            crawl = (speed > 1e-6) & (speed < 0.1 * speed.max())
+            assert crawl.any() and ts[crawl].max() < 0.5 * ex.stopping_time
+    assert ends["limits"] < ends["fixed"] - 0.05  # 1.02 vs 1.14 s for a 1 s motion
+
+
 def test_untracked_assumes_the_worst_case_speed(setup, params, collision):
     ex, _, _ = setup
     worst = SeparationMonitor(
         collision, ex, from_params(MonitorConfig, {**params["monitor"], "tracked": False}, "m")
     )
     m = _motion(Q0, Q0 + [1.2, 0.2, -0.3, 0, 0, 0], 2.0)
-    _, ticks = play_monitored(m, lambda t: _torso(-1.0, 0.6), worst, 30.0)
+    _, ticks = play_monitored(m, lambda t: _torso(-0.8, 0.5), worst, 30.0)
     assert min(t.s for t in ticks) < 1.0 and all(t.v_human == ex.human_speed for t in ticks)
+    # the same person, still and tracked: full speed
+    _, tracked = play_monitored(m, lambda t: _torso(-0.8, 0.5), setup[2], 30.0)
+    assert all(t.s == 1.0 for t in tracked)
 
 
 def test_the_binding_separation_is_the_meshes_not_the_capsules(setup, collision):
@@ -133,8 +168,9 @@ def test_the_binding_separation_is_the_meshes_not_the_capsules(setup, collision)
     assert min(t.separation for t in ticks) >= min(t.separation for t in ticks_c)
 
 
+@pytest.mark.parametrize("stopping", ["fixed", "limits"])
 def test_people_walking_at_a_timed_motion_keep_the_protective_distance_and_the_limits(
-    setup, collision
+    setup, collision, stopping
 ):
     """A torso and a forearm walking from 1.2-2.5 m at 0.5-1.6 m/s toward the base from
     every side, starting at random instants (from rest: the protective distance cannot hold
@@ -142,13 +178,16 @@ def test_people_walking_at_a_timed_motion_keep_the_protective_distance_and_the_l
     until a protective stop the separation is at least the protective distance at every
     tick (the braking envelope: the override falls before the allowed one does), and the
     executed samples keep the limits by finite differences (the override landing softly
-    at 1 and at its target)."""
+    at 1 and at its target). With ``monitor.stopping: limits`` (``T_s`` the override's own
+    fall, shorter than ``execution.stopping_time``) the same walkers are met slower, not
+    stopped."""
     import dataclasses
 
     from hatraj.execution.time_law import time_law
 
     ex, cfg, _ = setup
     ex = dataclasses.replace(ex, separation=False)
+    cfg = dataclasses.replace(cfg, stopping=stopping)
     rng = np.random.default_rng(0)
     stopped = 0
     for _ in range(12):
@@ -168,11 +207,11 @@ def test_people_walking_at_a_timed_motion_keep_the_protective_distance_and_the_l
 
         out, ticks = play_monitored(m, walker, SeparationMonitor(collision, ex, cfg), 3.0)
         first = next((i for i, t in enumerate(ticks) if t.stop), len(ticks))
-        stopped += first < len(ticks)
+        stopped += first < len(ticks) or min(t.s for t in ticks) < 0.9
         # (within 1 mm: the envelope assumes the tracked speeds hold; the walker accelerates)
         assert all(t.separation >= t.protective - 1e-3 for t in ticks[:first])
         _within_limits(out, ex, m.rate_hz)
-    assert stopped >= 3  # the draw holds protective stops
+    assert stopped >= 3  # the draw holds protective stops or an override slowed by them
 
 
 def test_a_robot_inside_the_margin_of_a_still_hand_does_not_creep_along_it(

@@ -1,6 +1,7 @@
 """One replanning cycle's parts: what the replan predicts of the human, the warm start."""
 
 import numpy as np
+import pytest
 
 from hatraj.data.human_motion import HumanMotion
 from hatraj.data.scene import Scene
@@ -111,3 +112,36 @@ def test_a_replan_whose_motion_the_time_law_rejects_plans_the_next_candidate(
     assert r.action == "plan", r.failure
     assert len(seen) >= 2 and not np.array_equal(r.path, seen[0])
     np.testing.assert_array_equal(r.commanded.q[0], q0)
+
+
+def test_a_first_replan_aims_at_the_ik_solution_nearest_the_robot(ckpts, collision):
+    """follow.goal_choice: nearest takes, of the goal's valid IK solutions (each joint turned
+    the shorter way round), the one nearest the robot; manipulability the most manipulable
+    (the same call otherwise). A start beyond a full turn of the base: only a turned
+    solution is near it."""
+    import dataclasses
+
+    from hatraj.execution.junction import Commanded
+    from hatraj.planner.planner import Planner
+    from hatraj.planner.replan import replan
+    from hatraj.robot.kinematics import forward_kinematics, nearest_turn
+
+    d, p = ckpts
+    planner = Planner.load(d / "consistency-jerk.ckpt", device="cpu", params=p)
+    q_goal = np.array([0.3, -1.3, 1.2, -1.5, -1.4, 0.2])
+    q0 = q_goal + np.array([2 * np.pi - 0.5, 0.1, -0.2, 0.1, 0.1, 0.0])
+    fk = forward_kinematics(collision.chain, q_goal)
+    scene = Scene("turned", q0, fk.ee_pos, fk.ee_rot, FAR_CAPS, ["arm"])
+    rest = Commanded.at_rest(q0, 0, planner.exec_cfg.rate_hz)
+    goals = {}
+    for choice in ("nearest", "manipulability"):
+        cfg = dataclasses.replace(planner.params.follow, goal_choice=choice, deadline_ms=500.0)
+        r = replan(planner, scene, 0.0, rest, None, cfg)
+        assert r.q_goal is not None, r.failure
+        goals[choice] = r.q_goal
+    ik = planner.solve_goal_result(scene, planner.eval_cfg.seed)
+    lo, hi = collision.lower, collision.upper
+    turned = np.stack([nearest_turn(q, q0, lo, hi) for q in ik.solutions])
+    best = np.abs(turned - q0).max(axis=1).min()
+    assert np.abs(goals["nearest"] - q0).max() == pytest.approx(best, abs=1e-6)
+    assert np.abs(goals["manipulability"] - q0).max() > best + 1.0

@@ -340,6 +340,7 @@ class MonitorConfig:
     lookahead_s: float  # s, the override allowed this far along the path bounds the current
     retreat: bool  # a robot point moving away from a person it does not touch is not bound
     human_acceleration: bool  # the braking envelope predicts the tracked approach acceleration
+    stopping: str  # limits | fixed: T_s the override's fall to 0 now, or execution.stopping_time
 
     def check(self, name: str) -> None:
         _require(self.velocity_filter_s >= 0, f"{name}.velocity_filter_s", "must be >= 0 (s)")
@@ -351,6 +352,9 @@ class MonitorConfig:
         _require(self.resume_rate > 0, f"{name}.resume_rate", "must be > 0 (1/s)")
         _require(self.plan_margin >= 0, f"{name}.plan_margin", "must be >= 0 (m)")
         _require(self.lookahead_s >= 0, f"{name}.lookahead_s", "must be >= 0 (s)")
+        _require(
+            self.stopping in ("limits", "fixed"), f"{name}.stopping", "must be limits or fixed"
+        )
 
 
 @dataclasses.dataclass(frozen=True)
@@ -372,6 +376,14 @@ class FollowConfig:
     brake_s: tuple[float, ...]  # stop along the executing path: durations tried
     keep_tolerance_m: float  # the previous plan is kept while it ends this close to the goal
     keep_tolerance_deg: float
+    goal_choice: str  # nearest | manipulability: a replan's IK goal without a previous one
+    anticipation: str  # none | minimum_jerk: replans aim at the reach's fitted end
+    anticipation_window_s: float  # s of the goal's history fitted
+    anticipation_rate_hz: float  # the history read at this rate
+    anticipation_min_phase: float  # the fit is trusted from this phase of the reach on
+    anticipation_residual_m: float  # and while its RMS residual is at most this (m)
+    anticipation_min_speed: float  # m/s: a goal slower than this over the window is still
+    anticipation_duration_s: tuple[float, float]  # s: the reach durations fitted
     settle_s: float  # simulated after the human's last keyframe (the time budget)
     n_scenes: int  # moving scenes of the follow stage
     seed: int  # their draw (disjoint from generate.seed's scenes)
@@ -400,5 +412,34 @@ class FollowConfig:
             )
         _require(self.keep_tolerance_m > 0, f"{name}.keep_tolerance_m", "must be > 0 (m)")
         _require(self.keep_tolerance_deg > 0, f"{name}.keep_tolerance_deg", "must be > 0")
+        _require(
+            self.goal_choice in ("nearest", "manipulability"),
+            f"{name}.goal_choice",
+            "must be nearest or manipulability",
+        )
+        _require(
+            self.anticipation in ("none", "minimum_jerk"),
+            f"{name}.anticipation",
+            "must be none or minimum_jerk",
+        )
+        for key, unit in (("anticipation_window_s", "s"), ("anticipation_rate_hz", "Hz")):
+            _require(getattr(self, key) > 0, f"{name}.{key}", f"must be > 0 ({unit})")
+        _require(
+            0 <= self.anticipation_min_phase < 1,
+            f"{name}.anticipation_min_phase",
+            "must be in [0, 1)",
+        )
+        _require(
+            self.anticipation_residual_m > 0, f"{name}.anticipation_residual_m", "must be > 0 (m)"
+        )
+        _require(
+            self.anticipation_min_speed >= 0, f"{name}.anticipation_min_speed", "must be >= 0"
+        )
+        lo, hi = self.anticipation_duration_s
+        _require(
+            0 < lo < hi,
+            f"{name}.anticipation_duration_s",
+            "must be [low, high] with 0 < low < high (s)",
+        )
         _require(self.settle_s > 0, f"{name}.settle_s", "must be > 0 (s)")
         _require(self.n_scenes >= 1, f"{name}.n_scenes", "must be >= 1")

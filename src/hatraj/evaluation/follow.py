@@ -55,7 +55,15 @@ _START_GAP = 2e-3  # m: a monitored replan's start keeps this from the grown hum
 
 def _log(replans: list, warnings: list, t: float, r: Replan, period: float) -> None:
     """One replan's entry in ``replans`` and its warnings (over a period; hold / brake)."""
-    replans.append({"t": t, "ms": r.ms, "kept_previous": r.kept_previous, "action": r.action})
+    replans.append(
+        {
+            "t": t,
+            "ms": r.ms,
+            "kept_previous": r.kept_previous,
+            "action": r.action,
+            "anticipated": r.anticipated,
+        }
+    )
     if r.ms > 1e3 * period:
         warnings.append(f"replan at t = {t:.1f} s took {r.ms:.0f} ms (> one period)")
     if r.failure and r.action in ("hold", "brake"):
@@ -232,6 +240,7 @@ def _follow_monitored(
             "v_robot": [x.monitor.v_robot for x in ticks],
             "override_rate": [x.monitor.s_dot for x in ticks],
             "stop": [bool(x.monitor.stop) for x in ticks],
+            "stopping_time": [x.monitor.stopping_time for x in ticks],
         },
         "replans": replans,
         "warnings": warnings,

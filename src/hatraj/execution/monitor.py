@@ -10,22 +10,26 @@ capsule pair::
 with ``v_h`` the human's speed toward the robot point (the tracked capsules' velocity,
 finite differences low-passed over ``monitor.velocity_filter_s``, along the direction from
 the human's closest point to the robot's; ``execution.human_speed`` when untracked, ISO
-13855's worst case) and ``v_r`` the robot point's speed toward the human (its path
-velocity times ``s``). The largest ``s`` with ``d >= S_p`` is the override the separation
-allows (the separation of the binding pairs measured on the robot's meshes with
-``collision.exact_check``: the capsules bound it from below, and the exact value decides,
-as in the one verdict), within the braking envelope (:func:`_pair_overrides`: the override
-cannot fall at once, so it falls before the allowed one does); the override follows it down
-as fast as the joint limits let the executed samples decelerate and rises at most
-``monitor.resume_rate`` per second, landing softly: a robot passing a still person slowly
-creeps by. Where at most ``monitor.stop_override`` is allowed (0: the
-separation is below the protective distance even at standstill) the robot brakes to a
-protective stop and resumes once ``monitor.resume_override`` is allowed again. With
-``monitor.retreat`` a robot point that does not close in on a human capsule it does not
-touch is not bound by that pair where it moves away from it (at the current override)
+13855's worst case), ``v_r`` the robot point's speed toward the human (its path velocity
+times ``s``) and ``T_s`` the robot's stopping time: with ``monitor.stopping: limits`` the
+time this monitor needs to bring the override from its value now to 0 within the joint
+limits at the path state (:meth:`OverrideFall.time_to_stop`: a robot crawling toward a hand
+stops in tens of ms), at most ``execution.stopping_time``; with ``fixed``
+``execution.stopping_time`` at every speed. The largest ``s`` with ``d >= S_p`` is the
+override the separation allows (the separation of the binding pairs measured on the robot's
+meshes with ``collision.exact_check``: the capsules bound it from below, and the exact
+value decides, as in the one verdict), within the braking envelope
+(:func:`_pair_overrides`: the override cannot fall at once, so it falls before the allowed
+one does); the override follows it down as fast as the joint limits let the executed
+samples decelerate and rises at most ``monitor.resume_rate`` per second, landing softly: a
+robot passing a still person slowly creeps by. Where at most ``monitor.stop_override`` is
+allowed (0: the separation is below the protective distance even at standstill) the robot
+brakes to a protective stop and resumes once ``monitor.resume_override`` is allowed again.
+With ``monitor.retreat`` a robot point that does not close in on a human capsule it does
+not touch is not bound by that pair where it moves away from it (at the current override)
 faster than the person approaches, or from a still person (the separation grows): a robot
-stopped close to a person may back off, while one moving along a still person inside
-``C + Z`` stops (it used to creep along: 4 mm inside the protective distance on a recorded
+stopped close to a person may back off, while one moving along a still person inside ``C +
+Z`` stops (it used to creep along: 4 mm inside the protective distance on a recorded
 handover).
 
 Scaling keeps the path: the executed positions are the motion's at the playhead ``tau``
@@ -192,6 +196,7 @@ class MonitorTick:
     protective: float
     v_human: float
     v_robot: float
+    stopping_time: float = 0.0  # s, the T_s of this tick's protective distance
 
 
 class SeparationMonitor:
@@ -258,14 +263,16 @@ class SeparationMonitor:
         vel: np.ndarray,
         fall: OverrideFall | None = None,
         leave: np.ndarray | None = None,
+        ex: ExecutionConfig | None = None,
     ) -> tuple[float, float, float, float, float]:
         """``(s_max, separation, protective, v_h, v_r)``: the largest override the separation
         allows at ``q [6]`` moving along ``qd [6]`` (rad/s at override 1) among ``human
         [N, 7]`` with endpoint velocities ``vel [2N, 3]`` (``fall``: within the braking
         envelope, :func:`_pair_overrides`; ``leave [6]``: where the path is at rest, the way it
-        leaves it, for ``monitor.retreat``); the rest at the pair that binds (the closest pair
+        leaves it, for ``monitor.retreat``; ``ex``: the execution settings with this tick's
+        ``T_s``, default ``execution``'s); the rest at the pair that binds (the closest pair
         when none does), protective at override 1."""
-        col, ex = self.collision, self.ex
+        col, ex = self.collision, ex or self.ex
         lead = np.asarray(qd, float)
         at_rest = leave is not None and float(np.max(np.abs(lead))) < 1e-9
         if at_rest:  # the direction a path at rest here leaves in (scaled to 1 rad/s)
@@ -369,6 +376,21 @@ class SeparationMonitor:
         # a fall that ends at rest: the rate ramps up and back down, at half the change
         return OverrideFall(self.s, r, 0.5 * self._override_accel(qd))
 
+    def stopping(self, fall: OverrideFall | None) -> ExecutionConfig:
+        """The execution settings with this tick's ``T_s``: ``monitor.stopping: limits``
+        the override's fall to 0 from now (``fall``), at most ``execution.stopping_time``
+        (where the path's own deceleration leaves the override little room the fall model
+        alone would say seconds); ``fixed`` ``execution.stopping_time``."""
+        if self.cfg.stopping == "fixed" or fall is None:
+            return self.ex
+        if fall.s <= 0:  # at rest
+            ts = 0.0
+        elif fall.r > 0 and fall.a > 0:
+            ts = min(fall.time_to_stop(), self.ex.stopping_time)
+        else:  # no room to fall (the path at its own limits), or a path at rest here
+            ts = self.ex.stopping_time
+        return dataclasses.replace(self.ex, stopping_time=ts)
+
     def _rate_bounds(self, qd: np.ndarray, qdd: np.ndarray, x0: float) -> tuple[float, float]:
         """The override rates ``s'`` (1/s) keeping the executed acceleration
         ``(s + s' dt)^2 q'' + s' q'`` (the new override's: linear in ``s'`` about ``x0``)
@@ -428,18 +450,21 @@ class SeparationMonitor:
         samples' finite differences (servo streams of positions), else for the scaled
         analytic acceleration ``s^2 q'' + s' q'``."""
         cfg = self.cfg
+        ex = self.ex
         if human is None or len(human) == 0:
             s_max, d, sp, v_h, v_r = 1.0, np.inf, 0.0, 0.0, 0.0
         else:
             hum = np.asarray(human, float)
             vel = self.observe(hum)
             fall = self.fall(np.asarray(qd, float), np.asarray(qdd, float))
+            ex = self.stopping(fall)
             leave = None  # at rest on the path: the way it leaves (the next sample at 1)
             if float(np.max(np.abs(qd))) < 1e-9:
                 leave = qdd if advance is None else advance(1.0) - np.asarray(q, float)
-            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel, fall, leave)
+            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel, fall, leave, ex)
             if ahead is not None:
-                s_max = min(s_max, self.allowed(ahead[0], ahead[1], hum, vel, fall, leave)[0])
+                allowed_ahead = self.allowed(ahead[0], ahead[1], hum, vel, fall, leave, ex)
+                s_max = min(s_max, allowed_ahead[0])
         if self.stopped and s_max >= cfg.resume_override:
             self.stopped = False
         elif not self.stopped and s_max <= cfg.stop_override:
@@ -468,8 +493,10 @@ class SeparationMonitor:
             self._a_fd, self._dq = (nxt - prev) / self.dt**2, nxt
         self.s, self.s_dot = s_new, s_dot
         self._acc = s_new**2 * np.asarray(qdd, float) + s_dot * np.asarray(qd, float)
-        sp = float(protective_distance(v_h, v_r * s_new, self.ex)) if np.isfinite(d) else 0.0
-        return MonitorTick(s_new, s_dot, self.stopped, s_max, d, sp, v_h, v_r * s_new)
+        sp = float(protective_distance(v_h, v_r * s_new, ex)) if np.isfinite(d) else 0.0
+        return MonitorTick(
+            s_new, s_dot, self.stopped, s_max, d, sp, v_h, v_r * s_new, ex.stopping_time
+        )
 
 
 def _hermite(m: Motion, tau: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

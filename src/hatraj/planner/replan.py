@@ -7,7 +7,10 @@ velocity from the observation one period earlier (nothing of the future); it pla
 capsules swept at that constant velocity over ``follow.prediction_horizon_s`` (copies at
 ``follow.prediction_samples`` instants), toward the goal at ``t``, from the robot's state at
 the switch sample ``i_s`` (one replanning period later: the new motion takes over when the
-replan is done). In order:
+replan is done). While the hand reaches, the goal it aims at is the end of the reach fitted
+to the goal's history (``follow.anticipation``, :mod:`hatraj.planner.anticipation`), and
+the capsules are swept along that reach (slowing with it) instead of at constant velocity.
+In order:
 
 1. **keep**: the previous plan is kept while it ends within ``follow.keep_tolerance_*`` of
    the goal and its remaining commanded motion is strictly valid among the swept capsules;
@@ -40,12 +43,18 @@ from hatraj.core.config import ExecutionConfig, FollowConfig
 from hatraj.data.scene import Scene, SceneError
 from hatraj.data.trajectory import resample_path
 from hatraj.execution.junction import Commanded, blend, brake, within_limits
+from hatraj.planner.anticipation import anticipated_goal, reach_capsules
 from hatraj.robot.kinematics import forward_kinematics, rotation_angle
 
 if TYPE_CHECKING:
     from hatraj.planner.planner import Planner, PlanResult
 
 __all__ = ["Replan", "predicted_capsules", "replan", "shifted_plan"]
+
+# a robot this close to rest runs a new motion from rest itself: a step of 1e-3 rad/s and
+# 0.1 rad/s^2 in one 8 ms tick is 0.1 rad/s^2 and 12.5 rad/s^3 (limits 15 and 500)
+_NEAR_REST_V = 1e-3  # rad/s
+_NEAR_REST_A = 0.1  # rad/s^2
 
 
 @dataclasses.dataclass
@@ -65,6 +74,7 @@ class Replan:
     obstacles: np.ndarray | None = None  # [M, 7] the swept capsules it was checked among
     misses: int = 0  # consecutive cycles up to this one without a new or kept plan
     deadline_ms: float = 0.0  # the planner deadline this replan ran under (0: not planned)
+    anticipated: bool = False  # it aimed at the reach's fitted end, not the goal at t
 
     @property
     def kept_previous(self) -> bool:
@@ -108,13 +118,16 @@ def shifted_plan(
 def _junctions(commanded: Commanded, motion, i_s: int, blend_s):
     """The commanded motions that switch to ``motion`` at sample ``i_s``, tried in turn: a
     robot at rest where the motion starts at rest runs the motion itself (no cross-fade:
-    one into a motion timed near the acceleration limit exceeds it), then the cross-fades of
-    ``follow.blend_s`` (shortest first)."""
+    one into a motion timed near the acceleration limit exceeds it; "at rest" within
+    ``_NEAR_REST_V`` / ``_NEAR_REST_A``, the step then judged by the limits like any
+    junction), then the cross-fades of ``follow.blend_s`` (shortest first)."""
     q_c, v_c, a_c = commanded.state(i_s)
+    v_m, a_m = motion.velocities[0], motion.accelerations[0]
     if (
-        not np.any(v_c) and not np.any(a_c) and np.array_equal(motion.positions[0], q_c)
-        and not np.any(motion.velocities[0]) and not np.any(motion.accelerations[0])
-    ):  # fmt: skip
+        np.array_equal(motion.positions[0], q_c)
+        and max(np.abs(v_c).max(), np.abs(v_m).max()) <= _NEAR_REST_V
+        and max(np.abs(a_c).max(), np.abs(a_m).max()) <= _NEAR_REST_A
+    ):  # at rest, or as good as (repeated brakes decay toward rest without reaching it)
         yield Commanded.from_motion(motion, i_s)
     for w in blend_s:
         yield blend(commanded, motion, i_s, w)
@@ -163,10 +176,13 @@ def replan(
         raise ValueError(f"t = {t} s: the switch precedes the commanded motion's start")
     q_s, v_s, _ = commanded.state(i_s)
     a_before = commanded.state(i_s - 1)[2] if i_s - 1 >= commanded.i0 else None
-    obs = predicted_capsules(
-        scene, t, cfg.prediction_horizon_s, cfg.prediction_samples, 1.0 / cfg.rate_hz
-    )
     here = scene.at(t)
+    goal = anticipated_goal(scene, t, cfg)  # the reach's fitted end while the hand reaches
+    obs = reach_capsules(scene, t, goal, cfg.prediction_horizon_s, cfg.prediction_samples)
+    if obs is None:  # no trusted reach: the constant-velocity sweep
+        obs = predicted_capsules(
+            scene, t, cfg.prediction_horizon_s, cfg.prediction_samples, 1.0 / cfg.rate_hz
+        )
     tail = commanded.tail(i_s)
     checked = (  # the commanded motion was found valid among these very capsules
         previous is not None
@@ -186,7 +202,9 @@ def replan(
     def done(cmd: Commanded, path, q_goal, action, failure="", plan=None) -> Replan:
         ms = 1e3 * (time.perf_counter() - tic)
         miss = 0 if action in ("keep", "plan") else misses + 1
-        return Replan(t, i_s, cmd, path, q_goal, action, ms, failure, plan, obs, miss, used)
+        return Replan(
+            t, i_s, cmd, path, q_goal, action, ms, failure, plan, obs, miss, used, goal.predicted
+        )
 
     if stale:  # nothing recent is known of the person: stop along the path
         for b in cfg.brake_s:
@@ -199,19 +217,24 @@ def replan(
     if (
         prev_path is not None
         and tail_valid
-        and _reaches(planner, tail.q[-1], here.goal_position, here.goal_rotation, cfg)
+        and _reaches(planner, tail.q[-1], goal.position, goal.rotation, cfg)
     ):
         return done(tail, prev_path, prev_goal, "keep")
     failure = ""
     plan_scene = Scene(
-        scene.scene_id, q_s, here.goal_position, here.goal_rotation, obs,
+        scene.scene_id, q_s, goal.position, goal.rotation, obs,
         [f"{n}@{k}" for k in range(cfg.prediction_samples) for n in here.capsule_names],
     )  # fmt: skip
     res = None
     try:
         from hatraj.planner.planner import WarmStart
 
-        warm = None
+        # the IK goal: on the previous goal's branch, else (follow.goal_choice: nearest)
+        # the valid solution nearest the robot's configuration: the shortest motion
+        near = prev_goal if prev_goal is not None else None
+        if near is None and cfg.goal_choice == "nearest":
+            near = q_s
+        warm = None if near is None else WarmStart(q_goal_near=near)
         if prev_path is not None and prev_goal is not None and sampler != "rrtconnect":
             warm = WarmStart(
                 prior=shifted_plan(

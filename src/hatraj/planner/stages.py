@@ -41,15 +41,18 @@ class Stages(ResultStage):
         self, scene: Scene, call: _Call, clock: Clock, warm: WarmStart | None = None
     ) -> _Job:
         """Stage ``ik``: the start on the meshes (a bad one raises), the IK goal (the valid
-        solution closest to ``warm.q_goal_near`` when given)."""
+        solution closest to ``warm.q_goal_near`` when given, each joint turned the shorter
+        way round to it within the limits)."""
         job = _Job(scene=scene, sampler=call.sampler)
         with clock.stage("ik", [job.timing]):
             job.warnings = self.check_scene(scene)
             job.ik = self.solve_goal_result(scene, call.seed, stop=clock.expired)
         job.q_goal = job.ik.q if job.ik.success else None
         if job.q_goal is not None and warm is not None and warm.q_goal_near is not None:
-            sols = job.ik.solutions
-            near = np.abs(sols - np.asarray(warm.q_goal_near)).max(axis=1)
+            ref = np.asarray(warm.q_goal_near, float)
+            lo, hi = self.collision.lower, self.collision.upper
+            sols = np.stack([nearest_turn(q, ref, lo, hi) for q in job.ik.solutions])
+            near = np.abs(sols - ref).max(axis=1)
             job.q_goal = sols[int(np.argmin(near))].copy()
         return job
 

@@ -83,7 +83,8 @@ class WarmStart:
     [T, 6]`` (rad) a trajectory to try first (its ends set to the scene's start and goal),
     then ``sdedit`` candidates made from it by the consistency model at ``timestep`` (noised
     there, one step; SDEdit); ``q_goal_near [6]``: of the IK goal's valid solutions take
-    the closest to it (keeps a moving goal on one IK branch) instead of the most
+    the closest to it, each joint turned the shorter way round (keeps a moving goal on one
+    IK branch; the robot's own configuration: the shortest motion) instead of the most
     manipulable."""
 
     prior: np.ndarray | None = None
