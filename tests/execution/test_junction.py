@@ -77,3 +77,37 @@ def test_time_law_starts_at_the_current_speed_along_the_path(params):
     assert 0.0 < m.velocities[0, 0] <= 0.5 + 1e-9
     rest = time_law(path, cfg)
     assert rest.velocities[0, 0] == 0.0 and m.duration < rest.duration
+
+
+def test_a_stream_sampled_between_its_samples_keeps_its_jerk(params):
+    """``Commanded.states`` between samples: positions by the quintic through both samples'
+    position, velocity and acceleration (exact on a quintic trajectory; linear positions
+    bent the stream at every sample), so a brake re-sampling a motion executes about the
+    jerk its commanded accelerations have (the jerk the limits are checked on)."""
+    rate = 125.0
+    t = np.arange(0.0, 1.0, 1.0 / rate)
+    c = np.array([0.3, -0.2, 0.5, 0.1, -0.4, 0.2])  # q = UP + c (t^5 - 2 t^3 + t)
+    q = UP + c * (t**5 - 2 * t**3 + t)[:, None]
+    qd = c * (5 * t**4 - 6 * t**2 + 1)[:, None]
+    qdd = c * (20 * t**3 - 12 * t)[:, None]
+    cmd = Commanded(0, rate, q, qd, qdd)
+    x = np.array([3.37, 40.5, 77.91])
+    tx = x / rate
+    exact = UP + c * (tx**5 - 2 * tx**3 + tx)[:, None]
+    np.testing.assert_allclose(cmd.states(x)[0], exact, atol=1e-12)
+    # brakes re-sample the motion between its samples: the jerk of their positions (what a
+    # servo stream executes) stays near the jerk of their commanded accelerations (what
+    # within_limits checks): within 0.2x the limit at every switch sample and brake length
+    # (78 rad/s^3 at the most here; linear positions: 389)
+    cfg = _cfg(params)
+    old = Commanded.from_motion(time_law(_line(UP, UP + 2.0), cfg), 0)
+    gap = 0.0
+    for i_s in range(3, len(old.q) - 5):
+        for b in (0.2, 0.4, 0.8):
+            cmd = brake(old, i_s, b)
+            pos = np.concatenate([old.q[i_s - 3 : i_s], cmd.q])
+            acc = np.concatenate([old.qdd[i_s - 1 : i_s], cmd.qdd])
+            j_pos = np.abs(np.diff(pos, 3, axis=0)).max() * rate**3
+            j_acc = np.abs(np.diff(acc, axis=0)).max() * rate
+            gap = max(gap, j_pos - j_acc)
+    assert gap <= 0.2 * cfg.jerk_limits[0], gap

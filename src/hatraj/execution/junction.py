@@ -25,7 +25,23 @@ from hatraj.core.config import ExecutionConfig
 from hatraj.execution.time_law import Motion
 from hatraj.robot.ur5 import DOF
 
-__all__ = ["Commanded", "blend", "brake", "smoothstep", "within_limits"]
+__all__ = ["Commanded", "blend", "brake", "quintic_hermite", "smoothstep", "within_limits"]
+
+
+def quintic_hermite(q0, v0, a0, q1, v1, a1, h: float, x):
+    """The quintic through ``(q, q', q'')`` at both ends of an interval of ``h`` s, at the
+    fraction ``x`` in [0, 1] (arrays broadcast: rad, rad/s, rad/s^2)."""
+    x2 = x * x
+    x3 = x2 * x
+    x4, x5 = x3 * x, x3 * x2
+    return (
+        (1 - 10 * x3 + 15 * x4 - 6 * x5) * q0
+        + (x - 6 * x3 + 8 * x4 - 3 * x5) * h * v0
+        + (0.5 * x2 - 1.5 * x3 + 1.5 * x4 - 0.5 * x5) * h * h * a0
+        + (0.5 * x3 - x4 + 0.5 * x5) * h * h * a1
+        + (-4 * x3 + 7 * x4 - 3 * x5) * h * v1
+        + (10 * x3 - 15 * x4 + 6 * x5) * q1
+    )
 
 
 def smoothstep(u: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -79,8 +95,11 @@ class Commanded:
         return self.q[n].copy(), self.qd[n].copy(), self.qdd[n].copy()
 
     def states(self, i: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """States ``[len(i), 6]`` at fractional sample indices ``i`` (linear between
-        samples; held at rest after the end)."""
+        """States ``[len(i), 6]`` at fractional sample indices ``i`` (positions by the
+        quintic Hermite through both samples' position, velocity and acceleration, so a
+        stream re-sampled between its samples keeps its jerk: linear positions put a kink
+        at every sample, 1.12x the jerk limit in a recorded brake; velocities and
+        accelerations linear; held at rest after the end)."""
         x = np.asarray(i, float) - self.i0
         if np.any(x < -1e-9):
             raise ValueError("a sample before the motion's first")
@@ -88,10 +107,14 @@ class Commanded:
         lo = np.clip(np.floor(x).astype(int), 0, n)
         hi = np.minimum(lo + 1, n)
         w = np.clip(x - lo, 0.0, 1.0)[:, None]
-        out = []
-        for a in (self.q, self.qd, self.qdd):
-            v = (1 - w) * a[lo] + w * a[hi]
-            out.append(v)
+        out = [
+            quintic_hermite(
+                self.q[lo], self.qd[lo], self.qdd[lo], self.q[hi], self.qd[hi], self.qdd[hi],
+                1.0 / self.rate_hz, w,
+            )
+        ]  # fmt: skip
+        for a in (self.qd, self.qdd):
+            out.append((1 - w) * a[lo] + w * a[hi])
         after = x >= n
         out[1][after] = 0.0
         out[2][after] = 0.0
