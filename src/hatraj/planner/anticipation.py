@@ -50,8 +50,8 @@ class MinimumJerkFit:
     pf: np.ndarray
     rms: float
 
-    def phase(self, t: float) -> float:
-        """``(t - t0) / D``: 0 at the onset, 1 at the end."""
+    def phase(self, t):
+        """``(t - t0) / D`` (s, scalar or array): 0 at the onset, 1 at the end."""
         return (t - self.t0) / self.duration
 
 
@@ -172,7 +172,7 @@ def reach_capsules(
     fit = goal.fit
     hist = scene.human_motion.at_times(goal.times)  # [n, c, 7]
     flat = hist.reshape(len(goal.times), -1)
-    sx = minimum_jerk(np.array([fit.phase(float(x)) for x in goal.times]))
+    sx = minimum_jerk(fit.phase(goal.times))
     a = 1.0 - sx
     design = np.stack([a, sx], axis=1)  # [n, 2]
     (c0, cf), *_ = np.linalg.lstsq(design, flat, rcond=None)
@@ -181,5 +181,5 @@ def reach_capsules(
     now = scene.at(t).capsules
     s_now = float(minimum_jerk(fit.phase(t)))
     taus = np.linspace(0.0, horizon_s, samples)
-    steps = minimum_jerk(np.array([fit.phase(t + x) for x in taus])) - s_now
+    steps = minimum_jerk(fit.phase(t + taus)) - s_now
     return np.concatenate([now + d * travel for d in steps])

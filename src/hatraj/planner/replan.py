@@ -231,7 +231,7 @@ def replan(
 
         # the IK goal: on the previous goal's branch, else (follow.goal_choice: nearest)
         # the valid solution nearest the robot's configuration: the shortest motion
-        near = prev_goal if prev_goal is not None else None
+        near = prev_goal
         if near is None and cfg.goal_choice == "nearest":
             near = q_s
         warm = None if near is None else WarmStart(q_goal_near=near)
