@@ -380,6 +380,20 @@ moving:                         # moving humans (hatraj scenes --moving, the fol
   arm_fit_tol: 0.001            # m: the arm must put the hand on the straight path this well
   max_tries: 200                # draws per moving scene before giving up
 
+motions:                        # human motions beyond the straight reach (hatraj scenes --moving
+                                #   --motion FAMILY; hatraj.data.motion_families): benchmark
+                                #   families the anticipation was not fitted to
+  keyframe_hz: 30.0             # keyframes per second of a family's motion
+  offset_m: [0.08, 0.15]        # retarget / correct: the first reach's hand this far off
+  retarget_phase: [0.3, 0.7]    # retarget: redirected at this phase of the first reach
+  hold_s: [0.3, 1.0]            # correct / withdraw / twice: holds this long
+  sway_m: [0.01, 0.02]          # sway: the held-out hand's amplitude
+  sway_hz: [0.3, 1.0]           # sway: its frequency
+  sway_s: 3.0                   # sway: for this long after the reach
+  step_m: [0.08, 0.15]          # step: the person steps this far toward the robot
+  step_s: [0.5, 1.0]            #   over this long,
+  step_phase: [0.0, 0.6]        #   starting at this phase of the reach
+
 observation:                    # the body tracker between the true human and the planner
                                 #   (hatraj follow --observe; hatraj.data.observer); contacts
                                 #   and success are judged against the true human

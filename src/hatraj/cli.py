@@ -142,10 +142,21 @@ def _scenes(args: argparse.Namespace) -> int:
     ik_cfg = None if args.raw else params.ik
     try:
         if args.moving:
-            from hatraj.data.moving import draw_moving_scenes
+            from hatraj.data.motion_families import MOTION_FAMILIES, draw_motion_scenes
 
-            scenes = draw_moving_scenes(
-                collision, params.scene, params.moving, args.n, args.seed, ik_cfg=ik_cfg
+            if args.motion not in MOTION_FAMILIES:
+                err(f"--motion must be one of {', '.join(MOTION_FAMILIES)} (got {args.motion!r})")
+                return 2
+
+            scenes = draw_motion_scenes(
+                collision,
+                params.scene,
+                params.moving,
+                params.motions,
+                args.motion,
+                args.n,
+                args.seed,
+                ik_cfg,
             )
         elif args.family:
             from hatraj.data.families import draw_family
@@ -194,6 +205,12 @@ def main(argv: list[str] | None = None) -> int:
         "--moving",
         action="store_true",
         help="a human reaching from rest to the handover (minimum-jerk hand path, moving:)",
+    )
+    g.add_argument(
+        "--motion",
+        default="straight",
+        help="with --moving: the human's motion (straight: our reach generator; curved, "
+        "retarget, correct, sway, step, withdraw, twice: hatraj.data.motion_families)",
     )
     g.add_argument(
         "--family",

@@ -23,6 +23,7 @@ from hatraj.core.sections_data import (
     FamiliesConfig,
     GenerateConfig,
     IKConfig,
+    MotionsConfig,
     MovingConfig,
     ObservationConfig,
     RobotConfig,
@@ -129,6 +130,7 @@ class Params:
     planner: PlannerConfig
     monitor: MonitorConfig
     moving: MovingConfig
+    motions: MotionsConfig
     observation: ObservationConfig
     follow: FollowConfig
 

@@ -321,6 +321,34 @@ class MovingConfig:
 
 
 @dataclasses.dataclass(frozen=True)
+class MotionsConfig:
+    """``motions:`` human motions beyond the straight reach of ``moving:`` (``hatraj scenes
+    --moving --motion FAMILY``, :mod:`hatraj.data.motion_families`; metres, seconds)."""
+
+    keyframe_hz: float  # keyframes per second of a family's motion
+    offset_m: tuple[float, float]  # retarget / correct: the first reach's hand this far off
+    retarget_phase: tuple[float, float]  # retarget: redirected at this phase of it
+    hold_s: tuple[float, float]  # correct / withdraw / twice: holds this long
+    sway_m: tuple[float, float]  # sway: the hand's amplitude (m)
+    sway_hz: tuple[float, float]  # sway: its frequency
+    sway_s: float  # sway: for this long after the reach
+    step_m: tuple[float, float]  # step: the person's step toward the robot
+    step_s: tuple[float, float]  # step: its duration
+    step_phase: tuple[float, float]  # step: it starts at this phase of the reach
+
+    def check(self, name: str) -> None:
+        _require(self.keyframe_hz > 0, f"{name}.keyframe_hz", "must be > 0 (Hz)")
+        _require(self.sway_s >= 0, f"{name}.sway_s", "must be >= 0 (s)")
+        _range(self.retarget_phase, f"{name}.retarget_phase", lo=0.0)
+        _range(self.step_phase, f"{name}.step_phase", lo=0.0)
+        _require(self.retarget_phase[1] <= 1.0, f"{name}.retarget_phase", "must be <= 1")
+        for key in ("offset_m", "hold_s", "sway_m", "step_m"):
+            _range(getattr(self, key), f"{name}.{key}", lo=0.0)
+        _range(self.sway_hz, f"{name}.sway_hz", lo=1e-3)
+        _range(self.step_s, f"{name}.step_s", lo=1e-3)
+
+
+@dataclasses.dataclass(frozen=True)
 class ObservationConfig:
     """``observation:`` the body tracker between the true human and the planner
     (``hatraj follow --observe``, :mod:`hatraj.data.observer`)."""
