@@ -199,6 +199,7 @@ stages:
     params:
     - moving
     - follow
+    - monitor                 # the monitored cell's run (dynamic_monitored)
     - scene
     - ik
     - planner

@@ -429,6 +429,15 @@ follow:                         # closed-loop replanning (Planner.replan, hatraj
   brake_s: [0.2, 0.4, 0.8]      # s: stop along the executing path when nothing valid is found
   keep_tolerance_m: 0.01        # the previous plan is kept while it ends this close to the goal
   keep_tolerance_deg: 2.0
+  arrival_tolerance_m: 0.03     # at rest at the goal or with the tool this close to the plan's
+  arrival_tolerance_deg: 6.0    #   end, the plan stays kept while the goal moves within this
+                                #   (hysteresis: a jittering tracked hand, a hand that sways, do
+                                #   not keep the robot replanning; < 5 cm / 10 deg)
+  escape_steps: [0.05, 0.1, 0.2, 0.4, 0.8]  # rad: at rest inside what it plans around (a grown
+                                #   or predicted person, or one who moved into it), straight
+                                #   ways out on which no close pair closes in, shortest first
+  escape_segments: 4            #   chained: a joint line bends, so the move that opens up and
+                                #   leaves the closest pair farthest is taken, then the next
   goal_choice: nearest          # a replan's IK goal where no previous plan sets its branch:
                                 #   nearest: the valid solution nearest the robot (max joint
                                 #   difference; the shortest motion) | manipulability: the most

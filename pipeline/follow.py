@@ -30,15 +30,16 @@ def main() -> None:
         planner.collision, params.scene, params.moving, cfg.n_scenes, cfg.seed, ik_cfg=params.ik
     )
     with StageProgress() as progress:
+        methods = (*METHODS, "monitored")  # the monitored cell beside the three
         rows, summary = follow_scenes(
-            planner, scenes, METHODS, lambda d, n: progress.update("follow", d, n)
+            planner, scenes, methods, lambda d, n: progress.update("follow", d, n)
         )
     out = Path(args.reports)
     (out / "follow").mkdir(parents=True, exist_ok=True)
     for m, lines in rows.items():
         with atomic_path(out / "follow" / f"{m}.jsonl") as tmp:
             Path(tmp).write_text("".join(json.dumps(r) + "\n" for r in lines))
-    metrics = {DYNAMIC_KEYS[m]: summary[m] for m in METHODS}
+    metrics = {DYNAMIC_KEYS[m]: summary[m] for m in methods}
     write_json_atomic(metrics, out / "dynamic.json")
     machine = f"{platform.machine()}, {os.cpu_count()} cores, CPU"
     write_text_atomic(dynamic_markdown(summary, machine, "dvc repro follow"), out / "dynamic.md")

@@ -96,14 +96,16 @@ def test_every_subcommand_runs_without_a_params_file(bare, capsys):
             "cpu",
             "-S",
             "follow.settle_s=1.0",
+            "--no-monitor",
             "--out",
             "f.jsonl",
         ]
     )
     assert code in (0, 1)
-    assert json.loads((bare / "f.jsonl").read_text())["checkpoint"] == "model.ckpt"
-    # a monitored cell: the monitor's record, drawn beside the scene by show
-    argv = ["follow", "still.json", "--checkpoint", "model.ckpt", "--monitor", "--out", "m.jsonl"]
+    row = json.loads((bare / "f.jsonl").read_text())
+    assert row["checkpoint"] == "model.ckpt" and not row["monitored"]  # the worst-case bound
+    # a monitored cell (the default): the monitor's record, drawn beside the scene by show
+    argv = ["follow", "still.json", "--checkpoint", "model.ckpt", "--out", "m.jsonl"]
     assert main([*argv, "-S", "follow.settle_s=1.0"]) in (0, 1)
     row = json.loads((bare / "m.jsonl").read_text())
     assert row["monitored"] and len(row["monitor"]["override"]) == len(

@@ -71,7 +71,7 @@ def test_tiny_dvc_repro_all_stages(tmp_path, params):
         assert metrics[f"{fam}_jerk.exec_candidate_joint_jerk_median"] > 0
     # the follow stage's moving-human metrics, merged by evaluate
     dynamic = json.loads((repo / "reports/dynamic.json").read_text())
-    for m in ("dynamic", "dynamic_plan_once", "dynamic_rrtconnect"):
+    for m in ("dynamic", "dynamic_plan_once", "dynamic_rrtconnect", "dynamic_monitored"):
         for k in ("success", "collisions", "min_separation_m", "replan_ms_p50", "replan_ms_p95"):
             assert metrics[f"{m}.{k}"] == dynamic[m][k], f"{m}.{k}"
     # the new-scene families: every call of the product planner side by side

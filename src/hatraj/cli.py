@@ -246,9 +246,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     f.add_argument(
         "--monitor",
-        action="store_true",
-        help="a monitored cell: motions timed within the robot's limits only, played under "
-        "the online ISO/TS 15066 separation monitor (monitor:) from the tracked human",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="a monitored cell (the default): motions timed within the robot's limits only, "
+        "played under the online ISO/TS 15066 separation monitor (monitor:) from the tracked "
+        "human; --no-monitor: motions timed with the worst-case separation bound "
+        "(execution:), no monitor",
     )
     f.add_argument("--device", default="auto")
     add_params(f, "the checkpoint's own")

@@ -162,3 +162,106 @@ def test_a_monitored_cell_plans_a_goal_the_grown_person_leaves_no_ik_solution_fo
     assert any("plan_margin" in w for w in mon["warnings"])
     ex = planner.exec_cfg
     assert mon["min_separation_m"] >= ex.intrusion + ex.uncertainty - 1e-3  # C + Z
+
+
+def _forearm_beside(collision, q, gap: float) -> np.ndarray:
+    """A still forearm ``[7]`` beside the tool of ``q``, ``gap`` m from the robot's capsules
+    (negative: that deep in contact)."""
+    tool = forward_kinematics(collision.chain, q).ee_pos
+    out = np.array([*tool[:2], 0.0]) / np.linalg.norm(tool[:2])
+    arm = np.array([*(tool + 0.3 * out - [0, 0, 0.15]), *(tool + 0.3 * out + [0, 0, 0.15]), 0.0])
+    arm[6] = collision.fast.distances(q[None], arm[None], 10.0)[0].min() - gap
+    return arm
+
+
+def _first_motion_s(row) -> float:
+    v = np.abs(np.asarray(row["executed"]["velocities"])).max(1)
+    idx = np.nonzero(v > 1e-3)[0]
+    return float(idx[0]) / 125.0 if len(idx) else np.inf
+
+
+@pytest.mark.slow
+def test_a_robot_at_rest_inside_the_planning_margin_moves_within_half_a_second(
+    planner, collision, params
+):
+    from hatraj.core.config import MonitorConfig, from_params
+
+    mcfg = from_params(MonitorConfig, params["monitor"], "monitor")
+    for gap in (0.005, 0.010, 0.015):  # all inside the grown person's clearance (25 mm)
+        arm = _forearm_beside(collision, UP, gap)
+        scene = _scene(collision, [0.0], [[arm]], sid=f"margin-{gap}")
+        row = follow_scene(planner, scene, "replan", monitor=mcfg)
+        assert _first_motion_s(row) <= 0.5, (gap, row["warnings"][:3])
+        assert row["contacts"] == 0 and row["success"], (gap, row["warnings"][:3])
+        assert not any("'q_start' is in collision" in w for w in row["warnings"])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("q_rest", "within_s"),
+    [
+        (UP + np.array([0.3, 0.4, -0.6, 0.2, 0.5, 0.1]), 0.5),
+        # the upright home pose is an elbow singularity: beside its tool a vertical forearm
+        # can be left only to second order, so the way out starts slower
+        (UP, 0.75),
+    ],
+    ids=["generic", "upright"],
+)
+def test_a_hand_moving_into_the_robot_at_rest_is_yielded_to(
+    planner, collision, params, q_rest, within_s
+):
+    from hatraj.core.config import MonitorConfig, from_params
+
+    mcfg = from_params(MonitorConfig, params["monitor"], "monitor")
+    far = _forearm_beside(collision, q_rest, 0.3)
+    into = _forearm_beside(collision, q_rest, -0.01)  # 1 cm into the robot's capsules
+    # the robot rests at its goal; the forearm comes into it by t = 1 s and stays there
+    fk = forward_kinematics(collision.chain, q_rest)
+    human = HumanMotion(np.array([0.0, 0.5, 1.0]), np.stack([[far], [far], [into]]),
+                        ("forearm",))  # fmt: skip
+    goal = GoalMotion(np.zeros(1), fk.ee_pos[None], fk.ee_rot[None])
+    scene = Scene("pushed", q_rest.copy(), fk.ee_pos, fk.ee_rot, far[None].copy(),
+                  ["forearm"], human, goal)  # fmt: skip
+    row = follow_scene(planner, scene, "replan", monitor=mcfg)
+    t = np.asarray(row["executed"]["time_from_start"])
+    q = np.asarray(row["executed"]["positions"])
+    after = np.nonzero(t >= 1.0)[0]
+    d = np.array([collision.fast.distances(q[i : i + 1], into[None], 10.0)[0].min()
+                  for i in after])  # fmt: skip
+    assert d[0] < 0.0  # the person moved into the robot
+    # it moves out within 0.5 s (the capsules bound the meshes from below) and stays out
+    out = np.nonzero(d > 0.0)[0]
+    assert len(out) and t[after[out[0]]] - 1.0 <= within_s
+    assert np.all(d[out[0] :] > 0.0)
+
+
+@pytest.mark.slow
+def test_a_withdrawn_hand_is_not_chased_into_the_body(planner, collision, params):
+    from hatraj.core.config import MonitorConfig, check_params, from_params
+    from hatraj.data.motion_families import draw_motion_scenes
+
+    p = check_params(params)
+    mcfg = from_params(MonitorConfig, params["monitor"], "monitor")
+    (scene,) = draw_motion_scenes(collision, p.scene, p.moving, p.motions, "withdraw", 1, seed=21)
+    for monitor in (mcfg, None):
+        row = follow_scene(planner, scene, "replan", monitor=monitor)
+        assert row["contacts"] == 0 and row["at_rest"]
+
+
+def test_a_jittering_tracked_goal_lets_the_robot_come_to_rest(planner, collision):
+    q_goal = UP + np.array([0.9, 0.3, -0.5, 0.2, 0.3, 0.1])
+    fk = forward_kinematics(collision.chain, q_goal)
+    rng = np.random.default_rng(4)
+    t = np.arange(0.0, 4.0, 1.0 / 30.0)  # a tracked hand's goal, 30 frames a second
+    jitter = rng.normal(scale=0.005, size=(len(t), 3))  # 5 mm per axis: well inside 5 cm
+    goal = GoalMotion(t, fk.ee_pos + jitter, np.repeat(fk.ee_rot[None], len(t), 0))
+    human = HumanMotion(t, np.repeat(FAR[None, None], len(t), 0), ("forearm",))
+    scene = Scene("jitter", UP.copy(), fk.ee_pos, fk.ee_rot, FAR[None].copy(), ["forearm"],
+                  human, goal)  # fmt: skip
+    row = follow_scene(planner, scene, "replan")
+    assert row["success"] and row["at_rest"]
+    v = np.abs(np.asarray(row["executed"]["velocities"])).max(1)
+    rest = np.nonzero(v > 1e-3)[0][-1] / 125.0  # it came to rest here
+    assert rest < scene.end_time  # before the jitter ended: the hysteresis kept it at rest
+    late = [r for r in row["replans"] if r["t"] > rest + 0.2]
+    assert late and all(r["action"] == "keep" for r in late)

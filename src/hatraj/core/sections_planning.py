@@ -376,6 +376,10 @@ class FollowConfig:
     brake_s: tuple[float, ...]  # stop along the executing path: durations tried
     keep_tolerance_m: float  # the previous plan is kept while it ends this close to the goal
     keep_tolerance_deg: float
+    arrival_tolerance_m: float  # at rest at the goal: kept while the goal moves within this
+    arrival_tolerance_deg: float
+    escape_steps: tuple[float, ...]  # rad: straight ways out of a margin tried, shortest first
+    escape_segments: int  # straight moves a way out may chain (each opening up)
     goal_choice: str  # nearest | manipulability: a replan's IK goal without a previous one
     anticipation: str  # none | minimum_jerk: replans aim at the reach's fitted end
     anticipation_window_s: float  # s of the goal's history fitted
@@ -412,6 +416,19 @@ class FollowConfig:
             )
         _require(self.keep_tolerance_m > 0, f"{name}.keep_tolerance_m", "must be > 0 (m)")
         _require(self.keep_tolerance_deg > 0, f"{name}.keep_tolerance_deg", "must be > 0")
+        for key in ("m", "deg"):
+            _require(
+                getattr(self, f"arrival_tolerance_{key}")
+                >= getattr(self, f"keep_tolerance_{key}"),
+                f"{name}.arrival_tolerance_{key}",
+                f"must be >= {name}.keep_tolerance_{key} (the hysteresis' upper edge)",
+            )
+        _require(
+            len(self.escape_steps) >= 1 and all(x > 0 for x in self.escape_steps),
+            f"{name}.escape_steps",
+            "must list joint moves > 0 (rad)",
+        )
+        _require(self.escape_segments >= 1, f"{name}.escape_segments", "must be >= 1")
         _require(
             self.goal_choice in ("nearest", "manipulability"),
             f"{name}.goal_choice",

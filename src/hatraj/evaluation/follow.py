@@ -50,7 +50,7 @@ __all__ = [
 
 METHODS = ("replan", "plan_once", "rrtconnect")
 _AT_REST = 1e-3  # rad/s: the robot counts as at rest below this joint speed
-_START_GAP = 2e-3  # m: a monitored replan's start keeps this from the grown human (capsules)
+_RANK = {"plan": 2, "keep": 2, "escape": 2, "hold": 1, "brake": 0}  # a replan's outcome
 
 
 def _log(replans: list, warnings: list, t: float, r: Replan, period: float) -> None:
@@ -176,30 +176,45 @@ def _follow_monitored(
     replans: list[dict[str, Any]] = []
     warnings: list[str] = []
     prev: Replan | None = None
+    around_seen = False  # the motion is planned around the person as seen, not grown
     k = 0
     while len(ticks) <= n_end:
         t = k * period
         if method != "plan_once" or k == 0:
             seen, stale = (scene, False) if observer is None else observer.seen_scene(t, period)
             sampler = "rrtconnect" if method == "rrtconnect" else "consistency"
-            margin = _margin(planner, head, cmd, seen.at(t), mcfg, period)
+            margin = mcfg.plan_margin  # a start inside it leaves it first (replan's escape)
             r = replan(
                 planner, seen.grown(margin), t, cmd, prev, cfg, sampler, stale, at=head.time,
                 execution=ex,
             )  # fmt: skip
-            if margin > 0 and r.plan is not None and r.plan.q_goal is None:
+            no_ik = (  # a plan from the switch state found no IK goal (not a way out)
+                margin > 0
+                and r.action in ("hold", "brake")
+                and r.escape_end < 0
+                and r.plan is not None
+                and r.plan.q_goal is None
+            )
+            if no_ik or (around_seen and r.action not in ("plan", "keep")):
                 # the goal has no IK solution around the grown person (a hand close to the
-                # handover pose): plan around the person as seen; the monitor keeps C + Z
+                # handover pose), or the motion planned so runs inside the grown person:
+                # plan around the person as seen; the monitor keeps C + Z
                 r2 = replan(
                     planner, seen, t, cmd, prev, cfg, sampler, stale, at=head.time, execution=ex
                 )
-                r = dataclasses.replace(r2, ms=r.ms + r2.ms)
-                note = "no IK goal around the person grown by monitor.plan_margin: planned "
-                note += "around the person as seen"
-                if note not in warnings:
-                    warnings.append(note)
+                if r2.action in ("plan", "keep") or (
+                    no_ik and _RANK[r2.action] >= _RANK[r.action]
+                ):
+                    r = dataclasses.replace(r2, ms=r.ms + r2.ms)
+                    note = "no IK goal around the person grown by monitor.plan_margin: "
+                    note += "planned around the person as seen"
+                    if note not in warnings:
+                        warnings.append(note)
+                around_seen = r2.action in ("plan", "keep")
+            elif r.action in ("plan", "keep", "escape"):
+                around_seen = False
             _log(replans, warnings, t, r, period)
-            head.add(r.commanded)
+            head.add(r.commanded, r.escape_end)
             cmd, prev = r.commanded, r
         k += 1
         while len(ticks) <= min(n_end, math.floor(k * period * rate - 1e-9)):
@@ -246,16 +261,6 @@ def _follow_monitored(
         "warnings": warnings,
         **metrics,
     }
-
-
-def _margin(planner: Planner, head: Playhead, cmd: Commanded, seen: Scene, mcfg, period) -> float:
-    """The planning margin of a monitored replan: ``monitor.plan_margin``, less where the
-    replan's start (the commanded state one period ahead of the playhead) is closer to the
-    seen human than that (capsules; the start itself must not touch the grown human)."""
-    i_s = cmd.index(head.time + period)
-    q = cmd.state(i_s)[0] if i_s >= cmd.i0 else head.state(head.tau)[0]
-    d = float(_lower(planner.collision, q[None], seen.capsules)[0])
-    return float(min(mcfg.plan_margin, max(0.0, d - _START_GAP)))
 
 
 def _run(executed: list[list[np.ndarray]], cmd: Commanded, until: int) -> None:
@@ -371,11 +376,15 @@ def follow_scenes(
     methods: Sequence[str] = METHODS,
     progress: Callable[[int, int], None] | None = None,
 ) -> tuple[dict[str, list[dict[str, Any]]], dict[str, dict[str, float]]]:
-    """Every scene with every method: ``(rows per method, summary per method)``."""
+    """Every scene with every method: ``(rows per method, summary per method)``; the method
+    ``monitored``: ``replan`` in a monitored cell (``monitor:``, :func:`follow_scene`)."""
     rows: dict[str, list[dict[str, Any]]] = {m: [] for m in methods}
     for n, s in enumerate(scenes):
         for m in methods:
-            rows[m].append(follow_scene(planner, s, m))
+            if m == "monitored":
+                rows[m].append(follow_scene(planner, s, "replan", monitor=planner.params.monitor))
+            else:
+                rows[m].append(follow_scene(planner, s, m))
         if progress is not None:
             progress(n + 1, len(scenes))
     return rows, {m: follow_summary(rows[m]) for m in methods}
@@ -385,6 +394,7 @@ DYNAMIC_KEYS = {
     "replan": "dynamic",
     "plan_once": "dynamic_plan_once",
     "rrtconnect": "dynamic_rrtconnect",
+    "monitored": "dynamic_monitored",
 }
 
 
@@ -411,6 +421,7 @@ def dynamic_table(summary: dict[str, dict[str, float]]) -> list[str]:
         "replan": "dynamic (replanning)",
         "plan_once": "dynamic_plan_once",
         "rrtconnect": "dynamic_rrtconnect",
+        "monitored": "dynamic_monitored (replanning, monitored cell)",
     }
     names |= {v: names[k] for k, v in DYNAMIC_KEYS.items()}
     lines = [

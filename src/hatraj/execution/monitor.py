@@ -110,6 +110,7 @@ def _pair_overrides(
     ex: ExecutionConfig,
     fall: OverrideFall | None = None,
     a_h: np.ndarray | None = None,
+    yielding: np.ndarray | None = None,
 ) -> np.ndarray:
     """Per pair the largest override with ``d >= S_p`` (broadcast arrays: separation ``d``,
     the human's and the robot point's speeds toward each other at override 1, m / m/s; inf
@@ -121,7 +122,9 @@ def _pair_overrides(
     fallen to 0 (convex in ``h``: its minimum in closed form). ``a_h``: the human's tracked
     acceleration toward the robot (m/s^2): where it is positive the envelope predicts the
     speed growing at it, up to ``execution.human_speed`` (ISO 13855's), and is measured on a
-    grid of ``h`` (:func:`_accelerating_envelope`)."""
+    grid of ``h`` (:func:`_accelerating_envelope`). ``yielding``: pairs in contact that the
+    robot point leaves faster than the person closes in (inf: a robot yields to a person who
+    moved into it)."""
     tr, ts = ex.reaction_time, ex.stopping_time
     budget = d - v_h * (tr + ts) - ex.intrusion - ex.uncertainty
     k = tr + ts / 2
@@ -139,7 +142,10 @@ def _pair_overrides(
             if a_h is not None and np.any(a_h > 0):
                 acc = _accelerating_envelope(d, v_h, v_r, a_h, ex, fall)
                 s = np.where((a_h > 0) & (budget >= 0), np.minimum(s, acc), s)
-    return np.where(away & (d > 0), np.inf, s)
+    free = away & (d > 0)
+    if yielding is not None:
+        free = free | yielding
+    return np.where(free, np.inf, s)
 
 
 _GRID = 24  # points of the accelerating envelope's horizon
@@ -264,6 +270,7 @@ class SeparationMonitor:
         fall: OverrideFall | None = None,
         leave: np.ndarray | None = None,
         ex: ExecutionConfig | None = None,
+        leaving: bool = False,
     ) -> tuple[float, float, float, float, float]:
         """``(s_max, separation, protective, v_h, v_r)``: the largest override the separation
         allows at ``q [6]`` moving along ``qd [6]`` (rad/s at override 1) among ``human
@@ -312,7 +319,22 @@ class SeparationMonitor:
             s_now = 0.0 if at_rest else (self.s if fall is None else fall.s)
             away = v_h + s_now * approach < -_RETREAT
             away |= (v_h <= _STILL) & (approach < -_RETREAT)
-        s_pair = _pair_overrides(d, v_h, v_r, away, ex, fall, a_h)
+        # ``leaving``: the path is a way out of a contact a person made (the planner's,
+        # checked to open every close pair): a touching point that, at full override, opens
+        # the contact faster than the person closes it yields (ISO/TS 15066 allows no
+        # contact under SSM; staying in it is the worse of the two)
+        yielding = None
+        if self.cfg.retreat and leaving:
+            # the way out was checked to open every close pair on fine samples: it leads
+            # away even where its first-order rate is tiny (a pair at a stationary point of
+            # its distance, which only the second order opens)
+            away |= (v_h <= _STILL) & (approach < 0.0)
+            yielding = (d <= 0) & (approach < -v_h)
+            if self._links is not None and yielding.any():  # in contact on the meshes only
+                pairs = np.argwhere(yielding)
+                dm = self.collision.exact.capsule_obstacle_distances(q, human, pairs)
+                yielding[tuple(pairs[dm > 0].T)] = False
+        s_pair = _pair_overrides(d, v_h, v_r, away, ex, fall, a_h, yielding)
 
         def binding() -> tuple[int, ...]:
             return np.unravel_index(
@@ -339,6 +361,7 @@ class SeparationMonitor:
                     ex,
                     fall,
                     None if a_h is None else a_h[rows, h],
+                    None if yielding is None else yielding[rows, h],
                 )
                 k = binding()
         s_max = float(np.clip(s_pair[k], 0.0, 1.0))
@@ -439,6 +462,8 @@ class SeparationMonitor:
         human: np.ndarray | None,
         ahead: tuple[np.ndarray, np.ndarray] | None = None,
         advance: Callable[[float], np.ndarray] | None = None,
+        leaving: bool = False,
+        later: bool = False,
     ) -> MonitorTick:
         """One tick at path state ``q``, ``qd = q'``, ``qdd = q''`` (``[6]``, rad, per unit
         of the motion's own time) among the tracked ``human [N, 7]`` (None: nobody seen):
@@ -461,9 +486,16 @@ class SeparationMonitor:
             leave = None  # at rest on the path: the way it leaves (the next sample at 1)
             if float(np.max(np.abs(qd))) < 1e-9:
                 leave = qdd if advance is None else advance(1.0) - np.asarray(q, float)
-            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel, fall, leave, ex)
-            if ahead is not None:
-                allowed_ahead = self.allowed(ahead[0], ahead[1], hum, vel, fall, leave, ex)
+            s_max, d, sp, v_h, v_r = self.allowed(q, qd, hum, vel, fall, leave, ex, leaving)
+            if later and leave is not None and float(np.max(np.abs(leave))) <= 1e-12:
+                # ``later``: the stream moves after this point: resting over the next sample
+                # (a motion that starts later), the playhead crosses it without the robot
+                # moving, whoever is near (it used to hold it before a way out for ever)
+                s_max = 1.0
+            elif ahead is not None:
+                allowed_ahead = self.allowed(
+                    ahead[0], ahead[1], hum, vel, fall, leave, ex, leaving
+                )
                 s_max = min(s_max, allowed_ahead[0])
         if self.stopped and s_max >= cfg.resume_override:
             self.stopped = False

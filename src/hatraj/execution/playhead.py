@@ -44,6 +44,7 @@ class Playhead:
         self.rate = first.rate_hz
         self.segments: list[Commanded] = [first]
         self.tau = float(first.i0)
+        self.leave_until = -1.0  # samples: the stream is a way out of a contact until here
         monitor.reset()
 
     @property
@@ -51,13 +52,19 @@ class Playhead:
         """The playhead in the stream's time (s)."""
         return self.tau / self.rate
 
-    def add(self, cmd: Commanded) -> None:
-        """``cmd`` takes over from its first sample (``cmd.i0``) on."""
+    def add(self, cmd: Commanded, leave_until: int = -1) -> None:
+        """``cmd`` takes over from its first sample (``cmd.i0``) on; ``leave_until``: up to
+        this sample it is a way out of a contact (the monitor lets it yield to a person who
+        moved into the robot, :meth:`SeparationMonitor.allowed`'s ``leaving``)."""
         if cmd.rate_hz != self.rate:
             raise ValueError(f"a {cmd.rate_hz} Hz motion in a {self.rate} Hz stream")
         self.segments = [s for s in self.segments if s.i0 < cmd.i0] + [cmd]
+        self.leave_until = float(leave_until)
 
     def _sample(self, i: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        # before the stream's first sample (an override rate probed below 0 at the start):
+        # the first sample, held
+        i = max(i, self.segments[0].i0)
         seg = next(s for s in reversed(self.segments) if s.i0 <= i)
         return seg.state(i)
 
@@ -89,8 +96,9 @@ class Playhead:
         look = self.monitor.cfg.lookahead_s * self.monitor.s * self.rate
         qa, va, _ = self.state(self.tau + look)
         m = self.monitor.step(
-            q, qd, qdd, human, ahead=(qa, va), advance=lambda x: self.state(self.tau + x)[0]
-        )
+            q, qd, qdd, human, ahead=(qa, va), advance=lambda x: self.state(self.tau + x)[0],
+            leaving=self.tau <= self.leave_until, later=not self.at_end,
+        )  # fmt: skip
         out = PlayheadTick(q, m.s * qd, m.s**2 * qdd + m.s_dot * qd, self.tau, m)
         self.tau += m.s
         return out
