@@ -127,7 +127,7 @@ def _draw(job: tuple):
         params.ik,
     )
     if scene is None:
-        raise ValueError(f"{family} scene {i} of seed {seed}: not drawn ({why})")
+        raise ValueError(f"{family} scene {i} of seed {seed}: not generated ({why})")
     return family, scene
 
 

@@ -38,13 +38,12 @@ import numpy as np
 
 from hatraj.core.config import IKConfig, MotionsConfig, MovingConfig, SceneConfig
 from hatraj.data.human_motion import GoalMotion, HumanMotion
-from hatraj.data.moving import draw_moving_scene, minimum_jerk
+from hatraj.data.moving import draw_moving_scene, draw_person, minimum_jerk
 from hatraj.data.scene import (
     HumanTorso,
     Scene,
     extra_capsules,
     goal_at_hand,
-    human_capsules,
     human_pose,
 )
 from hatraj.robot.collision import CollisionModel
@@ -70,25 +69,7 @@ def _u(rng: np.random.Generator, lim: tuple[float, float]) -> float:
 
 
 def _person(cfg: SceneConfig, mcfg: MovingConfig, rng: np.random.Generator) -> _Person:
-    _, _, _, p = human_capsules(cfg, rng)
-    torso = HumanTorso(
-        p["torso_distance"],
-        math.radians(p["torso_azimuth_deg"]),
-        p["torso_bottom_height"],
-        p["torso_length"],
-        1.0 if p["arm_side"] == "left" else -1.0,
-        p["arm_type"],
-    )
-    handover = np.radians(
-        [p["shoulder_flexion_deg"], p["shoulder_abduction_deg"], p["elbow_flexion_deg"]]
-    )
-    rest = np.radians(
-        [
-            _u(rng, mcfg.rest_shoulder_flexion_deg),
-            _u(rng, mcfg.rest_shoulder_abduction_deg),
-            _u(rng, mcfg.rest_elbow_flexion_deg),
-        ]
-    )
+    torso, rest, handover, _ = draw_person(cfg, mcfg, rng)
     return _Person(torso, rest, handover)
 
 

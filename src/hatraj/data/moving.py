@@ -44,13 +44,12 @@ def minimum_jerk(tau: np.ndarray) -> np.ndarray:
     return tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
 
 
-def _reach(
-    cfg: SceneConfig,
-    mcfg: MovingConfig,
-    rng: np.random.Generator,
-) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
-    """One reach: keyframe times ``[k]`` (s), human capsules ``[k, 3, 7]`` and hands
-    ``[k, 3]``; None when the arm cannot keep the hand on the straight line."""
+def draw_person(
+    cfg: SceneConfig, mcfg: MovingConfig, rng: np.random.Generator
+) -> tuple[HumanTorso, np.ndarray, np.ndarray, np.ndarray]:
+    """A person of ``scene:`` as a moving scene draws one: ``(torso, rest [3], handover
+    [3], hand [3])``: the arm's rest and handover angles (rad: shoulder flexion, abduction,
+    elbow flexion) and the handover hand (m)."""
     _, _, hand_h, p = human_capsules(cfg, rng)
     torso = HumanTorso(
         p["torso_distance"],
@@ -70,6 +69,17 @@ def _reach(
             rng.uniform(*mcfg.rest_elbow_flexion_deg),
         ]
     )
+    return torso, rest, handover, hand_h
+
+
+def _reach(
+    cfg: SceneConfig,
+    mcfg: MovingConfig,
+    rng: np.random.Generator,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray] | None:
+    """One reach: keyframe times ``[k]`` (s), human capsules ``[k, 3, 7]`` and hands
+    ``[k, 3]``; None when the arm cannot keep the hand on the straight line."""
+    torso, rest, handover, hand_h = draw_person(cfg, mcfg, rng)
     _, hand_r = human_pose(cfg, torso, *rest)
     length = float(np.linalg.norm(hand_h - hand_r))
     duration = 1.875 * length / rng.uniform(*mcfg.peak_hand_speed)
